@@ -1,0 +1,291 @@
+"""Arena loading and validation: a greyscale PNG in the project palette plus an optional TOML sidecar.
+
+Palette (grey level of each pixel):
+  0-31    habitable (black)
+  32-159  wall (dark grey): impassable, never holds an agent
+  160-223 obstacle (light grey): see ``obstacle_mode``
+  224-255 source (white): each 8-connected white component is one source
+The lattice edge acts as a wall.  Every check raises :class:`InputError` naming the
+file, the problem and, for pixels, an ``(x, y)`` coordinate (x = column, y = row).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+from scipy import ndimage
+
+from .errors import InputError
+
+HABITABLE, WALL, OBSTACLE, SOURCE = 0, 1, 2, 3
+OBSTACLE_MODES = ("exposure", "solid")
+COVERAGES = ("habitable", "all")
+# Our choice, not the paper's: "completely filled" (section 4.1) read as 80 % of the
+# coverable cells.  The paper's counts (24,000-70,000) are set per arena in sidecars.
+DEFAULT_DENSITY = 0.8
+_EIGHT = np.ones((3, 3), bool)
+
+
+@dataclasses.dataclass(frozen=True)
+class Arena:
+    """A validated arena; all masks are (H, W) numpy arrays indexed [row=y, col=x]."""
+
+    path: str
+    kind: np.ndarray            # (H, W) uint8: HABITABLE / WALL / OBSTACLE / SOURCE
+    sources: np.ndarray         # (H, W) int32: 0 = none, k = source k (1-based)
+    n_sources: int
+    obstacle_mode: str = "exposure"
+    coverage: str = "all"
+    population: int = 0         # initial agent count
+    params: dict = dataclasses.field(default_factory=dict)   # Params overrides
+    events: tuple = ()          # validated event dicts, sorted by step
+    sidecar: str | None = None
+
+    @property
+    def shape(self):
+        return self.kind.shape
+
+    @property
+    def wall(self):
+        """Impassable cells: palette walls, plus obstacles in solid mode."""
+        w = self.kind == WALL
+        if self.obstacle_mode == "solid":
+            w = w | (self.kind == OBSTACLE)
+        return w
+
+    @property
+    def passable(self):
+        return ~self.wall
+
+    @property
+    def obstacle(self):
+        """Obstacle cells that take part in exposure (empty mask in solid mode)."""
+        if self.obstacle_mode == "solid":
+            return np.zeros(self.shape, bool)
+        return self.kind == OBSTACLE
+
+    @property
+    def free_space(self):
+        """Cells a planned path may use: habitable and source cells (never walls or obstacles)."""
+        return (self.kind == HABITABLE) | (self.kind == SOURCE)
+
+    @property
+    def coverable(self):
+        """Cells the initial blob is scattered over."""
+        if self.coverage == "all":
+            return self.passable
+        return self.free_space
+
+    def source_points(self):
+        """(S, 2) float64 (x, y) continuous points, one per source: the centre of the source
+        pixel nearest the component's centroid."""
+        pts = []
+        for k in range(1, self.n_sources + 1):
+            ys, xs = np.nonzero(self.sources == k)
+            cy, cx = ys.mean(), xs.mean()
+            i = np.argmin((ys - cy) ** 2 + (xs - cx) ** 2)
+            pts.append((xs[i] + 0.5, ys[i] + 0.5))
+        return np.array(pts, float)
+
+
+def classify(grey: np.ndarray) -> np.ndarray:
+    kind = np.full(grey.shape, HABITABLE, np.uint8)
+    kind[(grey >= 32) & (grey <= 159)] = WALL
+    kind[(grey >= 160) & (grey <= 223)] = OBSTACLE
+    kind[grey >= 224] = SOURCE
+    return kind
+
+
+def _xy(rc):
+    return f"pixel (x={int(rc[1])}, y={int(rc[0])})"
+
+
+def read_grey(path: Path) -> np.ndarray:
+    """Read a PNG as (H, W) uint8 grey levels; non-grey or transparent pixels are errors."""
+    try:
+        with Image.open(path) as im:
+            im.load()
+            mode = im.mode
+            if mode in ("L", "1"):
+                return np.asarray(im.convert("L"))
+            if mode in ("I;16", "I", "F"):
+                raise InputError(path, f"image mode {mode} is not 8-bit greyscale; save as 8-bit grey or RGB")
+            rgba = np.asarray(im.convert("RGBA"))
+    except (OSError, UnidentifiedImageError) as e:
+        raise InputError(path, f"cannot read image ({e.__class__.__name__}: {e})") from None
+    alpha = rgba[..., 3]
+    bad = np.argwhere(alpha != 255)
+    if len(bad):
+        raise InputError(path, f"transparent pixel (alpha {alpha[tuple(bad[0])]}); arenas must be opaque", _xy(bad[0]))
+    r, g, b = rgba[..., 0], rgba[..., 1], rgba[..., 2]
+    bad = np.argwhere((r != g) | (g != b))
+    if len(bad):
+        y, x = bad[0]
+        raise InputError(path, f"non-grey colour RGB{tuple(int(c) for c in rgba[y, x, :3])} "
+                         f"({len(bad)} such pixels); the palette is greyscale", _xy(bad[0]))
+    return r.copy()
+
+
+# Sidecar schema: section -> {key: type}.
+_ARENA_KEYS = {"obstacle_mode": str, "coverage": str, "population": int, "density": float, "sources": list}
+_EVENT_KEYS = {"step": int, "remove_sources": list, "wall_repellent": float, "obstacle_repellent": float}
+
+
+def _check_type(src, where, value, typ):
+    if typ is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if typ is int and isinstance(value, bool) or not isinstance(value, typ):
+        raise InputError(src, f"expected {typ.__name__}, got {type(value).__name__} {value!r}", where)
+    return value
+
+
+def load_sidecar(path: Path) -> dict:
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise InputError(path, f"cannot read sidecar ({e})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(path, f"invalid TOML ({e})") from None
+    unknown = set(data) - {"arena", "params", "events"}
+    if unknown:
+        raise InputError(path, f"unknown section or key {sorted(unknown)[0]!r}; "
+                         "allowed: [arena], [params], [[events]]")
+    return data
+
+
+def load_arena(path, sidecar=None, *, obstacle_mode=None, coverage=None, population=None, density=None) -> Arena:
+    """Load and validate an arena PNG and its sidecar (``<stem>.toml`` beside it, if present).
+
+    Keyword arguments override the sidecar (as the CLI flags do)."""
+    from .params import check_param_overrides  # params imports nothing from here
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError(path, "no such file")
+    grey = read_grey(path)
+    if grey.ndim != 2 or min(grey.shape) < 3:
+        raise InputError(path, f"image is {grey.shape}, need at least 3x3 pixels")
+    kind = classify(grey)
+
+    side = Path(sidecar) if sidecar else path.with_suffix(".toml")
+    data = load_sidecar(side) if side.exists() else {}
+    if sidecar and not side.exists():
+        raise InputError(side, "no such sidecar file")
+    sec = data.get("arena", {})
+    for key, value in sec.items():
+        if key not in _ARENA_KEYS:
+            raise InputError(side, f"unknown key {key!r} in [arena]; allowed: {sorted(_ARENA_KEYS)}")
+        sec[key] = _check_type(side, f"[arena].{key}", value, _ARENA_KEYS[key])
+
+    mode = obstacle_mode or sec.get("obstacle_mode", "exposure")
+    if mode not in OBSTACLE_MODES:
+        raise InputError(side if not obstacle_mode else "--obstacle-mode",
+                         f"obstacle_mode {mode!r} is not one of {OBSTACLE_MODES}", "[arena].obstacle_mode")
+    cov = coverage or sec.get("coverage", "all" if mode == "exposure" else "habitable")
+    if cov not in COVERAGES:
+        raise InputError(side if not coverage else "--coverage",
+                         f"coverage {cov!r} is not one of {COVERAGES}", "[arena].coverage")
+
+    if not (kind == HABITABLE).any():
+        raise InputError(path, "no habitable (black, grey 0-31) pixel")
+    labels, n = ndimage.label(kind == SOURCE, structure=_EIGHT)
+    if n == 0:
+        raise InputError(path, "no source (white, grey 224-255) pixel")
+    near = ndimage.binary_dilation(kind == HABITABLE, structure=_EIGHT)
+    for k in range(1, n + 1):
+        comp = labels == k
+        if not (comp & near).any():
+            raise InputError(path, f"source {k} has no habitable neighbour", _xy(np.argwhere(comp)[0]))
+
+    labels = _number_sources(side, labels, n, sec.get("sources"))
+
+    arena = Arena(str(path), kind, labels.astype(np.int32), n, mode, cov, 0, {}, (), str(side) if data else None)
+    n_cells = int(arena.coverable.sum())
+    if population is not None and density is not None:
+        raise InputError("arguments", "give a population count or a density, not both")
+    if population is None and density is None:
+        population, density = sec.get("population"), sec.get("density")
+        where, src = "[arena]", side
+        if population is not None and density is not None:
+            raise InputError(side, "set population or density, not both", "[arena]")
+    else:
+        where, src = "", "--population/--density"
+    if population is None:
+        density = DEFAULT_DENSITY if density is None else density
+        if not 0 < density <= 1:
+            raise InputError(src, f"density {density} out of range (0, 1]", where + ".density")
+        population = max(1, int(round(density * n_cells)))
+    if not 1 <= population <= n_cells:
+        raise InputError(src, f"population {population} out of range 1..{n_cells} (coverable cells)",
+                         where + ".population")
+
+    params = dict(data.get("params", {}))
+    check_param_overrides(side, params)
+    events = _check_events(side, data.get("events", []), n)
+    return dataclasses.replace(arena, population=int(population), params=params, events=events)
+
+
+def _number_sources(side, labels, n, points):
+    """Renumber components so source k contains the k-th sidecar point (default: raster order)."""
+    if points is None:
+        return labels
+    if len(points) != n:
+        raise InputError(side, f"[arena].sources lists {len(points)} points but the image has {n} sources")
+    out = np.zeros_like(labels)
+    seen = set()
+    for k, p in enumerate(points, 1):
+        ok = isinstance(p, list) and len(p) == 2 and all(isinstance(c, int) for c in p)
+        if not ok:
+            raise InputError(side, f"source point {p!r} is not [x, y] integers", f"[arena].sources[{k - 1}]")
+        x, y = p
+        if not (0 <= y < labels.shape[0] and 0 <= x < labels.shape[1]) or labels[y, x] == 0:
+            raise InputError(side, f"point (x={x}, y={y}) is not on a source pixel", f"[arena].sources[{k - 1}]")
+        if labels[y, x] in seen:
+            raise InputError(side, f"point (x={x}, y={y}) names a source already numbered", f"[arena].sources[{k - 1}]")
+        seen.add(labels[y, x])
+        out[labels == labels[y, x]] = k
+    return out
+
+
+def _check_events(side, events, n_sources):
+    out = []
+    if not isinstance(events, list):
+        raise InputError(side, "events must be an array of tables [[events]]")
+    for i, ev in enumerate(events):
+        where = f"[[events]] #{i + 1}"
+        for key, value in ev.items():
+            if key not in _EVENT_KEYS:
+                raise InputError(side, f"unknown key {key!r}; allowed: {sorted(_EVENT_KEYS)}", where)
+            ev[key] = _check_type(side, f"{where}.{key}", value, _EVENT_KEYS[key])
+        if "step" not in ev:
+            raise InputError(side, "event has no step", where)
+        if ev["step"] < 0:
+            raise InputError(side, f"step {ev['step']} is negative", where)
+        if len(ev) == 1:
+            raise InputError(side, "event does nothing (give remove_sources, wall_repellent or obstacle_repellent)", where)
+        for k in ev.get("remove_sources", []):
+            if not isinstance(k, int) or not 1 <= k <= n_sources:
+                raise InputError(side, f"remove_sources names {k!r}; sources are 1..{n_sources}", where)
+        for key in ("wall_repellent", "obstacle_repellent"):
+            if key in ev and not (math.isfinite(ev[key]) and ev[key] >= 0):
+                raise InputError(side, f"{key} factor {ev[key]} must be finite and >= 0", where)
+        out.append(dict(ev))
+    return tuple(sorted(out, key=lambda e: e["step"]))
+
+
+def arena_from_masks(kind: np.ndarray, name="<array>", **kw) -> Arena:
+    """Build an arena from a kind-code array (used by the Moving AI import and by tests)."""
+    labels, n = ndimage.label(kind == SOURCE, structure=_EIGHT)
+    mode = kw.pop("obstacle_mode", "exposure")
+    cov = kw.pop("coverage", "all" if mode == "exposure" else "habitable")
+    arena = Arena(name, kind.astype(np.uint8), labels.astype(np.int32), n, mode, cov)
+    pop = kw.pop("population", None)
+    if pop is None:
+        pop = max(1, int(round(kw.pop("density", DEFAULT_DENSITY) * arena.coverable.sum())))
+    return dataclasses.replace(arena, population=int(pop), **kw)

@@ -1,0 +1,59 @@
+"""The chemoattractant field: stimulus projection, deposit, diffusion and window counts.
+
+``trail``: (H, W) float32, attractant units (negative = repellent).
+"""
+import jax.numpy as jnp
+from jax import lax
+
+from .params import scheduled
+
+
+def box_sum(x, k, pad_mode="zero"):
+    """Sum of ``x`` over a k x k window centred on each cell, as two 1-D ``reduce_window``s.
+
+    ``pad_mode="zero"``: cells off the lattice count 0 (window counts).
+    ``pad_mode="symmetric"``: the edge is mirrored (zero-flux boundary, so a box mean conserves mass).
+    """
+    r = k // 2
+    if pad_mode == "symmetric":
+        x = jnp.pad(x, r, mode="symmetric")
+        pad = ((0, 0), (0, 0))
+    else:
+        pad = ((r, r), (0, 0))
+    rows = lax.reduce_window(x, 0.0, lax.add, (k, 1), (1, 1), pad if pad_mode == "zero" else "VALID")
+    pad = ((0, 0), (r, r)) if pad_mode == "zero" else "VALID"
+    return lax.reduce_window(rows, 0.0, lax.add, (1, k), (1, 1), pad)
+
+
+def window_count(occ, k):
+    """(H, W) float32: number of agents in the k x k window around each cell (the cell itself included)."""
+    return box_sum(occ.astype(jnp.float32), k)
+
+
+def diffuse(trail, damping, k=3):
+    """6.2: k x k mean filter at every site, then multiply by ``damping``.  The lattice edge is
+    mirrored, so with damping 1 the total is conserved."""
+    return box_sum(trail, k, "symmetric") * (damping / (k * k))
+
+
+def exposed_obstacles(geom, occ, params, k):
+    """(H, W) bool: obstacle pixels with at most ``exposure_threshold`` agents in their k x k window."""
+    return geom.obstacle & (window_count(occ, k) <= params.exposure_threshold)
+
+
+def project(trail, geom, occ, params, step, exposure_window):
+    """Add this step's stimuli: attractant at active sources, repellent at wall edges and obstacles."""
+    active = jnp.concatenate([jnp.zeros(1, bool), step < params.source_off_step])
+    trail = trail + jnp.where(active[geom.source_labels], params.source_strength, 0.0)
+    wall_f = scheduled(params.wall_factor, params.wall_event_step, params.wall_event_factor, step)
+    trail = trail + geom.wall_edge * (params.wall_strength * wall_f)
+    obst_f = scheduled(params.obstacle_factor, params.obstacle_event_step, params.obstacle_event_factor, step)
+    exposed = exposed_obstacles(geom, occ, params, exposure_window)
+    obst = jnp.where(exposed, params.obstacle_exposed, params.obstacle_covered) * obst_f
+    return trail + jnp.where(geom.obstacle, obst, 0.0)
+
+
+def deposit(trail, cells, amount, mask):
+    """Add ``amount`` at flat ``cells`` where ``mask``; other entries are dropped."""
+    flat = jnp.where(mask, cells, trail.size)
+    return trail.reshape(-1).at[flat].add(amount, mode="drop").reshape(trail.shape)

@@ -1,0 +1,73 @@
+"""Motor stage (6.1): propose one step forward, resolve collisions by claim, move.
+
+A proposal fails into a wall, off the lattice, or into a cell occupied at the start of the
+step.  Among agents proposing the same empty cell exactly one wins: the lowest priority.
+Priorities are distinct per step (see rng.py), so "lowest" is a strict, random order.
+A move that stays inside the agent's own cell (possible with float positions) succeeds
+without a claim: no other agent can propose an occupied cell.
+"""
+import jax.numpy as jnp
+from jax import lax
+
+
+def claim_sort(cells, prio, contend, n_cells):
+    """Sort-and-claim (the reference): sort proposals by (target cell, priority); the first of
+    each run of equal targets wins.  Returns (C,) bool winners."""
+    c = cells.shape[0]
+    key = jnp.where(contend, cells, n_cells).astype(jnp.int32)
+    idx = jnp.arange(c, dtype=jnp.int32)
+    sk, _, si = lax.sort((key, prio, idx), num_keys=2)
+    first = jnp.concatenate([jnp.ones(1, bool), sk[1:] != sk[:-1]]) & (sk < n_cells)
+    return jnp.zeros(c, bool).at[si].set(first)
+
+
+def claim_scatter(cells, prio, contend, n_cells):
+    """The same rule by scatter-min: each cell keeps the least priority proposed to it."""
+    target = jnp.where(contend, cells, n_cells)
+    best = jnp.full(n_cells + 1, jnp.iinfo(jnp.uint32).max, jnp.uint32).at[target].min(prio)
+    return contend & (best[target] == prio)
+
+
+CLAIMS = {"sort": claim_sort, "scatter": claim_scatter}
+
+
+def cell_of(pos, width):
+    """Flat cell index (C,) int32 of continuous (x, y) positions."""
+    c = jnp.floor(pos).astype(jnp.int32)
+    return c[:, 1] * width + c[:, 0]
+
+
+def propose(pos, heading, step_size, passable):
+    """Forward proposals: new positions (C, 2), target flat cells (C,), and whether the target
+    is on the lattice and passable."""
+    h, w = passable.shape
+    new = pos + step_size * jnp.stack([jnp.cos(heading), jnp.sin(heading)], -1)
+    c = jnp.floor(new).astype(jnp.int32)
+    inside = (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
+    cells = jnp.clip(c[:, 1], 0, h - 1) * w + jnp.clip(c[:, 0], 0, w - 1)
+    ok = inside & passable.reshape(-1)[cells]
+    return new, cells, ok
+
+
+def motor(pos, heading, alive, occ, passable, prio, u_heading, step_size, claim):
+    """One motor stage.  Returns (pos, heading, moved, new_cells).
+
+    ``prio``: (C,) distinct uint32; ``u_heading``: (C,) uniform [0, 1) for blocked agents' new heading.
+    """
+    h, w = passable.shape
+    own = cell_of(pos, w)
+    new, cells, ok = propose(pos, heading, step_size, passable)
+    same = ok & (cells == own)
+    contend = alive & ok & ~same & ~occ.reshape(-1)[cells]
+    won = CLAIMS[claim](cells, prio, contend, h * w)
+    moved = alive & (won | same)
+    pos = jnp.where(moved[:, None], new, pos)
+    heading = jnp.where(alive & ~moved, u_heading * (2 * jnp.pi), heading)
+    return pos, heading, moved, jnp.where(moved, cells, own)
+
+
+def occupancy(cells, alive, shape):
+    """(H, W) bool occupancy grid from flat cells of alive agents."""
+    n = shape[0] * shape[1]
+    flat = jnp.where(alive, cells, n)
+    return jnp.zeros(n, bool).at[flat].set(True, mode="drop").reshape(shape)

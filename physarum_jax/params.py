@@ -1,0 +1,162 @@
+"""Traced model parameters (a pytree, sweepable by vmap) and static configuration.
+
+Every default below is the paper's (Jones, appendix 6.1-6.3) unless marked "ours";
+this table is the one place those numbers live.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import InputError
+
+NEVER = np.iinfo(np.int32).max  # step at which a never-happening event happens
+
+# name: (default, paper reference, valid range (lo, hi) inclusive)
+PAPER_DEFAULTS = {
+    "sensor_angle": (90.0, "6.2 SA, degrees", (0.0, 180.0)),
+    "rotation_angle": (45.0, "6.2 RA, degrees", (0.0, 180.0)),
+    "sensor_offset": (7.0, "6.2 SO, px", (0.0, 64.0)),
+    "step_size": (1.0, "6.2 forward displacement, px", (0.0, 1.0)),
+    "deposit": (5.0, "6.2 deposit on successful move, units", (-1e6, 1e6)),
+    "source_strength": (6.375, "6.2 attractant projection, units/step", (-1e6, 1e6)),
+    "wall_strength": (-6.375, "6.2 wall repellent projection, units/step", (-1e6, 1e6)),
+    "wall_factor": (0.0, "ours: wall repellent off unless switched on (fig. 5)", (0.0, 1e6)),
+    "obstacle_exposed": (-6.375, "6.2 repellent at exposed obstacle px, units/step", (-1e6, 1e6)),
+    "obstacle_covered": (-0.006375, "6.2 suppressed repellent at covered obstacle px", (-1e6, 1e6)),
+    "obstacle_factor": (1.0, "ours: scale of obstacle repellent (events may change it)", (0.0, 1e6)),
+    "exposure_threshold": (0.0, "6.2 exposed iff agents in 11x11 window <= this (paper: none)", (0.0, 121.0)),
+    "damping": (0.9, "6.2 diffusion damping per step", (0.0, 1.0)),
+    "division_interval": (10, "6.3 division test every N steps", (1, NEVER)),
+    "division_min": (1.0, "6.3 divide if 9x9 count in [min, max]", (0.0, 81.0)),
+    "division_max": (10.0, "6.3", (0.0, 81.0)),
+    "removal_interval": (2, "6.3 removal test every N steps", (1, NEVER)),
+    "removal_min": (0.0, "6.3 survive if 9x9 count in [min, max]", (0.0, 81.0)),
+    "removal_max": (79.0, "6.3", (0.0, 81.0)),
+    "random_side": (0.0, "ours: P(random side) when F is weakest; 0 = Jones's code, 1 = 2010 papers", (0.0, 1.0)),
+}
+INT_PARAMS = {"division_interval", "removal_interval"}
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Params:
+    """Traced parameters.  Scalars are float32 (intervals int32); schedules are per-arena arrays.
+
+    Angles in degrees, distances in lattice px, concentrations in attractant units.
+    """
+
+    sensor_angle: jax.Array
+    rotation_angle: jax.Array
+    sensor_offset: jax.Array
+    step_size: jax.Array
+    deposit: jax.Array
+    source_strength: jax.Array
+    wall_strength: jax.Array
+    wall_factor: jax.Array
+    obstacle_exposed: jax.Array
+    obstacle_covered: jax.Array
+    obstacle_factor: jax.Array
+    exposure_threshold: jax.Array
+    damping: jax.Array
+    division_interval: jax.Array
+    division_min: jax.Array
+    division_max: jax.Array
+    removal_interval: jax.Array
+    removal_min: jax.Array
+    removal_max: jax.Array
+    random_side: jax.Array
+    # Event schedule (data from the sidecar, applied inside the compiled rollout).
+    source_off_step: jax.Array       # (S,) int32: step from which source k projects nothing
+    wall_event_step: jax.Array       # (E,) int32, ascending; NEVER pads
+    wall_event_factor: jax.Array     # (E,) float32: wall_factor from that step on
+    obstacle_event_step: jax.Array   # (E,) int32
+    obstacle_event_factor: jax.Array  # (E,) float32
+
+
+SCALAR_FIELDS = tuple(PAPER_DEFAULTS)
+
+
+def check_param_overrides(src, overrides: dict, where="[params]"):
+    for key, value in overrides.items():
+        if key not in PAPER_DEFAULTS:
+            raise InputError(src, f"unknown parameter {key!r}; known: {', '.join(SCALAR_FIELDS)}", where)
+        lo, hi = PAPER_DEFAULTS[key][2]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(src, f"parameter {key} must be a number, got {value!r}", where)
+        if key in INT_PARAMS and value != int(value):
+            raise InputError(src, f"parameter {key} must be an integer, got {value!r}", where)
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise InputError(src, f"parameter {key}={value} out of range [{lo}, {hi}]", where)
+
+
+def make_params(arena=None, overrides: dict | None = None, src="parameters") -> Params:
+    """Paper defaults, then the arena sidecar's [params] and events, then ``overrides``."""
+    values = {k: v[0] for k, v in PAPER_DEFAULTS.items()}
+    n_sources, events = 1, ()
+    if arena is not None:
+        values.update(arena.params)
+        n_sources, events = arena.n_sources, arena.events
+    if overrides:
+        check_param_overrides(src, overrides, where="")
+        values.update(overrides)
+    scal = {k: jnp.asarray(v, jnp.int32 if k in INT_PARAMS else jnp.float32) for k, v in values.items()}
+    return Params(**scal, **schedule_arrays(events, n_sources))
+
+
+def schedule_arrays(events, n_sources):
+    off = np.full(n_sources, NEVER, np.int32)
+    wall, obst = [], []
+    for ev in events:
+        for k in ev.get("remove_sources", []):
+            off[k - 1] = min(off[k - 1], ev["step"])
+        if "wall_repellent" in ev:
+            wall.append((ev["step"], ev["wall_repellent"]))
+        if "obstacle_repellent" in ev:
+            obst.append((ev["step"], ev["obstacle_repellent"]))
+
+    def pad(lst):
+        lst = lst or [(NEVER, 0.0)]
+        return (jnp.asarray([s for s, _ in lst], jnp.int32), jnp.asarray([f for _, f in lst], jnp.float32))
+
+    ws, wf = pad(wall)
+    os_, of = pad(obst)
+    return dict(source_off_step=jnp.asarray(off), wall_event_step=ws, wall_event_factor=wf,
+                obstacle_event_step=os_, obstacle_event_factor=of)
+
+
+def scheduled(base, steps, factors, t):
+    """Piecewise-constant value: ``base`` until the first event step, then the latest event's factor."""
+    hit = steps <= t
+    idx = jnp.sum(hit) - 1
+    return jnp.where(idx >= 0, factors[jnp.maximum(idx, 0)], base)
+
+
+def params_to_dict(p: Params) -> dict:
+    """Host-side plain dict of the scalar parameters (for manifests and metrics)."""
+    return {k: np.asarray(getattr(p, k)).tolist() for k in SCALAR_FIELDS}
+
+
+@dataclasses.dataclass(frozen=True)
+class Static:
+    """Shape-setting configuration: changing any of it recompiles.  Hashable (a jit static arg)."""
+
+    height: int
+    width: int
+    capacity: int                 # max agents (dead slots are masked)
+    n_sources: int = 1
+    diffusion_window: int = 3     # 6.2 mean filter
+    adapt_window: int = 9         # 6.3 division / removal neighbourhood
+    exposure_window: int = 11     # 6.2 obstacle exposure window
+    claim: str = "scatter"        # "scatter" (scatter-min) or "sort" (sort-and-claim); same winners
+
+    def __post_init__(self):
+        if self.claim not in ("scatter", "sort"):
+            raise InputError("claim", f"unknown claim kernel {self.claim!r}; use 'scatter' or 'sort'")
+        for name in ("diffusion_window", "adapt_window", "exposure_window"):
+            if getattr(self, name) % 2 != 1:
+                raise InputError(name, f"window must be odd, got {getattr(self, name)}")

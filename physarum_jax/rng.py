@@ -1,0 +1,42 @@
+"""Counter-based per-agent random numbers.
+
+One threefry call per step draws a few 32-bit seeds from the step key; every per-agent
+number is then a keyed hash of the agent's slot index.  The hash is a bijection of the
+index for a fixed seed, so per-agent priorities drawn this way are distinct: ties are
+impossible, which the claim kernels rely on.  (This is what keeps RNG off the hot path:
+threefry for every agent and every stream cost more than the rest of a step on CPU.)
+"""
+import jax
+import jax.numpy as jnp
+
+_GOLDEN = 0x9E3779B9
+
+
+def lowbias32(x):
+    """Wellons' lowbias32 integer hash: a bijection on uint32 with low bias."""
+    x = x ^ (x >> 16)
+    x = x * jnp.uint32(0x7FEB352D)
+    x = x ^ (x >> 15)
+    x = x * jnp.uint32(0x846CA68B)
+    return x ^ (x >> 16)
+
+
+def seeds(key, n):
+    """(n,) uint32 seeds from a JAX key: one threefry call."""
+    return jax.random.bits(key, (n,), jnp.uint32)
+
+
+def hash_bits(seed, idx):
+    """uint32 hash of integer array ``idx`` under ``seed``; bijective in ``idx``."""
+    x = idx.astype(jnp.uint32) * jnp.uint32(_GOLDEN) ^ seed
+    return lowbias32(lowbias32(x) + seed)
+
+
+def agent_bits(seed, n):
+    """(n,) distinct uint32 values, one per agent slot."""
+    return hash_bits(seed, jnp.arange(n, dtype=jnp.uint32))
+
+
+def to_uniform(bits):
+    """uint32 -> float32 in [0, 1) with 24 bits of resolution."""
+    return (bits >> 8).astype(jnp.float32) * jnp.float32(2.0 ** -24)

@@ -1,0 +1,77 @@
+"""Model state and arena geometry as pytrees."""
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy import ndimage
+
+from .params import Params
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Geometry:
+    """Per-arena constants, built once outside jit from an :class:`Arena`."""
+
+    passable: jax.Array       # (H, W) bool: an agent may stand here
+    coverable: jax.Array      # (H, W) bool: initial blob cells
+    wall_edge: jax.Array      # (H, W) float32: 1 at wall px 8-adjacent to passable px (repellent sites)
+    obstacle: jax.Array       # (H, W) bool: exposure-mode obstacle px
+    source_labels: jax.Array  # (H, W) int32: 0 none, k = source k
+
+
+def make_geometry(arena) -> Geometry:
+    wall = arena.wall
+    edge = wall & ndimage.binary_dilation(~wall, structure=np.ones((3, 3), bool))
+    return Geometry(
+        passable=jnp.asarray(~wall),
+        coverable=jnp.asarray(arena.coverable),
+        wall_edge=jnp.asarray(edge, jnp.float32),
+        obstacle=jnp.asarray(arena.obstacle),
+        source_labels=jnp.asarray(arena.sources, jnp.int32),
+    )
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class State:
+    """One simulation.  Under vmap every field gains a leading batch axis except ``t``."""
+
+    pos: jax.Array       # (C, 2) float32, lattice px, (x, y); cell = floor; dead slots hold junk
+    heading: jax.Array   # (C,) float32, radians from +x towards +y
+    alive: jax.Array     # (C,) bool
+    moved: jax.Array     # (C,) bool: moved in the last motor stage
+    occ: jax.Array       # (H, W) bool occupancy (one agent per cell at most)
+    trail: jax.Array     # (H, W) float32 chemoattractant, units
+    t: jax.Array         # () int32 steps completed
+    overflow: jax.Array  # () int32 children lost for want of a free slot
+    params: Params
+
+    def replace(self, **kw) -> "State":
+        return dataclasses.replace(self, **kw)
+
+    @property
+    def population(self):
+        return jnp.sum(self.alive, axis=-1)
+
+
+def init_state(key, geom: Geometry, static, params: Params, population: int) -> State:
+    """Scatter ``population`` agents over distinct coverable cells with random headings."""
+    h, w = static.height, static.width
+    cap = static.capacity
+    k_cells, k_off, k_head = jax.random.split(key, 3)
+    flat = geom.coverable.reshape(-1)
+    # Random distinct cells: the `population` highest random scores among coverable cells.
+    score = jnp.where(flat, jax.random.uniform(k_cells, (h * w,)), -1.0)
+    _, cells = jax.lax.top_k(score, population)
+    xy = jnp.stack([cells % w, cells // w], -1).astype(jnp.float32)
+    xy = xy + jax.random.uniform(k_off, xy.shape, maxval=0.999)
+    pos = jnp.zeros((cap, 2), jnp.float32).at[:population].set(xy)
+    heading = jax.random.uniform(k_head, (cap,), maxval=2 * jnp.pi)
+    alive = jnp.arange(cap) < population
+    occ = jnp.zeros(h * w, bool).at[cells].set(True).reshape(h, w)
+    return State(pos=pos, heading=heading, alive=alive, moved=jnp.zeros(cap, bool), occ=occ,
+                 trail=jnp.zeros((h, w), jnp.float32), t=jnp.int32(0), overflow=jnp.int32(0), params=params)

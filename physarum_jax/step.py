@@ -1,0 +1,86 @@
+"""The step: project stimuli, motor stage, sensory stage, diffuse, adapt the population."""
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from . import field, motion, population, sensing
+from .params import Params, Static, make_params
+from .rng import agent_bits, seeds, to_uniform
+from .state import Geometry, State, init_state, make_geometry
+
+
+def make_step(static: Static, geom: Geometry):
+    """Return the pure ``step(state, key) -> state`` for one arena."""
+
+    def step(state: State, key) -> State:
+        p = state.params
+        s = state.t + 1  # the step being executed, 1-based
+        sd = seeds(key, 8)
+
+        trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window)
+
+        pos, heading, moved, cells = motion.motor(
+            state.pos, state.heading, state.alive, state.occ, geom.passable,
+            agent_bits(sd[0], static.capacity), to_uniform(agent_bits(sd[1], static.capacity)),
+            p.step_size, static.claim)
+        occ = motion.occupancy(cells, state.alive, state.occ.shape)
+        trail = field.deposit(trail, cells, p.deposit, moved)
+
+        heading = sensing.sense(trail, pos, heading, to_uniform(agent_bits(sd[2], static.capacity)),
+                                to_uniform(agent_bits(sd[3], static.capacity)), p)
+
+        trail = field.diffuse(trail, p.damping, static.diffusion_window)
+
+        alive, overflow = state.alive, state.overflow
+
+        def div(args):
+            pos, heading, alive, moved, occ = args
+            out = population.divide(pos, heading, alive, moved, occ, geom.passable, p, sd[4:7],
+                                    static.adapt_window, static.claim)
+            return out[:5], out[5]
+
+        (pos, heading, alive, moved, occ), lost = lax.cond(
+            s % p.division_interval == 0, div, lambda a: (a, jnp.int32(0)), (pos, heading, alive, moved, occ))
+
+        alive, occ = lax.cond(
+            s % p.removal_interval == 0,
+            lambda a: population.remove(pos, a[0], a[1], p, static.adapt_window),
+            lambda a: a, (alive, occ))
+
+        return State(pos=pos, heading=heading, alive=alive, moved=moved, occ=occ, trail=trail,
+                     t=s, overflow=overflow + lost, params=p)
+
+    return step
+
+
+@dataclasses.dataclass(frozen=True)
+class Model:
+    """An arena made runnable: static config, geometry, and the paper's parameters for it."""
+
+    arena: object
+    static: Static
+    geom: Geometry
+
+    @classmethod
+    def build(cls, arena, capacity=None, claim="scatter", **windows) -> "Model":
+        h, w = arena.shape
+        # Ours: 5 % headroom for divisions (the blob only shrinks on the whole); overflow is counted.
+        cap = capacity or int(arena.population * 1.05) + 64
+        static = Static(h, w, cap, arena.n_sources, claim=claim, **windows)
+        return cls(arena, static, make_geometry(arena))
+
+    def params(self, overrides=None, src="parameters") -> Params:
+        return make_params(self.arena, overrides, src)
+
+    @functools.cached_property
+    def step(self):
+        return make_step(self.static, self.geom)
+
+    def init(self, key, params: Params | None = None) -> State:
+        return init_state(key, self.geom, self.static, params if params is not None else self.params(),
+                          self.arena.population)

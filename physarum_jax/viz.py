@@ -1,0 +1,61 @@
+"""Pictures: arena + blob frames, montages, GIFs and the gamma-corrected gradient field."""
+from __future__ import annotations
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from .arena import HABITABLE, OBSTACLE, SOURCE, WALL
+
+_ARENA_GREY = {HABITABLE: 0, WALL: 90, OBSTACLE: 170, SOURCE: 255}
+BLOB = np.array([255, 200, 40], np.uint8)   # agents drawn in amber over the grey arena
+
+
+def arena_rgb(kind: np.ndarray) -> np.ndarray:
+    g = np.zeros(kind.shape, np.uint8)
+    for k, v in _ARENA_GREY.items():
+        g[kind == k] = v
+    return np.repeat(g[..., None], 3, -1)
+
+
+def frame_rgb(kind, occ, sources=None) -> np.ndarray:
+    """(H, W, 3) uint8: arena greys, occupied cells amber, source px white on top."""
+    img = arena_rgb(kind)
+    img[np.asarray(occ, bool)] = BLOB
+    img[kind == SOURCE] = 255
+    return img
+
+
+def field_rgb(trail: np.ndarray, gamma=0.6) -> np.ndarray:
+    """Fig. 8 style: attractant bright, zero mid-grey, repellent dark, gamma-corrected."""
+    t = np.asarray(trail, np.float64)
+    m = max(np.abs(t).max(), 1e-12)
+    v = np.sign(t) * (np.abs(t) / m) ** gamma
+    g = np.clip(127.5 + 127.5 * v, 0, 255).astype(np.uint8)
+    return np.repeat(g[..., None], 3, -1)
+
+
+def upscale(img, scale):
+    return np.kron(img, np.ones((scale, scale, 1), np.uint8)) if scale > 1 else img
+
+
+def label(img: np.ndarray, text: str) -> Image.Image:
+    im = Image.fromarray(img)
+    pad = Image.new("RGB", (im.width, im.height + 14), (255, 255, 255))
+    pad.paste(im, (0, 14))
+    ImageDraw.Draw(pad).text((3, 1), text, fill=(0, 0, 0))
+    return pad
+
+
+def montage(panels, cols) -> Image.Image:
+    """Lay labelled panels (PIL images of equal size) out in rows of ``cols``."""
+    w, h = panels[0].size
+    rows = -(-len(panels) // cols)
+    out = Image.new("RGB", (cols * w + (cols - 1) * 4, rows * h + (rows - 1) * 4), (255, 255, 255))
+    for i, p in enumerate(panels):
+        out.paste(p, ((i % cols) * (w + 4), (i // cols) * (h + 4)))
+    return out
+
+
+def save_gif(frames, path, ms=80):
+    ims = [Image.fromarray(f) if isinstance(f, np.ndarray) else f for f in frames]
+    ims[0].save(path, save_all=True, append_images=ims[1:], duration=ms, loop=0)
