@@ -57,5 +57,6 @@ def montage(panels, cols) -> Image.Image:
 
 
 def save_gif(frames, path, ms=80):
+    from .io import save_image
     ims = [Image.fromarray(f) if isinstance(f, np.ndarray) else f for f in frames]
-    ims[0].save(path, save_all=True, append_images=ims[1:], duration=ms, loop=0)
+    save_image(path, ims[0], save_all=True, append_images=ims[1:], duration=ms, loop=0)

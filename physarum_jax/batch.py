@@ -1,0 +1,183 @@
+"""Batching and sharding: many (seed, parameter set) runs as one compiled program.
+
+Only the parameter fields that differ across the batch get a batch axis; the step counter
+``t`` never does, so the population tests stay real ``lax.cond``s under vmap.  With more
+than one device the batch axis is sharded over a 1-D mesh (``jax.sharding``); for several
+hosts call ``jax.distributed.initialize()`` first and every process sees the global mesh.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from .params import Params
+from .rollout import Snapshots, make_advance, seed_keys
+from .state import State
+
+
+def stack_params(plist) -> tuple[Params, Params]:
+    """Stack parameter sets into one Params; fields equal across the list stay unbatched.
+
+    Returns (params, axes) where ``axes`` holds 0 for batched fields and None otherwise."""
+    leaves = [jax.tree_util.tree_leaves(p) for p in plist]
+    treedef = jax.tree_util.tree_structure(plist[0])
+    out, axes = [], []
+    for col in zip(*leaves):
+        col = [np.asarray(c) for c in col]
+        if all(np.array_equal(col[0], c) for c in col[1:]):
+            out.append(jnp.asarray(col[0]))
+            axes.append(None)
+        else:
+            out.append(jnp.asarray(np.stack(col)))
+            axes.append(0)
+    return jax.tree_util.tree_unflatten(treedef, out), jax.tree_util.tree_unflatten(treedef, axes)
+
+
+def state_axes(param_axes: Params) -> State:
+    return State(pos=0, heading=0, alive=0, moved=0, occ=0, trail=0, t=None, overflow=0, params=param_axes)
+
+
+def snapshot_axes() -> Snapshots:
+    return Snapshots(t=None, population=1, occ=1, trail=1)
+
+
+def mesh_for(n_devices=None) -> Mesh:
+    devs = jax.devices()[: n_devices or len(jax.devices())]
+    return Mesh(np.array(devs), ("batch",))
+
+
+def shard_batch(tree, axes, mesh):
+    """Put batched leaves (axis 0) across the mesh's ``batch`` axis; replicate the rest."""
+    def put(x, ax):
+        spec = P("batch") if ax == 0 else P()
+        return jax.device_put(x, NamedSharding(mesh, spec))
+    return jax.tree_util.tree_map(put, tree, axes, is_leaf=lambda x: x is None)
+
+
+@dataclasses.dataclass
+class Batch:
+    """Compiled vmapped init and advance for a model, a batch of params and a snapshot plan."""
+
+    model: object
+    param_axes: Params
+    every: int
+    n_snaps: int
+    frames: bool = True
+    field_frames: bool = False
+
+    def __post_init__(self):
+        m = self.model
+        sax = state_axes(self.param_axes)
+        self.init = jax.jit(jax.vmap(lambda k, p: m.init(k, p), in_axes=(0, self.param_axes), out_axes=sax))
+        adv = make_advance(m.step, self.every, self.n_snaps, self.frames, self.field_frames)
+        self.advance = jax.jit(jax.vmap(adv, in_axes=(sax, 0), out_axes=(sax, snapshot_axes())))
+        self.state_axes = sax
+
+    def keys(self, seeds):
+        ks = [seed_keys(int(s)) for s in seeds]
+        return jnp.stack([k[0] for k in ks]), jnp.stack([k[1] for k in ks])
+
+
+@dataclasses.dataclass
+class BatchResult:
+    """Host-side (numpy) outcome of :func:`run_batch`; batch axis first everywhere but ``t``."""
+
+    seeds: list
+    state: State                 # final states, batched leaves (B, ...)
+    t: np.ndarray                # (n,) snapshot steps, t=0 included
+    population: np.ndarray       # (B, n) int32
+    occ: np.ndarray              # (B, n, H, W) bool (empty when frames are off)
+    trail: np.ndarray            # (B, n, H, W) float32 (empty unless field frames are on)
+
+
+def _divisor_at_most(n, k):
+    return max(d for d in range(1, min(n, k) + 1) if n % d == 0)
+
+
+def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=True, field_frames=False,
+              progress=False, checkpoint_dir=None, n_devices=None, desc="simulate") -> BatchResult:
+    """Run ``len(seeds)`` simulations as one vmapped (and, on several devices, sharded) batch.
+
+    ``params``: one Params for all, or a list (one per seed).  ``steps`` must be a multiple of
+    ``every``.  Work is done in chunks of about ``chunk_steps``; with ``checkpoint_dir`` each
+    finished chunk is saved and a rerun with the same arguments resumes after the last one.
+    """
+    from .checkpoint import ChunkStore
+    from .errors import InputError
+
+    seeds = [int(s) for s in seeds]
+    if steps % every:
+        raise InputError("--steps", f"steps ({steps}) must be a multiple of the snapshot interval ({every})")
+    plist = params if isinstance(params, (list, tuple)) else [params] * len(seeds)
+    if len(plist) != len(seeds):
+        raise ValueError("one parameter set per seed")
+    ndev = n_devices or len(jax.devices())
+    pad = (-len(seeds)) % ndev
+    pseeds, pplist = seeds + seeds[-1:] * pad, list(plist) + list(plist[-1:]) * pad
+    pbatch, axes = stack_params(pplist)
+    n_total = steps // every
+    n_chunk = _divisor_at_most(n_total, max(1, chunk_steps // every))
+    runner = Batch(model, axes, every, n_chunk, frames, field_frames)
+    init_keys, run_keys = runner.keys(pseeds)
+    store = ChunkStore(checkpoint_dir, model, pseeds, pplist, steps, every, n_chunk) if checkpoint_dir else None
+
+    mesh = mesh_for(ndev) if ndev > 1 else None
+    state, done, snaps = None, 0, []
+    if store is not None:
+        state, done, snaps = store.resume(lambda: runner.init(init_keys, pbatch))
+    if state is None:
+        state = runner.init(init_keys, pbatch)
+        snaps = [_host_snap(state, frames, field_frames)]
+        done = 0
+        if store is not None:
+            store.save_initial(snaps[0])
+    if mesh is not None:
+        state = shard_batch(state, runner.state_axes, mesh)
+        run_keys = shard_batch(run_keys, 0, mesh)
+
+    n_chunks = n_total // n_chunk
+    bar = _progress(progress, n_chunks, done, desc)
+    for i in range(done, n_chunks):
+        state, sn = runner.advance(state, run_keys)
+        sn = jax.tree_util.tree_map(np.asarray, sn)
+        snaps.append(sn)
+        if store is not None:
+            store.save(i, state, sn)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(t=int(state.t), alive=int(np.asarray(state.population).mean()))
+    if bar is not None:
+        bar.close()
+
+    b = len(seeds)
+    host = jax.tree_util.tree_map(lambda x, ax: np.asarray(x)[:b] if ax == 0 else np.asarray(x),
+                                  state, runner.state_axes, is_leaf=lambda x: x is None)
+    t = np.concatenate([np.atleast_1d(s.t) for s in snaps])
+    pop = np.concatenate([np.asarray(s.population).reshape(-1, len(pseeds)) for s in snaps])[:, :b].T
+    occ = np.concatenate([_bt(s.occ, len(pseeds)) for s in snaps], 1)[:b] if frames else np.zeros((b, 0, 0, 0), bool)
+    tr = (np.concatenate([_bt(s.trail, len(pseeds)) for s in snaps], 1)[:b] if field_frames
+          else np.zeros((b, 0, 0, 0), np.float32))
+    return BatchResult(seeds, host, t, pop, occ, tr)
+
+
+def _bt(x, b):
+    """Snapshot frames (n, B, H, W) -> (B, n, H, W)."""
+    x = np.asarray(x)
+    return np.swapaxes(x.reshape((-1, b) + x.shape[-2:]), 0, 1)
+
+
+def _host_snap(state, frames, field_frames):
+    occ = np.asarray(state.occ)[None] if frames else np.zeros((1, state.pos.shape[0], 0, 0), bool)
+    tr = np.asarray(state.trail)[None] if field_frames else np.zeros((1, state.pos.shape[0], 0, 0), np.float32)
+    return Snapshots(np.asarray(state.t)[None], np.asarray(state.population)[None], occ, tr)
+
+
+def _progress(on, total, done, desc):
+    if not on:
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, initial=done, desc=desc, unit="chunk")

@@ -1,0 +1,64 @@
+"""Resumable chunked runs: every finished chunk's state and snapshots go to disk.
+
+The directory holds ``plan.json`` (what is being run), ``state.npz`` (after the last saved
+chunk) and ``snaps_XXXX.npz`` (each chunk's snapshots).  A rerun with the same plan resumes
+after the last chunk; a different plan in the same directory is refused.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from .errors import InputError
+from .params import params_to_dict
+from .rollout import Snapshots, load_checkpoint, save_checkpoint
+
+
+class ChunkStore:
+    def __init__(self, directory, model, seeds, plist, steps, every, n_chunk):
+        self.dir = Path(directory)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.plan = {
+            "arena": model.arena.path, "population": model.arena.population,
+            "static": repr(model.static), "seeds": list(seeds), "steps": steps, "every": every,
+            "chunk_snapshots": n_chunk,
+            "params": [jax.tree_util.tree_map(lambda x: np.asarray(x).tolist(), params_to_dict(p)) for p in plist],
+            "schedules": [[np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(p)[-5:]] for p in plist],
+        }
+
+    def resume(self, fresh_state):
+        plan_file = self.dir / "plan.json"
+        if not plan_file.exists():
+            plan_file.write_text(json.dumps(self.plan, indent=1))
+            return None, 0, []
+        old = json.loads(plan_file.read_text())
+        if old != json.loads(json.dumps(self.plan)):
+            diff = sorted(k for k in self.plan if old.get(k) != json.loads(json.dumps(self.plan))[k])
+            raise InputError(self.dir, f"holds a different run (differs in {', '.join(diff)}); "
+                             "use a new directory or delete it")
+        ck = self.dir / "state.npz"
+        if not ck.exists():
+            return None, 0, []
+        like = fresh_state()
+        state, meta = load_checkpoint(ck, like)
+        done = meta["chunks_done"]
+        snaps = []
+        for i in range(-1, done):
+            with np.load(self.dir / f"snaps_{i + 1:04d}.npz") as d:
+                snaps.append(Snapshots(d["t"], d["population"], d["occ"], d["trail"]))
+        return state, done, snaps
+
+    def save_initial(self, sn):
+        self._save_snaps(0, sn)
+
+    def _save_snaps(self, i, sn):
+        tmp = self.dir / f"snaps_{i:04d}.tmp.npz"
+        np.savez_compressed(tmp, t=sn.t, population=sn.population, occ=sn.occ, trail=sn.trail)
+        tmp.replace(self.dir / f"snaps_{i:04d}.npz")
+
+    def save(self, i, state, sn):
+        self._save_snaps(i + 1, sn)
+        save_checkpoint(self.dir / "state.npz", state, {"chunks_done": i + 1})

@@ -1,0 +1,172 @@
+"""Command line: ``physarum-jax run | optimum | reproduce | bench | sweep | study | tune``."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import InputError
+
+
+def _param_pairs(items):
+    out = {}
+    for it in items or []:
+        if "=" not in it:
+            raise InputError("--param", f"expected NAME=VALUE, got {it!r}")
+        k, v = it.split("=", 1)
+        try:
+            out[k.strip()] = float(v)
+        except ValueError:
+            raise InputError("--param", f"value of {k!r} is not a number: {v!r}") from None
+    from .params import INT_PARAMS
+    return {k: int(v) if k in INT_PARAMS and v == int(v) else v for k, v in out.items()}
+
+
+def _xy(text, flag):
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(flag, f"expected X,Y, got {text!r}") from None
+    return x, y
+
+
+def load_any_arena(path, args):
+    """An arena from a PNG (+ sidecar) or a Moving AI .map (with --start/--goal cells)."""
+    kw = dict(obstacle_mode=getattr(args, "obstacle_mode", None), coverage=getattr(args, "coverage", None),
+              population=getattr(args, "population", None), density=getattr(args, "density", None))
+    if str(path).endswith(".map"):
+        from .movingai import map_arena
+        s = getattr(args, "start", None)
+        g = getattr(args, "goal", None)
+        if not (s and g):
+            raise InputError(path, "a .map arena needs --start X,Y and --goal X,Y cells for its two sources")
+        s, g = (tuple(int(v) for v in _xy(p, f)) for p, f in ((s, "--start"), (g, "--goal")))
+        kw = {k: v for k, v in kw.items() if v is not None}
+        return map_arena(path, s, g, **kw)
+    from .arena import load_arena
+    return load_arena(path, getattr(args, "sidecar", None), **kw)
+
+
+def cmd_run(args):
+    from .batch import run_batch
+    from .report import seed_metrics, write_metrics, write_pictures
+    from .step import Model
+
+    arena = load_any_arena(args.arena, args)
+    if args.steps < 1:
+        raise InputError("--steps", f"must be >= 1, got {args.steps}")
+    if args.seeds < 1:
+        raise InputError("--seeds", f"must be >= 1, got {args.seeds}")
+    every = args.every or max(1, args.steps // 50)
+    if args.steps % every:
+        raise InputError("--every", f"{every} does not divide --steps {args.steps}")
+    model = Model.build(arena, claim=args.claim)
+    params = model.params(_param_pairs(args.param), "--param")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = list(range(args.seed0, args.seed0 + args.seeds))
+    res = run_batch(model, params, seeds, args.steps, every, chunk_steps=args.chunk,
+                    progress=not args.quiet, checkpoint_dir=out / "checkpoint")
+    rows = seed_metrics(res, arena)
+    write_pictures(out, arena, res)
+    write_metrics(out, rows)
+    brief = [{k: r.get(k) for k in ("seed", "final_population", "path_found", "length_ratio", "n_loops")}
+             for r in rows]
+    print(json.dumps(brief))
+    print(f"wrote {out}/metrics.json, final.png, montage.png, run.gif")
+
+
+def cmd_optimum(args):
+    from .stats.geodesic import Geodesic, octile_length
+
+    path = Path(args.arena)
+    if str(path).endswith(".map"):
+        from .movingai import read_map, read_scen
+        free = read_map(path)
+        corner = True   # Moving AI convention: octile between cell centres, any-angle between corners
+    else:
+        from .arena import load_arena
+        arena = load_arena(path)
+        free = arena.free_space | (arena.sources > 0)
+        corner = False
+    queries = []
+    if args.scen:
+        from .movingai import read_scen
+        queries = [(s.start, s.goal) for s in read_scen(args.scen)]
+    elif args.start and args.goal:
+        queries = [(_xy(args.start, "--start"), _xy(args.goal, "--goal"))]
+    elif not str(path).endswith(".map"):
+        pts = arena.source_points()
+        queries = [((pts[0][0] - 0.5, pts[0][1] - 0.5), (pts[1][0] - 0.5, pts[1][1] - 0.5))] if len(pts) >= 2 else []
+    if not queries:
+        raise InputError(path, "nothing to measure: give --start X,Y --goal X,Y or --scen FILE")
+    geo = Geodesic(free)
+    h, w = free.shape
+    out = []
+    for s, g in queries:
+        for name, p in (("start", s), ("goal", g)):
+            if not (0 <= p[0] < w and 0 <= p[1] < h) or not free[int(p[1]), int(p[0])]:
+                raise InputError(args.scen or f"--{name}", f"{name} {p} is not a free cell of {path}")
+        oct_ = octile_length(free, (int(s[0]), int(s[1])), (int(g[0]), int(g[1])))
+        # Any-angle between corner points (x, y) for .map files, cell centres for arenas.
+        off = 0.0 if corner else 0.5
+        eu, _ = geo.shortest((s[0] + off, s[1] + off), (g[0] + off, g[1] + off))
+        out.append({"start": list(s), "goal": list(g), "octile": oct_, "euclidean": eu})
+    print(json.dumps(out, indent=None if len(out) > 1 else 1))
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="physarum-jax", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    r = sub.add_parser("run", help="run K seeds of one arena as a vmapped batch")
+    r.add_argument("arena", help="arena PNG (with optional <stem>.toml sidecar) or Moving AI .map")
+    r.add_argument("--steps", type=int, default=5000)
+    r.add_argument("--seeds", type=int, default=4, help="number of seeds (run as one batch)")
+    r.add_argument("--seed0", type=int, default=0, help="first seed")
+    r.add_argument("--out", required=True)
+    r.add_argument("--every", type=int, default=0, help="snapshot interval (default steps/50)")
+    r.add_argument("--chunk", type=int, default=1000, help="steps per compiled chunk (progress, checkpoints)")
+    r.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")
+    r.add_argument("--population", type=int)
+    r.add_argument("--density", type=float)
+    r.add_argument("--obstacle-mode", choices=["exposure", "solid"])
+    r.add_argument("--coverage", choices=["habitable", "all"])
+    r.add_argument("--sidecar")
+    r.add_argument("--claim", choices=["scatter", "sort"], default="scatter")
+    r.add_argument("--start", help="X,Y source cell (for .map arenas)")
+    r.add_argument("--goal", help="X,Y source cell (for .map arenas)")
+    r.add_argument("--quiet", action="store_true")
+    r.set_defaults(func=cmd_run)
+
+    o = sub.add_parser("optimum", help="octile and Euclidean optima between points")
+    o.add_argument("arena", help="arena PNG or Moving AI .map")
+    o.add_argument("--start")
+    o.add_argument("--goal")
+    o.add_argument("--scen", help="Moving AI .scen file: one query per row")
+    o.set_defaults(func=cmd_optimum)
+
+    for mod in ("experiments_cli",):
+        try:
+            __import__(f"physarum_jax.{mod}", fromlist=["register"]).register(sub)
+        except ImportError:
+            pass
+    return p
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except InputError as e:
+        print(f"physarum-jax: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("physarum-jax: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

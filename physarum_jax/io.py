@@ -1,0 +1,44 @@
+"""Atomic output writing: a failed run never leaves a half-written file behind."""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+
+def _atomic(path, write):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=path.suffix)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_json(path, obj):
+    def w(tmp):
+        Path(tmp).write_text(json.dumps(obj, indent=2, default=_default) + "\n")
+    _atomic(path, w)
+
+
+def save_image(path, image, **kw):
+    fmt = Path(path).suffix.lstrip(".").upper().replace("JPG", "JPEG")
+    _atomic(path, lambda tmp: image.save(tmp, format=fmt, **kw))
+
+
+def write_text(path, text):
+    _atomic(path, lambda tmp: Path(tmp).write_text(text))
+
+
+def _default(o):
+    import numpy as np
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o)}")

@@ -1,0 +1,106 @@
+"""Rollouts: ``lax.scan`` over steps, snapshots every k steps, chunked host driving, checkpoints.
+
+Step ``t``'s key is ``fold_in(run_key, t)``, so a run's result depends only on (arena,
+params, seed, steps): not on chunk size, batch size or slot, or a checkpoint/resume.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from .errors import InputError
+from .state import State
+
+
+def seed_keys(seed):
+    """(init_key, run_key) for an integer seed."""
+    k = jax.random.key(seed)
+    return jax.random.fold_in(k, 0), jax.random.fold_in(k, 1)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Snapshots:
+    """Recorded every ``every`` steps.  Leading axis: snapshot (then batch, under vmap)."""
+
+    t: jax.Array           # (n,) int32 step after which the snapshot was taken
+    population: jax.Array  # (n,) int32 alive agents
+    occ: jax.Array         # (n, H, W) bool occupancy, or (n, 0, 0) when frames are off
+    trail: jax.Array       # (n, H, W) float32 field, or (n, 0, 0) when field frames are off
+
+
+def make_advance(step, every: int, n_snaps: int, frames=True, field_frames=False):
+    """``advance(state, run_key) -> (state, Snapshots)`` running ``every * n_snaps`` steps."""
+
+    def advance(state: State, run_key):
+        def one(_, s):
+            return step(s, jax.random.fold_in(run_key, s.t))
+
+        def block(state, _):
+            state = lax.fori_loop(0, every, one, state)
+            occ = state.occ if frames else jnp.zeros((0, 0), bool)
+            tr = state.trail if field_frames else jnp.zeros((0, 0), jnp.float32)
+            return state, Snapshots(state.t, state.population.astype(jnp.int32), occ, tr)
+
+        return lax.scan(block, state, None, length=n_snaps)
+
+    return advance
+
+
+def initial_snapshot(state, frames=True, field_frames=False):
+    """The t=0 snapshot on the host (numpy), matching :class:`Snapshots` without the leading axis."""
+    return Snapshots(np.asarray(state.t), np.asarray(state.population, np.int32),
+                     np.asarray(state.occ) if frames else np.zeros((0, 0), bool),
+                     np.asarray(state.trail) if field_frames else np.zeros((0, 0), np.float32))
+
+
+# --- checkpoints ---------------------------------------------------------------------------
+
+def _named_leaves(tree):
+    leaves, _ = jax.tree_util.tree_flatten_with_path(tree)
+    return {jax.tree_util.keystr(p): np.asarray(v) for p, v in leaves}
+
+
+def save_checkpoint(path, state, extra: dict | None = None):
+    """Write a state (and JSON ``extra``) atomically (tmp file then rename) to ``path`` (.npz)."""
+    path = Path(path)
+    arrays = {f"state{k}": v for k, v in _named_leaves(state).items()}
+    arrays["meta"] = np.frombuffer(json.dumps(extra or {}).encode(), np.uint8)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    tmp.replace(path)
+
+
+def load_checkpoint(path, like_state):
+    """Read a checkpoint written by :func:`save_checkpoint`; ``like_state`` gives the tree structure.
+
+    Run keys are not stored: they are derived from the seeds (see :func:`seed_keys`)."""
+    path = Path(path)
+    try:
+        data = np.load(path)
+        names = _named_leaves(like_state)
+        leaves = []
+        for k, ref in names.items():
+            v = data[f"state{k}"]
+            if v.shape != ref.shape or v.dtype != ref.dtype:
+                raise InputError(path, f"checkpoint field {k} is {v.dtype}{v.shape}, expected {ref.dtype}{ref.shape}")
+            leaves.append(jnp.asarray(v))
+        treedef = jax.tree_util.tree_structure(like_state)
+        state = jax.tree_util.tree_unflatten(treedef, leaves)
+        meta = json.loads(bytes(data["meta"]).decode())
+    except (OSError, KeyError, ValueError) as e:
+        if isinstance(e, InputError):
+            raise
+        raise InputError(path, f"not a readable checkpoint ({e})") from None
+    return state, meta
+
+
+def file_sha256(path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

@@ -1,0 +1,1 @@
+"""Statistics: geodesic optimum, blob reading, path metrics (host), and JAX-native metrics."""

@@ -1,0 +1,214 @@
+"""Path metrics of a blob against the geodesic optimum (host side).
+
+All lengths are Euclidean (any-angle) px between the sources' representative points
+(``Arena.source_points``); the blob path is the shortest path constrained to the blob mask
+(see blob.py), the optimum the shortest path in the arena's free space.  The blob mask is a
+subset of free space, so ``length_ratio >= 1`` up to the geodesic's numerical error.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse.csgraph import minimum_spanning_tree
+from scipy.spatial.distance import directed_hausdorff
+
+from .blob import blob_mask, components, loops, skeleton_length, source_components
+from .geodesic import Geodesic, octile_path
+
+# Ours: a blob "holds a single path" when 95 % of its connecting component lies within this
+# many px of that component's own shortest path (no filled arena, no pseudopodia) and it has
+# no loop.  The paper's final bands are a few px wide.
+SINGLE_PATH_RADIUS = 10.0
+
+CONVERGED_TOL = 0.005   # converged: ratio changes by < 0.5 % for the rest of the run
+
+
+class ArenaOptimum:
+    """Geodesic optimum and clearance map of one arena, computed once and reused."""
+
+    def __init__(self, arena):
+        self.arena = arena
+        self.points = arena.source_points()
+        self.geo = Geodesic(arena.free_space)
+        self._pairs = {}
+        # Distance (px) from each cell centre to the nearest non-free cell or the lattice edge.
+        self.clearance = ndimage.distance_transform_edt(np.pad(arena.free_space, 1))[1:-1, 1:-1]
+
+    def pair(self, i=0, j=1):
+        """(length, polyline) of the optimum between sources i and j (0-based)."""
+        if (i, j) not in self._pairs:
+            self._pairs[(i, j)] = self.geo.shortest(self.points[i], self.points[j])
+        return self._pairs[(i, j)]
+
+    def octile(self, i=0, j=1):
+        """Octile optimum between the cells holding sources i and j."""
+        key = ("octile", i, j)
+        if key not in self._pairs:
+            from .geodesic import octile_length
+            a, b = (tuple(int(v) for v in np.floor(self.points[k])) for k in (i, j))
+            self._pairs[key] = octile_length(self.arena.free_space, a, b)
+        return self._pairs[key]
+
+    def mst_length(self, which=None):
+        """Length of the minimum spanning tree of the sources under geodesic distance."""
+        which = list(range(len(self.points))) if which is None else list(which)
+        n = len(which)
+        d = np.zeros((n, n))
+        for a in range(n):
+            for b in range(a + 1, n):
+                d[a, b] = self.pair(which[a], which[b])[0]
+        return float(minimum_spanning_tree(d).sum())
+
+
+def _densify(poly, step=0.5):
+    pts = [poly[0]]
+    for a, b in zip(poly[:-1], poly[1:]):
+        n = max(1, int(math.ceil(np.hypot(*(b - a)) / step)))
+        pts.extend(a + (b - a) * (k / n) for k in range(1, n + 1))
+    return np.array(pts)
+
+
+def hausdorff(p, q):
+    a, b = _densify(np.asarray(p, float)), _densify(np.asarray(q, float))
+    return float(max(directed_hausdorff(a, b)[0], directed_hausdorff(b, a)[0]))
+
+
+def _bbox(mask, margin=1):
+    ys, xs = np.nonzero(mask)
+    y0, x0 = max(ys.min() - margin, 0), max(xs.min() - margin, 0)
+    return y0, x0, ys.max() + margin + 1, xs.max() + margin + 1
+
+
+def cropped_shortest(mask, p, q):
+    """Euclidean geodesic inside ``mask`` computed on its bounding box only."""
+    y0, x0, y1, x1 = _bbox(mask)
+    off = np.array([x0, y0], float)
+    length, poly = Geodesic(mask[y0:y1, x0:x1]).shortest(np.asarray(p) - off, np.asarray(q) - off)
+    return length, (None if poly is None else poly + off)
+
+
+def spread_from_path(comp_mask, poly):
+    """95th percentile distance (px) from the component's cells to the path polyline."""
+    pts = _densify(np.asarray(poly, float))
+    on = np.zeros(comp_mask.shape, bool)
+    cx = np.clip(np.floor(pts[:, 0]).astype(int), 0, comp_mask.shape[1] - 1)
+    cy = np.clip(np.floor(pts[:, 1]).astype(int), 0, comp_mask.shape[0] - 1)
+    on[cy, cx] = True
+    d = ndimage.distance_transform_edt(~on)
+    return float(np.percentile(d[comp_mask], 95))
+
+
+def path_metrics(occ, opt: ArenaOptimum, pair=(0, 1), closing=3, detail=True) -> dict:
+    """Metrics of one frame for the path between two sources (0-based indices)."""
+    arena = opt.arena
+    mask = blob_mask(occ, arena, closing)
+    lab, _ = components(mask)
+    comp = source_components(lab, arena)
+    i, j = pair
+    found = bool(comp[i] and comp[i] == comp[j])
+    opt_len, opt_poly = opt.pair(i, j)
+    out = {"path_found": found, "optimal_length": opt_len, "n_loops": loops(mask),
+           "blob_area": int(mask.sum()), "population": int(np.asarray(occ).sum())}
+    nan = float("nan")
+    out.update(path_length=nan, length_ratio=nan, hausdorff=nan, band_width=nan,
+               clearance_min=nan, clearance_mean=nan, path_spread=nan, single_path=False)
+    if not found:
+        return out
+    comp_mask = lab == comp[i]
+    length, poly = cropped_shortest(comp_mask, opt.points[i], opt.points[j])
+    out["path_length"] = length
+    out["path_spread"] = spread_from_path(comp_mask, poly)
+    out["single_path"] = bool(out["n_loops"] == 0 and out["path_spread"] <= SINGLE_PATH_RADIUS)
+    out["length_ratio"] = length / opt_len if opt_len > 0 else nan
+    out["band_width"] = float(comp_mask.sum()) / length if length > 0 else nan
+    if detail and poly is not None:
+        out["hausdorff"] = hausdorff(poly, opt_poly)
+        samples = _densify(poly)
+        cx = np.clip(np.floor(samples[:, 0]).astype(int), 0, arena.shape[1] - 1)
+        cy = np.clip(np.floor(samples[:, 1]).astype(int), 0, arena.shape[0] - 1)
+        c = opt.clearance[cy, cx]
+        out["clearance_min"], out["clearance_mean"] = float(c.min()), float(c.mean())
+    return out
+
+
+def network_metrics(occ, opt: ArenaOptimum, closing=3) -> dict:
+    """Multi-source: which sources are connected, skeleton length of their component(s), and
+    the geodesic MST of the sources."""
+    arena = opt.arena
+    mask = blob_mask(occ, arena, closing)
+    lab, _ = components(mask)
+    comp = source_components(lab, arena)
+    groups = {}
+    for k, c in enumerate(comp, 1):
+        groups.setdefault(int(c), []).append(k)
+    connected = [g for c, g in sorted(groups.items()) if c]
+    net = np.isin(lab, [c for c in set(comp.tolist()) if c])
+    mst = opt.mst_length()
+    length = skeleton_length(net)
+    return {"sources_connected": bool(len(connected) == 1 and len(connected[0]) == arena.n_sources),
+            "source_groups": connected, "network_length": length, "mst_length": mst,
+            "network_ratio": length / mst if mst > 0 else float("nan"), "n_loops": loops(mask)}
+
+
+def frame_summary(occ, opt: ArenaOptimum, pair=(0, 1), closing=3) -> dict:
+    """Cheap per-snapshot reading for time series: found, loops, single path, octile ratio.
+
+    Uses the octile metric (exact Dijkstra between the sources' cells) rather than the
+    any-angle one, which is reserved for the readout and final frames."""
+    arena = opt.arena
+    mask = blob_mask(occ, arena, closing)
+    lab, _ = components(mask)
+    comp = source_components(lab, arena)
+    i, j = pair
+    found = bool(comp[i] and comp[i] == comp[j])
+    out = {"path_found": found, "n_loops": loops(mask), "population": int(np.asarray(occ).sum()),
+           "single_path": False, "octile_ratio": float("nan")}
+    if not found:
+        return out
+    cm = lab == comp[i]
+    y0, x0, y1, x1 = _bbox(cm)
+    a = tuple(int(v) for v in np.floor(opt.points[i]) - [x0, y0])
+    b = tuple(int(v) for v in np.floor(opt.points[j]) - [x0, y0])
+    length, poly = octile_path(cm[y0:y1, x0:x1], a, b)
+    if poly is None:
+        return out
+    poly = poly + [x0, y0]
+    out["octile_ratio"] = length / opt.octile(i, j)
+    out["single_path"] = bool(out["n_loops"] == 0 and spread_from_path(cm, poly) <= SINGLE_PATH_RADIUS)
+    return out
+
+
+def series_metrics(frames, times, opt: ArenaOptimum, pair=(0, 1), closing=3) -> dict:
+    """Time-resolved metrics over snapshot frames (n, H, W).
+
+    ``single_path_step``: first snapshot whose blob holds a single path (see
+    SINGLE_PATH_RADIUS).  ``converged_step``: first snapshot from which every later snapshot
+    holds a single path whose (octile) ratio differs from this one's by less than 0.5 %.
+    ``readout_step`` (the readout rule): ``converged_step`` if any, else the last snapshot
+    with a path found, else the last snapshot.
+    """
+    rows = [frame_summary(f, opt, pair, closing) for f in frames]
+    single = np.array([r["single_path"] for r in rows])
+    ratio = np.array([r["octile_ratio"] for r in rows])
+    found = np.array([r["path_found"] for r in rows])
+    single_step = int(times[np.argmax(single)]) if single.any() else None
+    conv = None
+    for k in range(len(rows) - 1, -1, -1):
+        if not single[k]:
+            break
+        if np.all(np.abs(ratio[k:] - ratio[k]) < CONVERGED_TOL * ratio[k]):
+            conv = k
+    if conv is not None:
+        ro = conv
+    elif found.any():
+        ro = int(np.flatnonzero(found)[-1])
+    else:
+        ro = len(rows) - 1
+    return {"single_path_step": single_step,
+            "converged_step": int(times[conv]) if conv is not None else None,
+            "readout_step": int(times[ro]), "readout_index": ro,
+            "series": {"t": [int(t) for t in times], "path_found": found.tolist(),
+                       "single_path": single.tolist(), "n_loops": [r["n_loops"] for r in rows],
+                       "octile_ratio": ratio.tolist(), "population": [r["population"] for r in rows]}}
