@@ -42,7 +42,7 @@ def state_axes(param_axes: Params) -> State:
 
 
 def snapshot_axes() -> Snapshots:
-    return Snapshots(t=None, population=1, occ=1, trail=1)
+    return Snapshots(t=None, population=1, moved=1, occ=1, trail=1)
 
 
 def mesh_for(n_devices=None) -> Mesh:
@@ -90,6 +90,7 @@ class BatchResult:
     state: State                 # final states, batched leaves (B, ...)
     t: np.ndarray                # (n,) snapshot steps, t=0 included
     population: np.ndarray       # (B, n) int32
+    moved: np.ndarray            # (B, n) float32 fraction of agents that moved at that step (0 at t=0)
     occ: np.ndarray              # (B, n, H, W) bool (empty when frames are off)
     trail: np.ndarray            # (B, n, H, W) float32 (empty unless field frames are on)
 
@@ -158,10 +159,11 @@ def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=Tr
                                   state, runner.state_axes, is_leaf=lambda x: x is None)
     t = np.concatenate([np.atleast_1d(s.t) for s in snaps])
     pop = np.concatenate([np.asarray(s.population).reshape(-1, len(pseeds)) for s in snaps])[:, :b].T
+    mv = np.concatenate([np.asarray(s.moved).reshape(-1, len(pseeds)) for s in snaps])[:, :b].T
     occ = np.concatenate([_bt(s.occ, len(pseeds)) for s in snaps], 1)[:b] if frames else np.zeros((b, 0, 0, 0), bool)
     tr = (np.concatenate([_bt(s.trail, len(pseeds)) for s in snaps], 1)[:b] if field_frames
           else np.zeros((b, 0, 0, 0), np.float32))
-    return BatchResult(seeds, host, t, pop, occ, tr)
+    return BatchResult(seeds, host, t, pop, mv, occ, tr)
 
 
 def _bt(x, b):
@@ -173,7 +175,8 @@ def _bt(x, b):
 def _host_snap(state, frames, field_frames):
     occ = np.asarray(state.occ)[None] if frames else np.zeros((1, state.pos.shape[0], 0, 0), bool)
     tr = np.asarray(state.trail)[None] if field_frames else np.zeros((1, state.pos.shape[0], 0, 0), np.float32)
-    return Snapshots(np.asarray(state.t)[None], np.asarray(state.population)[None], occ, tr)
+    return Snapshots(np.asarray(state.t)[None], np.asarray(state.population)[None],
+                     np.zeros((1, state.pos.shape[0]), np.float32), occ, tr)
 
 
 def _progress(on, total, done, desc):

@@ -48,7 +48,7 @@ class ChunkStore:
         snaps = []
         for i in range(-1, done):
             with np.load(self.dir / f"snaps_{i + 1:04d}.npz") as d:
-                snaps.append(Snapshots(d["t"], d["population"], d["occ"], d["trail"]))
+                snaps.append(Snapshots(d["t"], d["population"], d["moved"], d["occ"], d["trail"]))
         return state, done, snaps
 
     def save_initial(self, sn):
@@ -56,7 +56,7 @@ class ChunkStore:
 
     def _save_snaps(self, i, sn):
         tmp = self.dir / f"snaps_{i:04d}.tmp.npz"
-        np.savez_compressed(tmp, t=sn.t, population=sn.population, occ=sn.occ, trail=sn.trail)
+        np.savez_compressed(tmp, t=sn.t, population=sn.population, moved=sn.moved, occ=sn.occ, trail=sn.trail)
         tmp.replace(self.dir / f"snaps_{i:04d}.npz")
 
     def save(self, i, state, sn):

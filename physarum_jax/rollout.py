@@ -32,6 +32,7 @@ class Snapshots:
 
     t: jax.Array           # (n,) int32 step after which the snapshot was taken
     population: jax.Array  # (n,) int32 alive agents
+    moved: jax.Array       # (n,) float32 fraction of alive agents that moved in that step
     occ: jax.Array         # (n, H, W) bool occupancy, or (n, 0, 0) when frames are off
     trail: jax.Array       # (n, H, W) float32 field, or (n, 0, 0) when field frames are off
 
@@ -47,18 +48,12 @@ def make_advance(step, every: int, n_snaps: int, frames=True, field_frames=False
             state = lax.fori_loop(0, every, one, state)
             occ = state.occ if frames else jnp.zeros((0, 0), bool)
             tr = state.trail if field_frames else jnp.zeros((0, 0), jnp.float32)
-            return state, Snapshots(state.t, state.population.astype(jnp.int32), occ, tr)
+            frac = jnp.sum(state.moved) / jnp.maximum(state.population, 1)
+            return state, Snapshots(state.t, state.population.astype(jnp.int32), frac.astype(jnp.float32), occ, tr)
 
         return lax.scan(block, state, None, length=n_snaps)
 
     return advance
-
-
-def initial_snapshot(state, frames=True, field_frames=False):
-    """The t=0 snapshot on the host (numpy), matching :class:`Snapshots` without the leading axis."""
-    return Snapshots(np.asarray(state.t), np.asarray(state.population, np.int32),
-                     np.asarray(state.occ) if frames else np.zeros((0, 0), bool),
-                     np.asarray(state.trail) if field_frames else np.zeros((0, 0), np.float32))
 
 
 # --- checkpoints ---------------------------------------------------------------------------

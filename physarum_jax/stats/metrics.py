@@ -20,7 +20,7 @@ from .geodesic import Geodesic, octile_path
 # Ours: a blob "holds a single path" when 95 % of its connecting component lies within this
 # many px of that component's own shortest path (no filled arena, no pseudopodia) and it has
 # no loop.  The paper's final bands are a few px wide.
-SINGLE_PATH_RADIUS = 10.0
+SINGLE_PATH_RADIUS = 12.0
 
 CONVERGED_TOL = 0.005   # converged: ratio changes by < 0.5 % for the rest of the run
 
@@ -100,36 +100,60 @@ def spread_from_path(comp_mask, poly):
     return float(np.percentile(d[comp_mask], 95))
 
 
-def path_metrics(occ, opt: ArenaOptimum, pair=(0, 1), closing=3, detail=True) -> dict:
-    """Metrics of one frame for the path between two sources (0-based indices)."""
-    arena = opt.arena
-    mask = blob_mask(occ, arena, closing)
+def _read(occ, opt, pair, closing):
+    """Blob mask, its labels, and the connecting component of the pair (or None)."""
+    mask = blob_mask(occ, opt.arena, closing)
     lab, _ = components(mask)
-    comp = source_components(lab, arena)
+    comp = source_components(lab, opt.arena)
     i, j = pair
     found = bool(comp[i] and comp[i] == comp[j])
-    opt_len, opt_poly = opt.pair(i, j)
-    out = {"path_found": found, "optimal_length": opt_len, "n_loops": loops(mask),
-           "blob_area": int(mask.sum()), "population": int(np.asarray(occ).sum())}
-    nan = float("nan")
-    out.update(path_length=nan, length_ratio=nan, hausdorff=nan, band_width=nan,
-               clearance_min=nan, clearance_mean=nan, path_spread=nan, single_path=False)
-    if not found:
+    return mask, (lab == comp[i]) if found else None
+
+
+def frame_summary(occ, opt: ArenaOptimum, pair=(0, 1), closing=3) -> dict:
+    """Cheap per-snapshot reading: path found, loops, single path, octile ratio.
+
+    ``single_path``: path found, no loop, and 95 % of the connecting component within
+    SINGLE_PATH_RADIUS px of its own octile shortest path.  Uses the octile metric (exact
+    Dijkstra between the sources' cells); the any-angle one is in :func:`path_metrics`."""
+    mask, cm = _read(occ, opt, pair, closing)
+    out = {"path_found": cm is not None, "n_loops": loops(mask), "population": int(np.asarray(occ).sum()),
+           "blob_area": int(mask.sum()), "single_path": False, "octile_ratio": float("nan"),
+           "path_spread": float("nan")}
+    if cm is None:
         return out
-    comp_mask = lab == comp[i]
-    length, poly = cropped_shortest(comp_mask, opt.points[i], opt.points[j])
-    out["path_length"] = length
-    out["path_spread"] = spread_from_path(comp_mask, poly)
+    i, j = pair
+    y0, x0, y1, x1 = _bbox(cm)
+    a = tuple(int(v) for v in np.floor(opt.points[i]) - [x0, y0])
+    b = tuple(int(v) for v in np.floor(opt.points[j]) - [x0, y0])
+    length, poly = octile_path(cm[y0:y1, x0:x1], a, b)
+    out["octile_ratio"] = length / opt.octile(i, j)
+    out["path_spread"] = spread_from_path(cm, poly + [x0, y0])
     out["single_path"] = bool(out["n_loops"] == 0 and out["path_spread"] <= SINGLE_PATH_RADIUS)
+    return out
+
+
+def path_metrics(occ, opt: ArenaOptimum, pair=(0, 1), closing=3) -> dict:
+    """All metrics of one frame for the path between two sources (0-based indices)."""
+    out = frame_summary(occ, opt, pair, closing)
+    i, j = pair
+    opt_len, opt_poly = opt.pair(i, j)
+    nan = float("nan")
+    out.update(optimal_length=opt_len, path_length=nan, length_ratio=nan, hausdorff=nan,
+               band_width=nan, clearance_min=nan, clearance_mean=nan)
+    if not out["path_found"]:
+        return out
+    _, cm = _read(occ, opt, pair, closing)
+    length, poly = cropped_shortest(cm, opt.points[i], opt.points[j])
+    out["path_length"] = length
     out["length_ratio"] = length / opt_len if opt_len > 0 else nan
-    out["band_width"] = float(comp_mask.sum()) / length if length > 0 else nan
-    if detail and poly is not None:
-        out["hausdorff"] = hausdorff(poly, opt_poly)
-        samples = _densify(poly)
-        cx = np.clip(np.floor(samples[:, 0]).astype(int), 0, arena.shape[1] - 1)
-        cy = np.clip(np.floor(samples[:, 1]).astype(int), 0, arena.shape[0] - 1)
-        c = opt.clearance[cy, cx]
-        out["clearance_min"], out["clearance_mean"] = float(c.min()), float(c.mean())
+    out["band_width"] = float(cm.sum()) / length if length > 0 else nan
+    out["hausdorff"] = hausdorff(poly, opt_poly)
+    samples = _densify(poly)
+    cx = np.clip(np.floor(samples[:, 0]).astype(int), 0, opt.arena.shape[1] - 1)
+    cy = np.clip(np.floor(samples[:, 1]).astype(int), 0, opt.arena.shape[0] - 1)
+    c = opt.clearance[cy, cx]
+    out["clearance_min"], out["clearance_mean"] = float(c.min()), float(c.mean())
     return out
 
 
@@ -150,34 +174,6 @@ def network_metrics(occ, opt: ArenaOptimum, closing=3) -> dict:
     return {"sources_connected": bool(len(connected) == 1 and len(connected[0]) == arena.n_sources),
             "source_groups": connected, "network_length": length, "mst_length": mst,
             "network_ratio": length / mst if mst > 0 else float("nan"), "n_loops": loops(mask)}
-
-
-def frame_summary(occ, opt: ArenaOptimum, pair=(0, 1), closing=3) -> dict:
-    """Cheap per-snapshot reading for time series: found, loops, single path, octile ratio.
-
-    Uses the octile metric (exact Dijkstra between the sources' cells) rather than the
-    any-angle one, which is reserved for the readout and final frames."""
-    arena = opt.arena
-    mask = blob_mask(occ, arena, closing)
-    lab, _ = components(mask)
-    comp = source_components(lab, arena)
-    i, j = pair
-    found = bool(comp[i] and comp[i] == comp[j])
-    out = {"path_found": found, "n_loops": loops(mask), "population": int(np.asarray(occ).sum()),
-           "single_path": False, "octile_ratio": float("nan")}
-    if not found:
-        return out
-    cm = lab == comp[i]
-    y0, x0, y1, x1 = _bbox(cm)
-    a = tuple(int(v) for v in np.floor(opt.points[i]) - [x0, y0])
-    b = tuple(int(v) for v in np.floor(opt.points[j]) - [x0, y0])
-    length, poly = octile_path(cm[y0:y1, x0:x1], a, b)
-    if poly is None:
-        return out
-    poly = poly + [x0, y0]
-    out["octile_ratio"] = length / opt.octile(i, j)
-    out["single_path"] = bool(out["n_loops"] == 0 and spread_from_path(cm, poly) <= SINGLE_PATH_RADIUS)
-    return out
 
 
 def series_metrics(frames, times, opt: ArenaOptimum, pair=(0, 1), closing=3) -> dict:

@@ -1,0 +1,77 @@
+"""Field: diffusion (mass, decay), window counts, projection and exposure gating."""
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+from scipy import ndimage
+
+from physarum_jax import field
+from physarum_jax.arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
+from physarum_jax.params import make_params
+from physarum_jax.state import make_geometry
+
+
+def test_diffusion_conserves_mass_without_damping():
+    x = np.random.default_rng(0).uniform(0, 10, (23, 31)).astype(np.float32)
+    x[0, 0] = 500.0   # mass at the corner must not leak off the lattice
+    y = np.asarray(field.diffuse(jnp.asarray(x), 1.0))
+    assert np.isclose(y.sum(), x.sum(), rtol=1e-5)
+
+
+def test_diffusion_decays_exactly_by_damping_in_interior():
+    x = np.full((12, 12), 3.0, np.float32)
+    y = np.asarray(field.diffuse(jnp.asarray(x), jnp.float32(0.9)))
+    assert np.allclose(y, 3.0 * 0.9, rtol=1e-6)
+    z = np.zeros((15, 15), np.float32)
+    z[7, 7] = 9.0
+    w = np.asarray(field.diffuse(jnp.asarray(z), 0.9))
+    assert np.allclose(w[6:9, 6:9], 0.9) and w.sum() == np.float32(w[6:9, 6:9].sum())
+
+
+def test_window_count_matches_scipy():
+    occ = np.random.default_rng(1).random((30, 40)) < 0.4
+    for k in (3, 9, 11):
+        ref = ndimage.correlate(occ.astype(int), np.ones((k, k), int), mode="constant")
+        assert np.array_equal(np.asarray(field.window_count(jnp.asarray(occ), k)), ref)
+
+
+def _obstacle_arena():
+    k = np.full((30, 30), HABITABLE, np.uint8)
+    k[0, :] = WALL
+    k[10:15, 10:15] = OBSTACLE
+    k[25, 25] = SOURCE
+    return arena_from_masks(k, population=10)
+
+
+def test_exposure_gating():
+    arena = _obstacle_arena()
+    geom = make_geometry(arena)
+    p = make_params(arena)
+    occ = np.zeros((30, 30), bool)
+    occ[12, 12] = True                       # one agent on the obstacle's middle
+    trail = field.project(jnp.zeros((30, 30)), geom, jnp.asarray(occ), p, 1, 11)
+    t = np.asarray(trail)
+    # every obstacle px has the agent within its 11x11 window: all covered
+    assert np.allclose(t[10:15, 10:15], -0.006375)
+    occ[:] = False
+    occ[12, 1] = True                        # 9 columns left of the obstacle's left edge (x=10)
+    t = np.asarray(field.project(jnp.zeros((30, 30)), geom, jnp.asarray(occ), p, 1, 11))
+    covered = t[10:15, 10:15] > -1
+    # px with x - 1 <= 5 (x <= 6) would be covered; the obstacle starts at x=10: all exposed
+    assert not covered.any() and np.allclose(t[10:15, 10:15], -6.375)
+    occ[12, 5] = True                        # within 5 columns of x=10
+    t = np.asarray(field.project(jnp.zeros((30, 30)), geom, jnp.asarray(occ), p, 1, 11))
+    assert np.allclose(t[10:15, 10], -0.006375) and np.allclose(t[10:15, 11:15], -6.375)
+    assert t[25, 25] == np.float32(6.375) and t[0, 0] == 0   # wall repellent off by default
+
+
+def test_schedule_switches_sources_and_repellent():
+    arena = _obstacle_arena()
+    arena = dataclasses.replace(arena, events=({"step": 5, "remove_sources": [1], "wall_repellent": 2.0},))
+    geom = make_geometry(arena)
+    p = make_params(arena)
+    occ = jnp.ones((30, 30), bool)
+    before = np.asarray(field.project(jnp.zeros((30, 30)), geom, occ, p, 4, 11))
+    after = np.asarray(field.project(jnp.zeros((30, 30)), geom, occ, p, 5, 11))
+    assert before[25, 25] == np.float32(6.375) and after[25, 25] == 0
+    assert before[0, 5] == 0 and after[0, 5] == np.float32(-6.375 * 2.0)

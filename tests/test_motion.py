@@ -1,0 +1,78 @@
+"""Motor stage: blocked moves, the claim rule, and sort-and-claim == scatter-min."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from physarum_jax.motion import claim_scatter, claim_sort, motor, occupancy
+from physarum_jax.rng import agent_bits
+
+
+def test_claims_identical_on_heavy_contention():
+    rng = np.random.default_rng(0)
+    for trial in range(5):
+        n, cells = 5000, 40          # ~125 agents per cell
+        target = jnp.asarray(rng.integers(0, cells, n), jnp.int32)
+        contend = jnp.asarray(rng.random(n) < 0.8)
+        prio = agent_bits(jnp.uint32(trial), n)
+        a = np.asarray(claim_sort(target, prio, contend, cells))
+        b = np.asarray(claim_scatter(target, prio, contend, cells))
+        assert np.array_equal(a, b)
+        t, c, p = np.asarray(target), np.asarray(contend), np.asarray(prio)
+        for cell in range(cells):
+            who = np.flatnonzero(c & (t == cell))
+            if who.size:   # exactly one winner per contested cell: the least priority
+                assert a[who].sum() == 1 and a[who[np.argmin(p[who])]]
+        assert not a[~c].any()
+
+
+def test_priorities_distinct_and_uniform():
+    p = np.asarray(agent_bits(jnp.uint32(12345), 100000))
+    assert np.unique(p).size == p.size
+    assert abs(p.astype(np.float64).mean() / 2**32 - 0.5) < 0.01
+
+
+def test_tie_break_is_random_not_by_index():
+    # Two agents always proposing the same cell: each should win about half of the steps.
+    wins = 0
+    for s in range(400):
+        prio = agent_bits(jax.random.bits(jax.random.key(s), (), jnp.uint32), 2)
+        w = np.asarray(claim_scatter(jnp.array([3, 3]), prio, jnp.array([True, True]), 10))
+        assert w.sum() == 1
+        wins += w[0]
+    assert 150 < wins < 250
+
+
+def _motor(pos, heading, occ_cells, passable):
+    pos = jnp.asarray(pos, jnp.float32)
+    alive = jnp.ones(len(pos), bool)
+    w = passable.shape[1]
+    occ = np.zeros(passable.shape, bool)
+    for c in occ_cells:
+        occ.flat[c] = True
+    prio = jnp.arange(len(pos), dtype=jnp.uint32)
+    return motor(pos, jnp.asarray(heading, jnp.float32), alive, jnp.asarray(occ), jnp.asarray(passable),
+                 prio, jnp.full(len(pos), 0.25), jnp.float32(1.0), "scatter"), w
+
+
+def test_blocked_moves():
+    passable = np.ones((5, 5), bool)
+    passable[2, 3] = False                       # a wall east of (2, 2)
+    pos = [[2.5, 2.5], [0.5, 0.5], [4.5, 4.5], [1.5, 3.5]]
+    heading = [0.0, np.pi, 0.0, -np.pi / 2]      # into wall, off lattice, off lattice, into occupied (1, 2)
+    cells = [2 * 5 + 2, 0, 24, 3 * 5 + 1, 2 * 5 + 1]   # agent at (1, 2) is a blocker, not moving
+    (p, h, moved, new_cells), _ = _motor(pos, heading, cells, passable)
+    assert not np.asarray(moved).any()
+    assert np.allclose(np.asarray(p), pos)
+    assert np.allclose(np.asarray(h), 0.25 * 2 * np.pi)     # blocked agents take a new random heading
+
+
+def test_winner_moves_loser_stays_and_same_cell_move():
+    passable = np.ones((5, 5), bool)
+    pos = [[1.5, 2.5], [3.5, 2.5], [0.1, 0.1]]
+    heading = [0.0, np.pi, np.pi / 4]            # both first two propose cell (2, 2); third stays in its cell
+    (p, h, moved, new_cells), w = _motor(pos, heading, [11, 13, 0], passable)
+    moved = np.asarray(moved)
+    assert moved.tolist() == [True, False, True]   # least priority (agent 0) wins
+    assert int(new_cells[0]) == 12 and int(new_cells[2]) == 0
+    occ = np.asarray(occupancy(new_cells, jnp.ones(3, bool), (5, 5)))
+    assert occ.sum() == 3 and occ.flat[12] and occ.flat[13]

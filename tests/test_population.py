@@ -1,0 +1,78 @@
+"""Division and removal windows on hand-built neighbourhoods."""
+import jax.numpy as jnp
+import numpy as np
+
+from physarum_jax.params import make_params
+from physarum_jax.population import divide, remove
+
+P = make_params()
+
+
+def _agents(cells, w, cap):
+    pos = np.zeros((cap, 2), np.float32)
+    for i, (x, y) in enumerate(cells):
+        pos[i] = (x + 0.5, y + 0.5)
+    alive = np.arange(cap) < len(cells)
+    return jnp.asarray(pos), jnp.asarray(alive)
+
+
+def _occ(cells, shape):
+    o = np.zeros(shape, bool)
+    for x, y in cells:
+        o[y, x] = True
+    return jnp.asarray(o)
+
+
+def test_removal_window():
+    shape = (20, 20)
+    # A full 9x9 block centred on (10, 10): the centre has 81 in its window, an edge cell fewer.
+    cells = [(x, y) for y in range(6, 15) for x in range(6, 15)]
+    pos, alive = _agents(cells, 20, 100)
+    a, occ = remove(pos, alive, _occ(cells, shape), P, 9)
+    a = np.asarray(a)
+    dead = [cells[i] for i in range(len(cells)) if not a[i]]
+    # survive iff count <= 79: count at (x, y) = (9 - |x-10|) * (9 - |y-10|) clipped; 80+ only at the centre
+    want = [(x, y) for x, y in cells if (9 - abs(x - 10)) * (9 - abs(y - 10)) >= 80]
+    assert sorted(dead) == sorted(want) == [(10, 10)]
+    assert not np.asarray(occ)[10, 10] and np.asarray(occ).sum() == 80
+
+
+def test_division_window_and_placement():
+    shape = (30, 30)
+    lone = [(5, 5)]                                       # 1 in its window: divides
+    crowd = [(x, y) for y in range(18, 22) for x in range(18, 22)]   # 16 in window: does not
+    cells = lone + crowd
+    cap = 40
+    pos, alive = _agents(cells, 30, cap)
+    moved = jnp.asarray(np.arange(cap) < len(cells))
+    passable = jnp.ones(shape, bool)
+    seeds = jnp.array([1, 2, 3], jnp.uint32)
+    p2, h2, a2, m2, occ2, lost = divide(pos, jnp.zeros(cap), alive, moved, _occ(cells, shape), passable, P, seeds, 9, "scatter")
+    a2 = np.asarray(a2)
+    assert a2.sum() == len(cells) + 1 and int(lost) == 0
+    child = np.asarray(p2)[len(cells)]
+    assert max(abs(np.floor(child[0]) - 5), abs(np.floor(child[1]) - 5)) == 1   # in the 3x3 ring
+    assert np.asarray(occ2).sum() == len(cells) + 1 and not np.asarray(m2)[len(cells)]
+    # An agent that did not move this step never divides.
+    _, _, a3, *_ = divide(pos, jnp.zeros(cap), alive, jnp.zeros(cap, bool), _occ(cells, shape), passable, P, seeds, 9, "scatter")
+    assert np.asarray(a3).sum() == len(cells)
+
+
+def test_division_overflow_counted():
+    shape = (30, 30)
+    cells = [(3, 3), (10, 10), (20, 20)]
+    pos, alive = _agents(cells, 30, 4)                    # one free slot for three children
+    moved = jnp.asarray(np.arange(4) < 3)
+    out = divide(pos, jnp.zeros(4), alive, moved, _occ(cells, shape), jnp.ones(shape, bool), P,
+                 jnp.array([4, 5, 6], jnp.uint32), 9, "sort")
+    assert np.asarray(out[2]).sum() == 4 and int(out[5]) == 2
+
+
+def test_division_needs_an_empty_passable_neighbour():
+    shape = (10, 10)
+    passable = np.zeros(shape, bool)
+    passable[5, 5] = True                                 # walled in on all sides
+    pos, alive = _agents([(5, 5)], 10, 4)
+    out = divide(pos, jnp.zeros(4), alive, jnp.asarray([True, False, False, False]), _occ([(5, 5)], shape),
+                 jnp.asarray(passable), P, jnp.array([1, 2, 3], jnp.uint32), 9, "scatter")
+    assert np.asarray(out[2]).sum() == 1 and int(out[5]) == 0

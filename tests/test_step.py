@@ -1,0 +1,126 @@
+"""The step and rollouts: invariants, determinism, batch/slot/chunk/resume equality."""
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from physarum_jax.batch import run_batch
+from physarum_jax.rollout import load_checkpoint, save_checkpoint, seed_keys
+from physarum_jax.step import Model
+
+
+def check_invariants(state, geom):
+    alive = np.asarray(state.alive)
+    pos = np.asarray(state.pos)[alive]
+    h, w = np.asarray(state.occ).shape
+    c = np.floor(pos).astype(int)
+    assert ((c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)).all()
+    flat = c[:, 1] * w + c[:, 0]
+    assert np.unique(flat).size == flat.size, "two agents share a cell"
+    assert np.asarray(geom.passable).reshape(-1)[flat].all(), "agent in a wall"
+    occ = np.zeros(h * w, bool)
+    occ[flat] = True
+    assert np.array_equal(occ.reshape(h, w), np.asarray(state.occ)), "occupancy != positions"
+    assert np.isfinite(np.asarray(state.trail)).all()
+    assert alive.sum() <= alive.size
+
+
+def test_invariants_over_rollout(small_model, jstep):
+    st = small_model.init(jax.random.key(3))
+    _, run_key = seed_keys(3)
+    for t in range(120):
+        st = jstep(st, jax.random.fold_in(run_key, st.t))
+        if t % 10 == 9:
+            check_invariants(st, small_model.geom)
+    assert int(st.t) == 120 and int(st.population) < 1200
+
+
+def test_invariants_with_obstacles_exposure():
+    from physarum_jax.arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
+    k = np.full((30, 40), HABITABLE, np.uint8)
+    k[0, :] = WALL
+    k[10:20, 15:25] = OBSTACLE
+    k[15, 3] = SOURCE
+    k[15, 36] = SOURCE
+    m = Model.build(arena_from_masks(k, population=900))
+    st = m.init(jax.random.key(0))
+    assert np.asarray(st.occ)[10:20, 15:25].mean() > 0.5    # whole-arena coverage includes obstacles
+    step = jax.jit(m.step)
+    for t in range(60):
+        st = step(st, jax.random.key(t))
+    check_invariants(st, m.geom)
+
+
+def test_determinism_same_key_same_bits(small_model, jstep):
+    a = small_model.init(jax.random.key(5))
+    b = small_model.init(jax.random.key(5))
+    for t in range(20):
+        a = jstep(a, jax.random.key(t))
+        b = jstep(b, jax.random.key(t))
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        assert np.array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_vmapped_slot_equals_single_run_with_its_params(small_model):
+    p0 = small_model.params()
+    p1 = small_model.params({"sensor_offset": 5.0, "damping": 0.8})
+    batch = run_batch(small_model, [p0, p1, p0], [7, 8, 9], 200, 100, chunk_steps=200)
+    single = run_batch(small_model, p1, [8], 200, 100, chunk_steps=100)
+    assert np.array_equal(batch.occ[1], single.occ[0])
+    assert np.array_equal(np.asarray(batch.state.pos)[1], np.asarray(single.state.pos)[0])
+    assert np.array_equal(np.asarray(batch.state.trail)[1], np.asarray(single.state.trail)[0])
+    assert not np.array_equal(batch.occ[0], batch.occ[1])
+
+
+def test_sort_and_scatter_claims_give_identical_runs(small_arena):
+    a = run_batch(Model.build(small_arena, claim="sort"), Model.build(small_arena).params(), [1], 100, 50)
+    m = Model.build(small_arena, claim="scatter")
+    b = run_batch(m, m.params(), [1], 100, 50)
+    assert np.array_equal(a.occ, b.occ) and np.array_equal(np.asarray(a.state.pos), np.asarray(b.state.pos))
+
+
+def test_checkpoint_resume_bit_identical(small_model, tmp_path, jstep):
+    st = small_model.init(jax.random.key(2))
+    for t in range(30):
+        st = jstep(st, jax.random.key(t))
+    save_checkpoint(tmp_path / "c.npz", st, {"note": 1})
+    back, meta = load_checkpoint(tmp_path / "c.npz", st)
+    assert meta == {"note": 1}
+    x = jstep(st, jax.random.key(99))
+    y = jstep(back, jax.random.key(99))
+    for u, v in zip(jax.tree_util.tree_leaves(x), jax.tree_util.tree_leaves(y)):
+        assert np.array_equal(np.asarray(u), np.asarray(v))
+
+
+def test_interrupted_chunked_run_resumes_identically(small_model, tmp_path, monkeypatch):
+    import physarum_jax.checkpoint as ck
+    p = small_model.params()
+    full = run_batch(small_model, p, [4, 5], 300, 50, chunk_steps=100)
+    calls = {"n": 0}
+    orig = ck.ChunkStore.save
+
+    def flaky(self, i, state, sn):
+        orig(self, i, state, sn)
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+    monkeypatch.setattr(ck.ChunkStore, "save", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(small_model, p, [4, 5], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path)
+    monkeypatch.setattr(ck.ChunkStore, "save", orig)
+    resumed = run_batch(small_model, p, [4, 5], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path)
+    assert np.array_equal(full.occ, resumed.occ) and np.array_equal(full.population, resumed.population)
+    assert np.array_equal(np.asarray(full.state.pos), np.asarray(resumed.state.pos))
+
+
+def test_chunking_and_batch_size_do_not_change_results(small_model, small_run):
+    one = run_batch(small_model, small_model.params(), [2], 600, 100, chunk_steps=600)
+    assert np.array_equal(one.occ[0], small_run.occ[2])
+    assert np.array_equal(one.population[0], small_run.population[2])
+
+
+def test_rollout_shrinks(small_run):
+    pop = small_run.population
+    assert (pop[:, -1] < pop[:, 0]).all() and (np.asarray(small_run.state.overflow) == 0).all()
