@@ -1,0 +1,147 @@
+"""Blob reading and path metrics: loops on rings, detour bands, native vs host metrics."""
+import math
+
+import jax
+import numpy as np
+import pytest
+
+from physarum_jax.arena import HABITABLE, SOURCE, WALL, arena_from_masks
+from physarum_jax.stats import blob, native
+from physarum_jax.stats.geodesic import Geodesic, octile_distances
+from physarum_jax.stats.metrics import ArenaOptimum, network_metrics, path_metrics, series_metrics
+
+
+def ring(mask, cx, cy, r0, r1):
+    ys, xs = np.mgrid[0:mask.shape[0], 0:mask.shape[1]] + 0.5
+    d = np.hypot(xs - cx, ys - cy)
+    mask |= (d >= r0) & (d <= r1)
+    return mask
+
+
+def test_loops_on_rings():
+    m = np.zeros((60, 100), bool)
+    assert blob.loops(ring(m.copy(), 30, 30, 10, 14)) == 1
+    two = ring(ring(m.copy(), 25, 30, 10, 14), 75, 30, 10, 14)
+    assert blob.loops(two) == 2
+    eight = ring(ring(m.copy(), 30, 30, 10, 14), 53, 30, 10, 14)   # overlapping: a figure eight
+    assert blob.loops(eight) == 2
+    cut = ring(m.copy(), 30, 30, 10, 14)
+    cut[:, 28:32] = False                                           # two arcs, no loop
+    assert blob.loops(cut) == 0
+    assert blob.loops(np.ones((10, 10), bool)) == 0
+
+
+def two_source_arena(h=60, w=100):
+    k = np.full((h, w), HABITABLE, np.uint8)
+    k[:2, :] = k[-2:, :] = WALL
+    k[:, :2] = k[:, -2:] = WALL
+    k[29:32, 9:12] = SOURCE
+    k[29:32, 88:91] = SOURCE
+    return arena_from_masks(k, population=100)
+
+
+def test_straight_band_has_ratio_one_and_known_width():
+    a = two_source_arena()
+    opt = ArenaOptimum(a)
+    occ = np.zeros(a.shape, bool)
+    occ[27:34, 8:92] = True
+    m = path_metrics(occ, opt)
+    assert m["path_found"] and m["n_loops"] == 0 and m["single_path"]
+    assert math.isclose(m["length_ratio"], 1.0, abs_tol=1e-9)
+    assert math.isclose(m["band_width"], occ.sum() / m["path_length"], rel_tol=0.01)
+    assert m["hausdorff"] < 1e-6
+    # nearest wall to the path: the left wall (cells x <= 1) seen from source 1's cell x = 10
+    assert m["clearance_min"] == 9.0 and 20 < m["clearance_mean"] < 28.5
+
+
+def test_hand_drawn_detour_band_ratio():
+    a = two_source_arena()
+    opt = ArenaOptimum(a)
+    occ = np.zeros(a.shape, bool)
+    # a 3-px band: up from source 1 to row 10, across, and down to source 2 (a rectangular detour)
+    occ[10:33, 9:12] = True
+    occ[10:13, 9:91] = True
+    occ[10:33, 88:91] = True
+    m = path_metrics(occ, opt)
+    src1, src2 = opt.points
+    # Centre-line length (upper bound) and the inner-corner path (lower bound), analytically.
+    upper = (src1[1] - 11.5) + (src2[0] - src1[0]) + (src2[1] - 11.5)
+    lower = math.hypot(12 - src1[0], 13 - src1[1]) + (88 - 12) + math.hypot(src2[0] - 88, src2[1] - 13)
+    assert lower - 1e-6 <= m["path_length"] <= upper
+    assert math.isclose(m["length_ratio"], m["path_length"] / (src2[0] - src1[0]), rel_tol=1e-9)
+    assert m["hausdorff"] > 15
+
+
+def test_disconnected_blob_and_loop_around_pillar():
+    a = two_source_arena()
+    opt = ArenaOptimum(a)
+    occ = np.zeros(a.shape, bool)
+    occ[27:34, 8:40] = True
+    occ[27:34, 60:92] = True
+    m = path_metrics(occ, opt)
+    assert not m["path_found"] and m["path_length"] != m["path_length"]   # nan
+    occ[27:34, 40:60] = True
+    occ[15:45, 40:60] = True
+    occ[22:38, 45:55] = False      # a hole: the blob keeps a loop
+    m = path_metrics(occ, opt)
+    assert m["path_found"] and m["n_loops"] == 1 and not m["single_path"]
+
+
+def test_network_metrics_four_sources():
+    k = np.full((60, 100), HABITABLE, np.uint8)
+    for x, y in ((10, 30), (40, 10), (60, 50), (90, 30)):
+        k[y - 1:y + 2, x - 1:x + 2] = SOURCE
+    a = arena_from_masks(k, population=10)
+    opt = ArenaOptimum(a)
+    occ = np.zeros(a.shape, bool)
+    occ[29:32, 10:91] = True
+    occ[10:31, 39:42] = True
+    occ[29:51, 59:62] = True
+    m = network_metrics(occ, opt)
+    assert m["sources_connected"] and m["n_loops"] == 0
+    assert 0.95 < m["network_length"] / (80 + 20 + 20) < 1.05
+    assert m["mst_length"] < m["network_length"]
+
+
+def test_series_readout_rule():
+    a = two_source_arena()
+    opt = ArenaOptimum(a)
+    full = np.zeros(a.shape, bool)
+    full[2:-2, 2:-2] = True
+    band = np.zeros(a.shape, bool)
+    band[27:34, 8:92] = True
+    broken = band.copy()
+    broken[:, 49:53] = False     # wider than the 3x3 closing bridges
+    frames = np.stack([full, full, band, band, band, broken])
+    s = series_metrics(frames, np.arange(6) * 100, opt)
+    assert s["single_path_step"] == 200 and s["converged_step"] is None   # breaks at the end
+    assert s["readout_step"] == 400                                       # last connected snapshot
+    s = series_metrics(frames[:5], np.arange(5) * 100, opt)
+    assert s["converged_step"] == 200 and s["readout_step"] == 200
+
+
+def test_closing_matches_native():
+    rng = np.random.default_rng(0)
+    occ = rng.random((40, 50)) < 0.45
+    assert np.array_equal(blob.close(occ), np.asarray(native.close(occ)))
+
+
+def test_native_metrics_match_host(small_arena, small_run):
+    f = jax.jit(native.make_headline(small_arena))
+    for b in range(small_run.occ.shape[0]):
+        for i in (0, 3, -1):
+            occ = small_run.occ[b, i]
+            h = f(occ)
+            mask = blob.blob_mask(occ, small_arena)
+            src = np.argwhere(small_arena.sources == 1)
+            host = min(octile_distances(mask, (c[1], c[0]))[small_arena.sources == 2].min() for c in src)
+            assert bool(h["path_found"]) == np.isfinite(host)
+            if np.isfinite(host):
+                assert abs(float(h["path_length"]) - host) <= 1e-5 * host    # float32 vs float64
+            assert int(h["population"]) == occ.sum() and int(h["area"]) == mask.sum()
+
+
+def test_native_metrics_vmap(small_arena, small_run):
+    f = jax.jit(jax.vmap(native.make_headline(small_arena)))
+    out = f(small_run.occ[:, -1])
+    assert out["path_length"].shape == (small_run.occ.shape[0],)
