@@ -1,10 +1,11 @@
 """Motor stage (6.1): propose one step forward, resolve collisions by claim, move.
 
 A proposal fails into a wall, off the lattice, or into a cell occupied at the start of the
-step.  Among agents proposing the same empty cell exactly one wins: the lowest priority.
-Priorities are distinct per step (see rng.py), so "lowest" is a strict, random order.
+step.  Among agents proposing the same empty cell exactly one wins: the least priority.
+Priorities are distinct per step (see rng.py), so "least" is a strict, random order.
 A move that stays inside the agent's own cell (possible with float positions) succeeds
 without a claim: no other agent can propose an occupied cell.
+Positions and headings are (2, C): row 0 x, row 1 y.
 """
 import jax.numpy as jnp
 from jax import lax
@@ -31,28 +32,34 @@ def claim_scatter(cells, prio, contend, n_cells):
 CLAIMS = {"sort": claim_sort, "scatter": claim_scatter}
 
 
+def cell_xy(pos):
+    """Integer cell coordinates (cx, cy), each (C,) int32, of (2, C) positions."""
+    return jnp.floor(pos[0]).astype(jnp.int32), jnp.floor(pos[1]).astype(jnp.int32)
+
+
 def cell_of(pos, width):
-    """Flat cell index (C,) int32 of continuous (x, y) positions."""
-    c = jnp.floor(pos).astype(jnp.int32)
-    return c[:, 1] * width + c[:, 0]
+    """Flat cell index (C,) int32 of (2, C) positions."""
+    cx, cy = cell_xy(pos)
+    return cy * width + cx
 
 
 def propose(pos, heading, step_size, passable):
-    """Forward proposals: new positions (C, 2), target flat cells (C,), and whether the target
+    """Forward proposals: new positions (2, C), target flat cells (C,), and whether the target
     is on the lattice and passable."""
     h, w = passable.shape
-    new = pos + step_size * jnp.stack([jnp.cos(heading), jnp.sin(heading)], -1)
-    c = jnp.floor(new).astype(jnp.int32)
-    inside = (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
-    cells = jnp.clip(c[:, 1], 0, h - 1) * w + jnp.clip(c[:, 0], 0, w - 1)
+    new = pos + step_size * heading
+    cx, cy = cell_xy(new)
+    inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h)
+    cells = jnp.clip(cy, 0, h - 1) * w + jnp.clip(cx, 0, w - 1)
     ok = inside & passable.reshape(-1)[cells]
     return new, cells, ok
 
 
-def motor(pos, heading, alive, occ, passable, prio, u_heading, step_size, claim):
+def motor(pos, heading, alive, occ, passable, prio, random_heading, step_size, claim):
     """One motor stage.  Returns (pos, heading, moved, new_cells).
 
-    ``prio``: (C,) distinct uint32; ``u_heading``: (C,) uniform [0, 1) for blocked agents' new heading.
+    ``prio``: (C,) distinct uint32; ``random_heading``: (2, C) unit vectors, the new heading
+    of agents that could not move.
     """
     h, w = passable.shape
     own = cell_of(pos, w)
@@ -61,8 +68,8 @@ def motor(pos, heading, alive, occ, passable, prio, u_heading, step_size, claim)
     contend = alive & ok & ~same & ~occ.reshape(-1)[cells]
     won = CLAIMS[claim](cells, prio, contend, h * w)
     moved = alive & (won | same)
-    pos = jnp.where(moved[:, None], new, pos)
-    heading = jnp.where(alive & ~moved, u_heading * (2 * jnp.pi), heading)
+    pos = jnp.where(moved, new, pos)
+    heading = jnp.where(alive & ~moved, random_heading, heading)
     return pos, heading, moved, jnp.where(moved, cells, own)
 
 

@@ -40,3 +40,15 @@ def agent_bits(seed, n):
 def to_uniform(bits):
     """uint32 -> float32 in [0, 1) with 24 bits of resolution."""
     return (bits >> 8).astype(jnp.float32) * jnp.float32(2.0 ** -24)
+
+
+_N_DIRECTIONS = 4096
+_ANGLES = (jnp.arange(_N_DIRECTIONS, dtype=jnp.float32) + 0.5) * (2 * jnp.pi / _N_DIRECTIONS)
+
+
+def random_directions(bits):
+    """(2, C) float32 unit vectors, uniform over 4096 equally spaced headings (0.09 deg apart).
+
+    A table lookup: XLA:CPU's cos/sin cost more than the rest of the motor stage."""
+    i = bits >> jnp.uint32(32 - 12)
+    return jnp.stack([jnp.cos(_ANGLES)[i], jnp.sin(_ANGLES)[i]])

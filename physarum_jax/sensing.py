@@ -1,9 +1,16 @@
 """Sensory stage (6.1, Fig. 9b): three forward sensors FL, F, FR at +-SA and offset SO.
 
-Headings are radians measured from +x towards +y (the lattice's row axis).  "Left" is
-heading - angle.  A sensor beyond the lattice reads the nearest edge cell (the edge is a wall).
+Positions and headings are component-major (2, C) arrays: row 0 is x (columns), row 1 is y
+(rows); headings are unit vectors.  Angles are measured from +x towards +y and "left" is
+heading - angle.  Rotations use the angle-addition formula with the traced SA/RA, so no
+per-agent trigonometry is needed.  A sensor beyond the lattice reads the nearest edge cell.
 """
 import jax.numpy as jnp
+
+
+def rotate(v, cos_a, sin_a):
+    """Rotate (2, C) vectors by the angle with the given cosine and sine (broadcast)."""
+    return jnp.stack([v[0] * cos_a - v[1] * sin_a, v[0] * sin_a + v[1] * cos_a])
 
 
 def sample(trail, x, y):
@@ -11,18 +18,19 @@ def sample(trail, x, y):
     h, w = trail.shape
     cx = jnp.clip(jnp.floor(x).astype(jnp.int32), 0, w - 1)
     cy = jnp.clip(jnp.floor(y).astype(jnp.int32), 0, h - 1)
-    return trail[cy, cx]
+    return trail.reshape(-1)[cy * w + cx]
 
 
 def read_sensors(trail, pos, heading, params):
     """(FL, F, FR), each (C,) float32."""
     sa = jnp.deg2rad(params.sensor_angle)
+    c, s = jnp.cos(sa), jnp.sin(sa)
     so = params.sensor_offset
-
-    def at(a):
-        return sample(trail, pos[:, 0] + so * jnp.cos(a), pos[:, 1] + so * jnp.sin(a))
-
-    return at(heading - sa), at(heading), at(heading + sa)
+    x, y, dx, dy = pos[0], pos[1], heading[0], heading[1]
+    lx, ly = dx * c + dy * s, dy * c - dx * s      # heading - SA
+    rx, ry = dx * c - dy * s, dx * s + dy * c      # heading + SA
+    return (sample(trail, x + so * lx, y + so * ly), sample(trail, x + so * dx, y + so * dy),
+            sample(trail, x + so * rx, y + so * ry))
 
 
 def turn(fl, f, fr, u_rule, u_side, params):
@@ -40,8 +48,10 @@ def turn(fl, f, fr, u_rule, u_side, params):
 
 
 def sense(trail, pos, heading, u_rule, u_side, params):
-    """New headings (C,) float32 radians after the sensory stage."""
+    """New headings (2, C) float32 unit vectors after the sensory stage."""
     fl, f, fr = read_sensors(trail, pos, heading, params)
-    d = turn(fl, f, fr, u_rule, u_side, params)
-    new = heading + d.astype(jnp.float32) * jnp.deg2rad(params.rotation_angle)
-    return jnp.mod(new, 2 * jnp.pi)
+    d = turn(fl, f, fr, u_rule, u_side, params).astype(jnp.float32)
+    ra = jnp.deg2rad(params.rotation_angle)
+    new = rotate(heading, jnp.where(d == 0, 1.0, jnp.cos(ra)), d * jnp.sin(ra))
+    # Renormalise so rounding does not accumulate over thousands of rotations.
+    return new * (1.0 / jnp.sqrt(new[0] * new[0] + new[1] * new[1]))

@@ -40,8 +40,8 @@ def make_geometry(arena) -> Geometry:
 class State:
     """One simulation.  Under vmap every field gains a leading batch axis except ``t``."""
 
-    pos: jax.Array       # (C, 2) float32, lattice px, (x, y); cell = floor; dead slots hold junk
-    heading: jax.Array   # (C,) float32, radians from +x towards +y
+    pos: jax.Array       # (2, C) float32 lattice px: row 0 x (column), row 1 y (row); cell = floor
+    heading: jax.Array   # (2, C) float32 unit vectors (dx, dy); dead slots hold junk in both
     alive: jax.Array     # (C,) bool
     moved: jax.Array     # (C,) bool: moved in the last motor stage
     occ: jax.Array       # (H, W) bool occupancy (one agent per cell at most)
@@ -67,10 +67,11 @@ def init_state(key, geom: Geometry, static, params: Params, population: int) -> 
     # Random distinct cells: the `population` highest random scores among coverable cells.
     score = jnp.where(flat, jax.random.uniform(k_cells, (h * w,)), -1.0)
     _, cells = jax.lax.top_k(score, population)
-    xy = jnp.stack([cells % w, cells // w], -1).astype(jnp.float32)
+    xy = jnp.stack([cells % w, cells // w]).astype(jnp.float32)
     xy = xy + jax.random.uniform(k_off, xy.shape, maxval=0.999)
-    pos = jnp.zeros((cap, 2), jnp.float32).at[:population].set(xy)
-    heading = jax.random.uniform(k_head, (cap,), maxval=2 * jnp.pi)
+    pos = jnp.zeros((2, cap), jnp.float32).at[:, :population].set(xy)
+    angle = jax.random.uniform(k_head, (cap,), maxval=2 * jnp.pi)
+    heading = jnp.stack([jnp.cos(angle), jnp.sin(angle)])
     alive = jnp.arange(cap) < population
     occ = jnp.zeros(h * w, bool).at[cells].set(True).reshape(h, w)
     return State(pos=pos, heading=heading, alive=alive, moved=jnp.zeros(cap, bool), occ=occ,

@@ -10,7 +10,7 @@ from jax import lax
 
 from . import field, motion, population, sensing
 from .params import Params, Static, make_params
-from .rng import agent_bits, seeds, to_uniform
+from .rng import agent_bits, random_directions, seeds, to_uniform
 from .state import Geometry, State, init_state, make_geometry
 
 
@@ -26,7 +26,7 @@ def make_step(static: Static, geom: Geometry):
 
         pos, heading, moved, cells = motion.motor(
             state.pos, state.heading, state.alive, state.occ, geom.passable,
-            agent_bits(sd[0], static.capacity), to_uniform(agent_bits(sd[1], static.capacity)),
+            agent_bits(sd[0], static.capacity), random_directions(agent_bits(sd[1], static.capacity)),
             p.step_size, static.claim)
         occ = motion.occupancy(cells, state.alive, state.occ.shape)
         trail = field.deposit(trail, cells, p.deposit, moved)

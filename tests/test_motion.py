@@ -43,15 +43,17 @@ def test_tie_break_is_random_not_by_index():
 
 
 def _motor(pos, heading, occ_cells, passable):
-    pos = jnp.asarray(pos, jnp.float32)
-    alive = jnp.ones(len(pos), bool)
+    pos = jnp.asarray(pos, jnp.float32).T
+    heading = jnp.stack([jnp.cos(jnp.asarray(heading)), jnp.sin(jnp.asarray(heading))])
     w = passable.shape[1]
     occ = np.zeros(passable.shape, bool)
     for c in occ_cells:
         occ.flat[c] = True
-    prio = jnp.arange(len(pos), dtype=jnp.uint32)
-    return motor(pos, jnp.asarray(heading, jnp.float32), alive, jnp.asarray(occ), jnp.asarray(passable),
-                 prio, jnp.full(len(pos), 0.25), jnp.float32(1.0), "scatter"), w
+    prio = jnp.arange(pos.shape[1], dtype=jnp.uint32)
+    alive = jnp.ones(pos.shape[1], bool)
+    new_heading = jnp.zeros_like(heading).at[1].set(1.0)      # what blocked agents turn to
+    return motor(pos, heading.astype(jnp.float32), alive, jnp.asarray(occ), jnp.asarray(passable),
+                 prio, new_heading, jnp.float32(1.0), "scatter"), w
 
 
 def test_blocked_moves():
@@ -62,8 +64,8 @@ def test_blocked_moves():
     cells = [2 * 5 + 2, 0, 24, 3 * 5 + 1, 2 * 5 + 1]   # agent at (1, 2) is a blocker, not moving
     (p, h, moved, new_cells), _ = _motor(pos, heading, cells, passable)
     assert not np.asarray(moved).any()
-    assert np.allclose(np.asarray(p), pos)
-    assert np.allclose(np.asarray(h), 0.25 * 2 * np.pi)     # blocked agents take a new random heading
+    assert np.allclose(np.asarray(p).T, pos)
+    assert np.allclose(np.asarray(h), [[0] * 4, [1] * 4])    # blocked agents take the new random heading
 
 
 def test_winner_moves_loser_stays_and_same_cell_move():

@@ -9,9 +9,9 @@ P = make_params()
 
 
 def _agents(cells, w, cap):
-    pos = np.zeros((cap, 2), np.float32)
+    pos = np.zeros((2, cap), np.float32)
     for i, (x, y) in enumerate(cells):
-        pos[i] = (x + 0.5, y + 0.5)
+        pos[:, i] = (x + 0.5, y + 0.5)
     alive = np.arange(cap) < len(cells)
     return jnp.asarray(pos), jnp.asarray(alive)
 
@@ -47,14 +47,14 @@ def test_division_window_and_placement():
     moved = jnp.asarray(np.arange(cap) < len(cells))
     passable = jnp.ones(shape, bool)
     seeds = jnp.array([1, 2, 3], jnp.uint32)
-    p2, h2, a2, m2, occ2, lost = divide(pos, jnp.zeros(cap), alive, moved, _occ(cells, shape), passable, P, seeds, 9, "scatter")
+    p2, h2, a2, m2, occ2, lost = divide(pos, jnp.zeros((2, cap)), alive, moved, _occ(cells, shape), passable, P, seeds, 9, "scatter")
     a2 = np.asarray(a2)
     assert a2.sum() == len(cells) + 1 and int(lost) == 0
-    child = np.asarray(p2)[len(cells)]
+    child = np.asarray(p2)[:, len(cells)]
     assert max(abs(np.floor(child[0]) - 5), abs(np.floor(child[1]) - 5)) == 1   # in the 3x3 ring
     assert np.asarray(occ2).sum() == len(cells) + 1 and not np.asarray(m2)[len(cells)]
     # An agent that did not move this step never divides.
-    _, _, a3, *_ = divide(pos, jnp.zeros(cap), alive, jnp.zeros(cap, bool), _occ(cells, shape), passable, P, seeds, 9, "scatter")
+    _, _, a3, *_ = divide(pos, jnp.zeros((2, cap)), alive, jnp.zeros(cap, bool), _occ(cells, shape), passable, P, seeds, 9, "scatter")
     assert np.asarray(a3).sum() == len(cells)
 
 
@@ -63,7 +63,7 @@ def test_division_overflow_counted():
     cells = [(3, 3), (10, 10), (20, 20)]
     pos, alive = _agents(cells, 30, 4)                    # one free slot for three children
     moved = jnp.asarray(np.arange(4) < 3)
-    out = divide(pos, jnp.zeros(4), alive, moved, _occ(cells, shape), jnp.ones(shape, bool), P,
+    out = divide(pos, jnp.zeros((2, 4)), alive, moved, _occ(cells, shape), jnp.ones(shape, bool), P,
                  jnp.array([4, 5, 6], jnp.uint32), 9, "sort")
     assert np.asarray(out[2]).sum() == 4 and int(out[5]) == 2
 
@@ -73,6 +73,6 @@ def test_division_needs_an_empty_passable_neighbour():
     passable = np.zeros(shape, bool)
     passable[5, 5] = True                                 # walled in on all sides
     pos, alive = _agents([(5, 5)], 10, 4)
-    out = divide(pos, jnp.zeros(4), alive, jnp.asarray([True, False, False, False]), _occ([(5, 5)], shape),
+    out = divide(pos, jnp.zeros((2, 4)), alive, jnp.asarray([True, False, False, False]), _occ([(5, 5)], shape),
                  jnp.asarray(passable), P, jnp.array([1, 2, 3], jnp.uint32), 9, "scatter")
     assert np.asarray(out[2]).sum() == 1 and int(out[5]) == 0

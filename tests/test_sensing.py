@@ -39,14 +39,15 @@ def test_sensor_positions_and_rotation():
     trail[20, 27] = 1.0
     trail[13, 20] = 5.0
     trail[27, 20] = 2.0
-    pos = jnp.array([[20.5, 20.5]], jnp.float32)
-    fl, f, fr = read_sensors(jnp.asarray(trail), pos, jnp.zeros(1), P)
+    pos = jnp.array([[20.5], [20.5]], jnp.float32)
+    east = jnp.array([[1.0], [0.0]])
+    fl, f, fr = read_sensors(jnp.asarray(trail), pos, east, P)
     assert (float(fl[0]), float(f[0]), float(fr[0])) == (5.0, 1.0, 2.0)
-    h = sense(jnp.asarray(trail), pos, jnp.zeros(1), jnp.ones(1) * 0.9, jnp.zeros(1), P)
-    assert np.isclose(float(h[0]), 2 * np.pi - np.pi / 4, atol=1e-5)   # rotated left by RA
+    h = np.asarray(sense(jnp.asarray(trail), pos, east, jnp.ones(1) * 0.9, jnp.zeros(1), P))[:, 0]
+    assert np.allclose(h, [np.cos(-np.pi / 4), np.sin(-np.pi / 4)], atol=1e-6)   # rotated left by RA
 
 
 def test_sensor_off_lattice_reads_edge():
     trail = jnp.arange(100, dtype=jnp.float32).reshape(10, 10)
-    fl, f, fr = read_sensors(trail, jnp.array([[9.5, 5.5]]), jnp.zeros(1), P)
+    fl, f, fr = read_sensors(trail, jnp.array([[9.5], [5.5]]), jnp.array([[1.0], [0.0]]), P)
     assert float(f[0]) == float(trail[5, 9])

@@ -13,7 +13,7 @@ from physarum_jax.step import Model
 
 def check_invariants(state, geom):
     alive = np.asarray(state.alive)
-    pos = np.asarray(state.pos)[alive]
+    pos = np.asarray(state.pos).T[alive]
     h, w = np.asarray(state.occ).shape
     c = np.floor(pos).astype(int)
     assert ((c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)).all()

@@ -1,0 +1,115 @@
+"""Throughput benchmark: agent-steps per second of the full model, every mechanism on.
+
+    python experiments/benchmark.py [--quick] [--json FILE]      (also: physarum-jax bench)
+
+Cases: (a) one run, 416x416 lattice, 70k agents; (b) one run, 200x200, 24k agents;
+(c) vmapped batches of 8 and 32 seeds on 200x200 with 24k agents; each with the scatter-min
+and the sort-and-claim kernels.  Each repeat starts from the same initial blob and runs
+``steps`` steps (projection, claim, sensing, diffusion, division every 10 and removal every 2
+steps, the blob shrinking); agent-steps count the agents alive at each step.  Compile time
+is measured separately.  The sequential NumPy reference is timed on case (b)'s arena.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+
+import jax
+import numpy as np
+from PIL import Image, ImageDraw
+
+from physarum_jax.arena import classify, arena_from_masks
+from physarum_jax.batch import Batch, stack_params
+from physarum_jax.step import Model
+
+
+def bench_arena(size, agents):
+    """A polygonal room of ``size`` px with two sources, holding ``agents`` agents."""
+    im = Image.new("L", (size, size), 100)
+    d = ImageDraw.Draw(im)
+    s = size / 100
+    d.polygon([(4 * s, 8 * s), (50 * s, 3 * s), (96 * s, 10 * s), (97 * s, 90 * s), (45 * s, 97 * s), (3 * s, 88 * s)], fill=0)
+    d.polygon([(48 * s, 3 * s), (54 * s, 3 * s), (52 * s, 55 * s), (50 * s, 55 * s)], fill=100)
+    for x, y in ((12 * s, 50 * s), (88 * s, 50 * s)):
+        d.ellipse([x - 2, y - 2, x + 2, y + 2], fill=255)
+    return arena_from_masks(classify(np.asarray(im)), f"bench{size}", population=agents)
+
+
+def time_case(arena, batch, claim, steps, repeats):
+    model = Model.build(arena, claim=claim)
+    every = 10
+    params, axes = stack_params([model.params()] * batch)
+    runner = Batch(model, axes, every, steps // every, frames=False)
+    keys = runner.keys(list(range(batch)))
+    t0 = time.perf_counter()
+    state0 = runner.init(keys[0], params)
+    jax.block_until_ready(runner.advance(state0, keys[1]))
+    compile_s = time.perf_counter() - t0
+    rates, alive = [], []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        st, sn = runner.advance(state0, keys[1])
+        jax.block_until_ready(st)
+        dt = time.perf_counter() - t
+        pop = np.asarray(sn.population, float)          # (snapshots, batch), every 10 steps
+        agent_steps = pop.sum() * every
+        rates.append(agent_steps / dt)
+        alive.append(pop.mean() * batch)
+    return {"agent_steps_per_s": statistics.median(rates), "compile_s": compile_s,
+            "repeat_rates": rates, "mean_alive": float(np.mean(alive)),
+            "capacity": model.static.capacity}
+
+
+def time_reference(arena, steps):
+    from physarum_jax.reference import SequentialModel
+    m = SequentialModel(arena, 0)
+    t = time.perf_counter()
+    n = 0
+    for _ in range(steps):
+        n += m.population
+        m.step()
+    return n / (time.perf_counter() - t)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer steps and repeats, batch 8 only")
+    ap.add_argument("--json", help="write results to this file")
+    ap.add_argument("--cases", default="a,b,c", help="comma list of a, b, c, gpu")
+    ap.add_argument("--claims", default="scatter,sort")
+    args = ap.parse_args(argv)
+    steps, repeats = (50, 3) if args.quick else (200, 5)
+    cases = {"a": [("a", 416, 70000, 1)], "b": [("b", 200, 24000, 1)],
+             "c": [("c", 200, 24000, 8)] + ([] if args.quick else [("c", 200, 24000, 32)]),
+             "gpu": [("gpu", 416, 70000, 64)]}
+    wanted = [c for k in args.cases.split(",") for c in cases[k]]
+    dev = jax.devices()[0]
+    machine = f"{platform.processor() or platform.machine()}, {jax.device_count()}x {dev.device_kind}"
+    results = []
+    arenas = {}
+    for name, size, agents, batch in wanted:
+        arena = arenas.setdefault((size, agents), bench_arena(size, agents))
+        for claim in args.claims.split(","):
+            r = time_case(arena, batch, claim, steps, repeats)
+            row = {"case": name, "lattice": f"{size}x{size}", "agents": agents, "batch": batch, "claim": claim,
+                   "steps": steps, "repeats": repeats, "machine": machine, "backend": jax.default_backend(), **r}
+            results.append(row)
+            print(json.dumps({k: v for k, v in row.items() if k != "repeat_rates"}), flush=True)
+    ref_arena = arenas.get((200, 24000)) or bench_arena(200, 24000)
+    ref = time_reference(ref_arena, 3 if args.quick else 10)
+    results.append({"case": "sequential_reference", "lattice": "200x200", "agents": 24000, "batch": 1,
+                    "claim": "sequential", "agent_steps_per_s": ref, "compile_s": 0.0, "machine": machine})
+    print(json.dumps(results[-1]), flush=True)
+    for r in results[:-1]:
+        r["speedup_vs_sequential"] = r["agent_steps_per_s"] / ref
+    if args.json:
+        from physarum_jax.io import write_json
+        write_json(args.json, results)
+    return results
+
+
+if __name__ == "__main__":
+    main()
