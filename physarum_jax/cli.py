@@ -147,11 +147,8 @@ def build_parser():
     o.add_argument("--scen", help="Moving AI .scen file: one query per row")
     o.set_defaults(func=cmd_optimum)
 
-    for mod in ("experiments_cli",):
-        try:
-            __import__(f"physarum_jax.{mod}", fromlist=["register"]).register(sub)
-        except ImportError:
-            pass
+    from experiments import reproduce
+    reproduce.register(sub)
     return p
 
 

@@ -1,0 +1,163 @@
+"""Reproduce the seed paper's experiments (Figs. 1-8) as numbers over many seeds.
+
+    physarum-jax reproduce fig1 [--seeds 16] [--out results/repro] [--quick]
+    physarum-jax reproduce all --quick          # every figure, fewer seeds
+
+Each figure runs its seeds as one vmapped batch and writes, under OUT/figN/: montage.png
+(panels at the figure's time points, labelled t=...), run.gif, metrics.json (one object per
+seed) and summary.json (the figure's outcome measures over seeds).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from physarum_jax import viz
+from physarum_jax.arena import load_arena
+from physarum_jax.batch import run_batch
+from physarum_jax.io import save_image, write_json
+from physarum_jax.report import _clean, panel_indices, write_pictures
+from physarum_jax.stats.metrics import ArenaOptimum, network_metrics, path_metrics, series_metrics
+from physarum_jax.step import Model
+
+ARENAS = Path(__file__).resolve().parent.parent / "arenas"
+
+
+@dataclasses.dataclass(frozen=True)
+class Figure:
+    arena: str
+    steps: int
+    every: int
+    panels: tuple            # the paper's time points
+    cols: int
+    pair: tuple = (0, 1)     # 0-based sources whose path is measured
+    network: bool = False    # also measure the multi-source network (Fig. 2)
+    phases: tuple = ()       # (label, step) points at which to measure (Fig. 5)
+    baseline: bool = False   # also run with solid obstacles on the same arena (Figs. 7/8)
+    field: bool = False      # render the gradient field (Fig. 8)
+    after: int = 0           # outcomes measured on snapshots after this step (Figs. 3/4)
+
+
+FIGURES = {
+    "fig1": Figure("fig1", 5000, 50, (1, 1, 142, 304, 1534, 4709), 3),
+    "fig2": Figure("fig2", 4500, 50, (1, 150, 411, 4292), 4, network=True),
+    "fig3": Figure("fig3", 8000, 100, (4000, 4500, 5500, 8000), 4, pair=(0, 3), after=4000),
+    "fig4": Figure("fig4", 8000, 100, (4000, 4500, 5500, 8000), 4, pair=(0, 2), after=4000),
+    "fig5": Figure("fig5", 10000, 100, (1, 1, 146, 506, 2546, 4579, 5946, 9376), 4,
+                   phases=(("off", 5000), ("on", 7500), ("stronger", 10000))),
+    "fig6": Figure("fig6", 5500, 50, (1, 128, 239, 368, 2199, 5032), 3),
+    "fig7": Figure("fig7", 17000, 100, (1, 90, 1560, 4350, 5730, 7050, 8240, 17000), 4, baseline=True),
+    "fig8": Figure("fig8", 17000, 100, (1, 2000, 5000, 9000, 13000, 17000), 3, baseline=True, field=True),
+}
+
+
+def _frac(xs):
+    xs = [bool(x) for x in xs]
+    return sum(xs) / len(xs) if xs else None
+
+
+def _median(xs):
+    xs = [x for x in xs if x is not None and not (isinstance(x, float) and math.isnan(x))]
+    return float(np.median(xs)) if xs else None
+
+
+def pair_rows(res, opt, pair, after=0):
+    """Per seed: metrics at the last snapshot and at the readout step (snapshots after ``after``)."""
+    rows = []
+    keep = res.t >= after
+    for b, seed in enumerate(res.seeds):
+        frames, times = res.occ[b][keep], res.t[keep]
+        row = {"seed": int(seed), "final_population": int(res.population[b, -1]),
+               "overflow": int(np.asarray(res.state.overflow)[b])}
+        row.update(path_metrics(frames[-1], opt, pair))
+        ser = series_metrics(frames, times, opt, pair)
+        row.update({k: v for k, v in ser.items() if k not in ("series", "readout_index")})
+        row.update({f"readout_{k}": v for k, v in path_metrics(frames[ser["readout_index"]], opt, pair).items()})
+        row["series"] = ser["series"]
+        rows.append(row)
+    return rows
+
+
+def outcome(rows, prefix=""):
+    g = lambda k: [r.get(prefix + k) for r in rows]   # noqa: E731
+    return {"seeds": len(rows), "path_found_fraction": _frac(g("path_found")),
+            "single_path_fraction": _frac(g("single_path")),
+            "no_loop_path_fraction": _frac([f and n == 0 for f, n in zip(g("path_found"), g("n_loops"))]),
+            "median_length_ratio": _median(g("length_ratio")),
+            "median_n_loops": _median(g("n_loops")),
+            "loops_fraction": _frac([n is not None and n >= 1 for n in g("n_loops")]),
+            "median_clearance_mean": _median(g("clearance_mean"))}
+
+
+def run_figure(name, seeds=16, out="results/repro", quick=False, progress=True):
+    fig = FIGURES[name]
+    out = Path(out) / name
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    arena = load_arena(ARENAS / f"{fig.arena}.png")
+    model = Model.build(arena)
+    seed_list = list(range(seeds))
+    res = run_batch(model, model.params(), seed_list, fig.steps, fig.every, chunk_steps=1000,
+                    field_frames=fig.field, progress=progress, checkpoint_dir=out / "checkpoint", desc=name)
+    opt = ArenaOptimum(arena)
+    rows = pair_rows(res, opt, fig.pair, fig.after)
+    summary = {"figure": name, "arena": f"arenas/{fig.arena}.png", "steps": fig.steps, "pair": [p + 1 for p in fig.pair],
+               "final": outcome(rows), "readout": outcome(rows, "readout_"),
+               "median_readout_step": _median([r["readout_step"] for r in rows]),
+               "median_converged_step": _median([r["converged_step"] for r in rows])}
+    if fig.network:
+        net = [network_metrics(res.occ[b, -1], opt) for b in range(len(seed_list))]
+        for r, n in zip(rows, net):
+            r.update({f"network_{k}" if k == "n_loops" else k: v for k, v in n.items()})
+        summary["all_connected_fraction"] = _frac([n["sources_connected"] for n in net])
+        summary["median_network_ratio"] = _median([n["network_ratio"] for n in net])
+        summary["mst_length"] = net[0]["mst_length"]
+    if fig.phases:
+        summary["phases"] = {}
+        for label, step in fig.phases:
+            i = int(np.argmin(np.abs(res.t - step)))
+            ph = [path_metrics(res.occ[b, i], opt, fig.pair) for b in range(len(seed_list))]
+            for r, p in zip(rows, ph):
+                r[f"phase_{label}"] = p
+            summary["phases"][label] = {"step": int(res.t[i]), **outcome(ph)}
+        cl = [summary["phases"][lab]["median_clearance_mean"] for lab, _ in fig.phases]
+        summary["clearance_rises_strictly"] = bool(all(c is not None for c in cl) and all(a < b for a, b in zip(cl, cl[1:])))
+    if fig.baseline:
+        solid = load_arena(ARENAS / f"{fig.arena}.png", obstacle_mode="solid", coverage="habitable")
+        sm = Model.build(solid)
+        bres = run_batch(sm, sm.params(), seed_list, fig.steps, fig.every, chunk_steps=1000, progress=progress,
+                         checkpoint_dir=out / "checkpoint_solid", desc=f"{name} solid")
+        brows = pair_rows(bres, ArenaOptimum(solid), fig.pair)
+        summary["solid_baseline"] = {"final": outcome(brows), "readout": outcome(brows, "readout_")}
+        write_json(out / "metrics_solid.json", _clean(brows))
+    write_pictures(out, arena, res, panels=list(fig.panels), cols=fig.cols, field=fig.field)
+    write_json(out / "metrics.json", _clean(rows))
+    summary["wall_s"] = time.perf_counter() - t0
+    write_json(out / "summary.json", _clean(summary))
+    return summary
+
+
+def register(sub):
+    p = sub.add_parser("reproduce", help="reproduce a figure of the paper (fig1..fig8, or all)")
+    p.add_argument("figure", choices=sorted(FIGURES) + ["all"])
+    p.add_argument("--seeds", type=int, default=None, help="seeds per figure (default 16; 2 with --quick)")
+    p.add_argument("--out", default="results/repro")
+    p.add_argument("--quick", action="store_true", help="fewer seeds, for a quick check of every figure")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd)
+
+
+def _cmd(args):
+    from physarum_jax.errors import InputError
+    seeds = args.seeds or (2 if args.quick else 16)
+    if seeds < 1:
+        raise InputError("--seeds", f"must be >= 1, got {seeds}")
+    names = sorted(FIGURES) if args.figure == "all" else [args.figure]
+    for n in names:
+        s = run_figure(n, seeds, args.out, args.quick, progress=not args.quiet)
+        print(json.dumps({"figure": n, "final": s["final"], "wall_s": round(s["wall_s"], 1)}))
