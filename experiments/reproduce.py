@@ -17,12 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from physarum_jax import viz
 from physarum_jax.arena import load_arena
 from physarum_jax.batch import run_batch
-from physarum_jax.io import save_image, write_json
-from physarum_jax.report import _clean, panel_indices, write_pictures
-from physarum_jax.stats.metrics import ArenaOptimum, network_metrics, path_metrics, series_metrics
+from physarum_jax.io import write_json
+from physarum_jax.report import json_safe, seed_metrics, write_pictures
+from physarum_jax.stats.metrics import ArenaOptimum, path_metrics
 from physarum_jax.step import Model
 
 ARENAS = Path(__file__).resolve().parent.parent / "arenas"
@@ -66,23 +65,6 @@ def _median(xs):
     return float(np.median(xs)) if xs else None
 
 
-def pair_rows(res, opt, pair, after=0):
-    """Per seed: metrics at the last snapshot and at the readout step (snapshots after ``after``)."""
-    rows = []
-    keep = res.t >= after
-    for b, seed in enumerate(res.seeds):
-        frames, times = res.occ[b][keep], res.t[keep]
-        row = {"seed": int(seed), "final_population": int(res.population[b, -1]),
-               "overflow": int(np.asarray(res.state.overflow)[b])}
-        row.update(path_metrics(frames[-1], opt, pair))
-        ser = series_metrics(frames, times, opt, pair)
-        row.update({k: v for k, v in ser.items() if k not in ("series", "readout_index")})
-        row.update({f"readout_{k}": v for k, v in path_metrics(frames[ser["readout_index"]], opt, pair).items()})
-        row["series"] = ser["series"]
-        rows.append(row)
-    return rows
-
-
 def outcome(rows, prefix=""):
     g = lambda k: [r.get(prefix + k) for r in rows]   # noqa: E731
     return {"seeds": len(rows), "path_found_fraction": _frac(g("path_found")),
@@ -105,18 +87,15 @@ def run_figure(name, seeds=16, out="results/repro", quick=False, progress=True):
     res = run_batch(model, model.params(), seed_list, fig.steps, fig.every, chunk_steps=1000,
                     field_frames=fig.field, progress=progress, checkpoint_dir=out / "checkpoint", desc=name)
     opt = ArenaOptimum(arena)
-    rows = pair_rows(res, opt, fig.pair, fig.after)
+    rows = seed_metrics(res, opt, fig.pair, fig.after)
     summary = {"figure": name, "arena": f"arenas/{fig.arena}.png", "steps": fig.steps, "pair": [p + 1 for p in fig.pair],
                "final": outcome(rows), "readout": outcome(rows, "readout_"),
                "median_readout_step": _median([r["readout_step"] for r in rows]),
                "median_converged_step": _median([r["converged_step"] for r in rows])}
     if fig.network:
-        net = [network_metrics(res.occ[b, -1], opt) for b in range(len(seed_list))]
-        for r, n in zip(rows, net):
-            r.update({f"network_{k}" if k == "n_loops" else k: v for k, v in n.items()})
-        summary["all_connected_fraction"] = _frac([n["sources_connected"] for n in net])
-        summary["median_network_ratio"] = _median([n["network_ratio"] for n in net])
-        summary["mst_length"] = net[0]["mst_length"]
+        summary["all_connected_fraction"] = _frac([r["sources_connected"] for r in rows])
+        summary["median_network_ratio"] = _median([r["network_ratio"] for r in rows])
+        summary["mst_length"] = rows[0]["mst_length"]
     if fig.phases:
         summary["phases"] = {}
         for label, step in fig.phases:
@@ -132,13 +111,13 @@ def run_figure(name, seeds=16, out="results/repro", quick=False, progress=True):
         sm = Model.build(solid)
         bres = run_batch(sm, sm.params(), seed_list, fig.steps, fig.every, chunk_steps=1000, progress=progress,
                          checkpoint_dir=out / "checkpoint_solid", desc=f"{name} solid")
-        brows = pair_rows(bres, ArenaOptimum(solid), fig.pair)
+        brows = seed_metrics(bres, ArenaOptimum(solid), fig.pair)
         summary["solid_baseline"] = {"final": outcome(brows), "readout": outcome(brows, "readout_")}
-        write_json(out / "metrics_solid.json", _clean(brows))
+        write_json(out / "metrics_solid.json", brows)
     write_pictures(out, arena, res, panels=list(fig.panels), cols=fig.cols, field=fig.field)
-    write_json(out / "metrics.json", _clean(rows))
+    write_json(out / "metrics.json", rows)
     summary["wall_s"] = time.perf_counter() - t0
-    write_json(out / "summary.json", _clean(summary))
+    write_json(out / "summary.json", json_safe(summary))
     return summary
 
 

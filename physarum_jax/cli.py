@@ -68,7 +68,8 @@ def cmd_run(args):
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
     res = run_batch(model, params, seeds, args.steps, every, chunk_steps=args.chunk,
                     progress=not args.quiet, checkpoint_dir=out / "checkpoint")
-    rows = seed_metrics(res, arena)
+    from .stats.metrics import ArenaOptimum
+    rows = seed_metrics(res, ArenaOptimum(arena))
     write_pictures(out, arena, res)
     write_metrics(out, rows)
     brief = [{k: r.get(k) for k in ("seed", "final_population", "path_found", "length_ratio", "n_loops")}
@@ -148,7 +149,9 @@ def build_parser():
     o.set_defaults(func=cmd_optimum)
 
     from experiments import reproduce
+    from . import sweep
     reproduce.register(sub)
+    sweep.register(sub)
     return p
 
 

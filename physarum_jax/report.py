@@ -10,35 +10,38 @@ from .io import save_image, write_json
 from .stats.metrics import ArenaOptimum, network_metrics, path_metrics, series_metrics
 
 
-def seed_metrics(result, arena, opt: ArenaOptimum | None = None, pair=(0, 1)) -> list[dict]:
-    """One dict per seed: seed, final_population, overflow, and the path metrics at the last
-    snapshot and at the readout step (keys prefixed ``readout_``)."""
-    opt = opt or ArenaOptimum(arena)
+def seed_metrics(result, opt: ArenaOptimum, pair=(0, 1), after=0, network=True) -> list[dict]:
+    """One dict per seed: seed, final_population, overflow, the path metrics of ``pair``
+    (0-based sources) at the last snapshot and at the readout step (keys ``readout_*``), the
+    series-derived steps, and, with more than two sources, the network metrics.  Only
+    snapshots at steps >= ``after`` are read (e.g. after a source was removed)."""
+    arena = opt.arena
+    keep = result.t >= after
     rows = []
     for b, seed in enumerate(result.seeds):
         row = {"seed": int(seed), "final_population": int(result.population[b, -1]),
                "overflow": int(np.asarray(result.state.overflow)[b]), "steps": int(result.t[-1])}
-        if result.occ.shape[1]:
-            frames = result.occ[b]
-            if arena.n_sources >= 2:
-                row.update(path_metrics(frames[-1], opt, pair))
-                ser = series_metrics(frames, result.t, opt, pair)
-                row.update({k: v for k, v in ser.items() if k not in ("series", "readout_index")})
-                ro = path_metrics(frames[ser["readout_index"]], opt, pair)
-                row.update({f"readout_{k}": v for k, v in ro.items()})
-                row["series"] = ser["series"]
-            if arena.n_sources > 2:
-                row.update(network_metrics(frames[-1], opt))
-        rows.append(_clean(row))
+        frames, times = result.occ[b][keep], result.t[keep]
+        if frames.shape[0] and arena.n_sources >= 2:
+            row.update(path_metrics(frames[-1], opt, pair))
+            ser = series_metrics(frames, times, opt, pair)
+            row.update({k: v for k, v in ser.items() if k not in ("series", "readout_index")})
+            ro = path_metrics(frames[ser["readout_index"]], opt, pair)
+            row.update({f"readout_{k}": v for k, v in ro.items()})
+            row["series"] = ser["series"]
+            if network and arena.n_sources > 2:
+                net = network_metrics(frames[-1], opt)
+                row.update({("network_n_loops" if k == "n_loops" else k): v for k, v in net.items()})
+        rows.append(json_safe(row))
     return rows
 
 
-def _clean(obj):
+def json_safe(obj):
     """NaN -> None so the JSON is standard."""
     if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
+        return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, list):
-        return [_clean(v) for v in obj]
+        return [json_safe(v) for v in obj]
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj

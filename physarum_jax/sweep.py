@@ -1,0 +1,260 @@
+"""Parameter sweeps: a TOML spec -> one compiled, vmapped (and sharded) program per chunk.
+
+Spec (all paths relative to the spec file)::
+
+    arena = "../arenas/fig1.png"
+    steps = 3000
+    every = 100            # snapshot interval (readout rule, convergence)
+    seeds = 4              # or an explicit list [0, 1, 5]
+    memory_gb = 4.0        # chunk size is chosen to fit this budget
+    [params]               # fixed overrides
+    damping = 0.9
+    [grid]                 # every combination
+    sensor_offset = [5.0, 7.0, 9.0]
+    [random]               # and/or n random points, uniform in each range
+    n = 8
+    seed = 0
+    ranges = { rotation_angle = [30.0, 60.0] }
+
+Output in DIR: ``results.csv`` (one row per parameter set x seed: the swept parameters,
+``seed`` and every path metric), ``chunks/`` (each finished chunk, so an interrupted sweep
+resumes where it stopped with identical results) and ``manifest.json``.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import importlib.metadata as md
+import io
+import itertools
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from .errors import InputError
+from .io import write_json, write_text
+from .params import INT_PARAMS, check_param_overrides
+
+SPEC_KEYS = {"arena", "steps", "every", "seeds", "memory_gb", "params", "grid", "random", "population"}
+METRIC_KEYS = ("final_population", "overflow", "path_found", "single_path", "n_loops", "path_length",
+               "optimal_length", "length_ratio", "hausdorff", "band_width", "clearance_min", "clearance_mean",
+               "octile_ratio", "path_spread", "blob_area", "single_path_step", "converged_step", "readout_step",
+               "readout_path_found", "readout_single_path", "readout_n_loops", "readout_path_length",
+               "readout_length_ratio", "readout_hausdorff", "readout_band_width", "readout_clearance_min",
+               "readout_clearance_mean")
+
+
+def load_spec(path) -> dict:
+    """Parse and validate a sweep spec; every problem is reported before any work starts."""
+    path = Path(path)
+    try:
+        spec = tomllib.loads(path.read_text())
+    except OSError as e:
+        raise InputError(path, f"cannot read sweep spec ({e})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(path, f"invalid TOML ({e})") from None
+    for k in spec:
+        if k not in SPEC_KEYS:
+            raise InputError(path, f"unknown key {k!r}; allowed: {sorted(SPEC_KEYS)}")
+    if "arena" not in spec:
+        raise InputError(path, "missing 'arena'")
+    arena = (path.parent / spec["arena"]).resolve()
+    if not arena.exists():
+        raise InputError(path, f"arena {spec['arena']!r} not found (looked for {arena})", "arena")
+    spec["arena"] = str(arena)
+    for k, default in (("steps", None), ("every", 100)):
+        v = spec.get(k, default)
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise InputError(path, f"{k} must be a positive integer, got {v!r}", k)
+        spec[k] = v
+    if spec["steps"] % spec["every"]:
+        raise InputError(path, f"every ({spec['every']}) must divide steps ({spec['steps']})", "every")
+    seeds = spec.get("seeds", 1)
+    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds >= 1:
+        seeds = list(range(seeds))
+    if not (isinstance(seeds, list) and seeds and all(isinstance(s, int) and s >= 0 for s in seeds)):
+        raise InputError(path, f"seeds must be a count >= 1 or a list of non-negative integers, got {seeds!r}", "seeds")
+    spec["seeds"] = seeds
+    mem = spec.get("memory_gb", 4.0)
+    if not isinstance(mem, (int, float)) or not mem > 0:
+        raise InputError(path, f"memory_gb must be > 0, got {mem!r}", "memory_gb")
+    spec["memory_gb"] = float(mem)
+    check_param_overrides(path, spec.get("params", {}), "[params]")
+    grid = spec.get("grid", {})
+    for k, vals in grid.items():
+        if not isinstance(vals, list) or not vals:
+            raise InputError(path, f"grid values for {k!r} must be a non-empty list", f"[grid].{k}")
+        for v in vals:
+            check_param_overrides(path, {k: v}, f"[grid].{k}")
+    rnd = spec.get("random")
+    if rnd is not None:
+        for k in rnd:
+            if k not in ("n", "seed", "ranges"):
+                raise InputError(path, f"unknown key {k!r} in [random]; allowed: n, seed, ranges", "[random]")
+        n = rnd.get("n")
+        if not isinstance(n, int) or n < 1:
+            raise InputError(path, f"[random].n must be a positive integer, got {n!r}", "[random].n")
+        ranges = rnd.get("ranges", {})
+        if not ranges:
+            raise InputError(path, "[random] needs ranges = { name = [lo, hi] }", "[random].ranges")
+        for k, r in ranges.items():
+            if k in INT_PARAMS:
+                raise InputError(path, f"{k} is an integer parameter; sweep it with [grid]", f"[random].ranges.{k}")
+            if not (isinstance(r, list) and len(r) == 2 and all(isinstance(x, (int, float)) for x in r) and r[0] <= r[1]):
+                raise InputError(path, f"range for {k!r} must be [lo, hi] with lo <= hi, got {r!r}", f"[random].ranges.{k}")
+            for x in r:
+                check_param_overrides(path, {k: x}, f"[random].ranges.{k}")
+        overlap = set(ranges) & set(grid)
+        if overlap:
+            raise InputError(path, f"{sorted(overlap)[0]!r} is both in [grid] and [random]")
+    if "population" in spec and not (isinstance(spec["population"], int) and spec["population"] >= 1):
+        raise InputError(path, f"population must be a positive integer, got {spec['population']!r}", "population")
+    spec["_path"] = str(path)
+    return spec
+
+
+def parameter_sets(spec) -> list[dict]:
+    """Every swept point as {name: value} (grid x random)."""
+    grid = spec.get("grid", {})
+    points = [dict(zip(grid, combo)) for combo in itertools.product(*grid.values())] if grid else [{}]
+    rnd = spec.get("random")
+    if rnd:
+        rng = np.random.default_rng(rnd.get("seed", 0))
+        draws = [{k: float(rng.uniform(lo, hi)) for k, (lo, hi) in rnd["ranges"].items()} for _ in range(rnd["n"])]
+        points = [{**p, **d} for p in points for d in draws]
+    return points
+
+
+def run_bytes(static, n_snaps) -> int:
+    """Rough device memory of one run: state, snapshot frames, and working buffers."""
+    cells = static.height * static.width
+    return int(cells * (n_snaps + 40) + static.capacity * 80)
+
+
+def manifest(spec, model, n_rows, chunk):
+    from .rollout import file_sha256
+    versions = {}
+    for pkg in ("physarum-jax", "jax", "jaxlib", "numpy", "scipy", "scikit-image", "optax"):
+        try:
+            versions[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            versions[pkg] = None
+    return {"spec": {k: v for k, v in spec.items() if not k.startswith("_")}, "versions": versions,
+            "arena_sha256": file_sha256(spec["arena"]), "base_params": spec.get("params", {}),
+            "swept": sorted(set(spec.get("grid", {})) | set((spec.get("random") or {}).get("ranges", {}))),
+            "seeds": spec["seeds"], "steps": spec["steps"], "rows": n_rows, "chunk_size": chunk,
+            "backend": jax.default_backend(), "device_count": jax.device_count(),
+            "static": repr(model.static)}
+
+
+def _spec_hash(spec):
+    keep = {k: v for k, v in spec.items() if k not in ("_path", "memory_gb")}
+    return hashlib.sha256(json.dumps(keep, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def run_sweep(spec_path, out, progress=True, n_devices=None, chunk=None) -> Path:
+    """Run (or resume) a sweep; returns the path of ``results.csv``."""
+    from .arena import load_arena
+    from .batch import run_batch
+    from .report import json_safe
+    from .stats.metrics import ArenaOptimum
+    from .step import Model
+    from .report import seed_metrics
+
+    spec = load_spec(spec_path)
+    out = Path(out)
+    arena = load_arena(spec["arena"], population=spec.get("population"))
+    model = Model.build(arena)
+    if arena.n_sources < 2:
+        raise InputError(spec["arena"], "a sweep measures a two-source path; the arena has one source")
+    points = parameter_sets(spec)
+    swept = sorted({k for p in points for k in p})
+    rows = [(i, p, s) for i, p in enumerate(points) for s in spec["seeds"]]
+    ndev = n_devices or jax.device_count()
+    n_snaps = spec["steps"] // spec["every"] + 1
+    if chunk is None:
+        fit = max(1, int(spec["memory_gb"] * 2**30 // run_bytes(model.static, n_snaps)))
+        chunk = min(len(rows), fit)
+    chunk = max(ndev, (chunk // ndev) * ndev)
+    man = manifest(spec, model, len(rows), chunk)
+    man["spec_hash"] = _spec_hash(spec)
+    chunks_dir = out / "chunks"
+    old = out / "manifest.json"
+    if old.exists():
+        prev = json.loads(old.read_text())
+        if prev.get("spec_hash") != man["spec_hash"] or prev.get("chunk_size") != chunk:
+            raise InputError(out, "holds a different sweep (spec or chunk size changed); use a new --out directory")
+    chunks_dir.mkdir(parents=True, exist_ok=True)
+    write_json(old, man)
+    opt = ArenaOptimum(arena)
+    n_chunks = math.ceil(len(rows) / chunk)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=n_chunks, desc="sweep", unit="chunk")
+    header = swept + ["seed"] + list(METRIC_KEYS)
+    for c in range(n_chunks):
+        f = chunks_dir / f"chunk_{c:05d}.csv"
+        if f.exists():
+            if bar:
+                bar.update(1)
+            continue
+        part = rows[c * chunk:(c + 1) * chunk]
+        pad = part + [part[-1]] * (chunk - len(part))      # one compiled batch size for every chunk
+        plist = [model.params({**spec.get("params", {}), **p}) for _, p, _ in pad]
+        res = run_batch(model, plist, [s for _, _, s in pad], spec["steps"], spec["every"],
+                        chunk_steps=spec["steps"], n_devices=ndev)
+        metrics = seed_metrics(res, opt, (0, 1), network=False)[:len(part)]
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(header)
+        for (_, p, s), m in zip(part, json_safe(metrics)):
+            w.writerow([p.get(k, "") for k in swept] + [s] + [_cell(m.get(k)) for k in METRIC_KEYS])
+        write_text(f, buf.getvalue())
+        if bar:
+            bar.update(1)
+    if bar:
+        bar.close()
+    lines = []
+    for c in range(n_chunks):
+        body = (chunks_dir / f"chunk_{c:05d}.csv").read_text().splitlines()
+        lines.extend(body if c == 0 else body[1:])
+    result = out / "results.csv"
+    write_text(result, "\n".join(lines) + "\n")
+    return result
+
+
+def _cell(v):
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return int(v)
+    return v
+
+
+def read_results(path):
+    """results.csv -> dict of column name -> numpy array (empty cells are NaN)."""
+    with open(path) as f:
+        r = list(csv.reader(f))
+    head, body = r[0], r[1:]
+    cols = {}
+    for j, h in enumerate(head):
+        vals = [row[j] for row in body]
+        try:
+            cols[h] = np.array([float(v) if v != "" else np.nan for v in vals])
+        except ValueError:
+            cols[h] = np.array(vals)
+    return cols
+
+
+def register(sub):
+    p = sub.add_parser("sweep", help="run a parameter sweep from a TOML spec")
+    p.add_argument("spec")
+    p.add_argument("--out", required=True)
+    p.add_argument("--chunk", type=int, help="runs per compiled batch (default: from memory_gb)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=lambda a: print(run_sweep(a.spec, a.out, not a.quiet, chunk=a.chunk)))

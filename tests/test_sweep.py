@@ -1,0 +1,100 @@
+"""Sweeps: spec validation, tidy output, resume, and identical results on 4 forced CPU devices."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from physarum_jax.errors import InputError
+from physarum_jax.sweep import load_spec, parameter_sets, read_results, run_sweep
+
+SPEC = """
+arena = "tiny.png"
+steps = 150
+every = 50
+seeds = 2
+[grid]
+sensor_offset = [5.0, 7.0]
+[random]
+n = 2
+seed = 1
+ranges = { damping = [0.85, 0.95] }
+"""
+
+
+@pytest.fixture(scope="module")
+def spec_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sweep")
+    g = np.full((30, 44), 100, np.uint8)
+    g[2:-2, 2:-2] = 0
+    g[14:16, 5:7] = 255
+    g[14:16, 37:39] = 255
+    Image.fromarray(g).save(d / "tiny.png")
+    (d / "tiny.toml").write_text("[arena]\npopulation = 600\n")
+    (d / "spec.toml").write_text(SPEC)
+    return d
+
+
+def test_parameter_sets(spec_dir):
+    pts = parameter_sets(load_spec(spec_dir / "spec.toml"))
+    assert len(pts) == 4 and {p["sensor_offset"] for p in pts} == {5.0, 7.0}
+    assert all(0.85 <= p["damping"] <= 0.95 for p in pts)
+
+
+@pytest.mark.parametrize("body, msg", [
+    ("arena = 'tiny.png'\nsteps = 10\nbogus = 1\n", "unknown key 'bogus'"),
+    ("steps = 10\n", "missing 'arena'"),
+    ("arena = 'nope.png'\nsteps = 10\n", "arena 'nope.png' not found"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 3\n", "must divide steps"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\n[grid]\nsensr = [1.0]\n", "unknown parameter 'sensr'"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\n[grid]\ndamping = [2.0]\n", "out of range"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\n[random]\nn = 2\nranges = { damping = [0.9, 0.8] }\n", "lo <= hi"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\nseeds = -1\n", "seeds must be"),
+])
+def test_spec_errors(spec_dir, body, msg):
+    (spec_dir / "bad.toml").write_text(body)
+    with pytest.raises(InputError, match=msg) as e:
+        load_spec(spec_dir / "bad.toml")
+    assert "bad.toml" in str(e.value)
+
+
+def test_sweep_table_and_resume(spec_dir, tmp_path, monkeypatch):
+    full = run_sweep(spec_dir / "spec.toml", tmp_path / "a", progress=False, chunk=2)
+    cols = read_results(full)
+    assert len(cols["seed"]) == 8 and set(cols["sensor_offset"]) == {5.0, 7.0}
+    for k in ("path_found", "length_ratio", "n_loops", "readout_step", "damping"):
+        assert k in cols
+    assert (tmp_path / "a" / "manifest.json").exists()
+    # interrupt after two chunks, then resume: identical table
+    import physarum_jax.sweep as sw
+    real = sw.write_text
+    count = {"n": 0}
+
+    def failing(path, text):
+        real(path, text)
+        count["n"] += 1
+        if count["n"] == 2:
+            raise KeyboardInterrupt
+    monkeypatch.setattr(sw, "write_text", failing)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec_dir / "spec.toml", tmp_path / "b", progress=False, chunk=2)
+    monkeypatch.setattr(sw, "write_text", real)
+    assert len(list((tmp_path / "b" / "chunks").glob("*.csv"))) == 2
+    again = run_sweep(spec_dir / "spec.toml", tmp_path / "b", progress=False, chunk=2)
+    assert Path(again).read_text() == Path(full).read_text()
+    with pytest.raises(InputError, match="holds a different sweep"):
+        run_sweep(spec_dir / "spec.toml", tmp_path / "b", progress=False, chunk=4)
+
+
+def test_four_devices_identical_to_one(spec_dir, tmp_path):
+    one = run_sweep(spec_dir / "spec.toml", tmp_path / "one", progress=False, chunk=4, n_devices=1)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    code = ("import jax, sys; from physarum_jax.sweep import run_sweep; assert jax.device_count() == 4; "
+            f"run_sweep({str(spec_dir / 'spec.toml')!r}, {str(tmp_path / 'four')!r}, progress=False, chunk=4)")
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
+    man = (tmp_path / "four" / "manifest.json").read_text()
+    assert '"device_count": 4' in man
+    assert (tmp_path / "four" / "results.csv").read_text() == Path(one).read_text()
