@@ -118,7 +118,7 @@ sources = [[25, 90], [215, 90]]
 [arena]
 obstacle_mode = "exposure"
 coverage = "all"
-population = 28000
+population = 24000
 sources = [[25, 90], [215, 90]]
 
 [params]

@@ -149,9 +149,11 @@ def build_parser():
     o.set_defaults(func=cmd_optimum)
 
     from experiments import reproduce
-    from . import sweep
+    from . import studies, sweep, tune
     reproduce.register(sub)
     sweep.register(sub)
+    studies.register(sub)
+    tune.register(sub)
     return p
 
 

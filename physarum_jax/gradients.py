@@ -1,0 +1,44 @@
+"""True gradients where they exist: the field dynamics.
+
+With the agents' trajectories held fixed, the attractant field after K steps is a smooth
+function of the projection, deposit, wall and obstacle strengths and the damping.
+``record_agents`` runs the model and keeps what the field needs; ``replay_field`` rebuilds the
+field from it as a pure function of Params, so ``jax.grad`` flows through projection,
+deposit and diffusion.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from . import field
+from .motion import cell_of
+
+
+def record_agents(model, state, run_key, steps):
+    """Run ``steps`` steps; return (final state, occ (K, H, W) bool at each step's start,
+    cells (K, C) int32 and moved (K, C) bool of each motor stage)."""
+    step = model.step
+    w = model.static.width
+
+    def body(s, _):
+        s2 = step(s, jax.random.fold_in(run_key, s.t))
+        return s2, (s.occ, cell_of(s2.pos, w), s2.moved)
+
+    return lax.scan(body, state, None, length=steps)
+
+
+def replay_field(params, model, trail0, t0, occ, cells, moved):
+    """The field after replaying recorded agents under ``params`` (differentiable in params)."""
+    geom, st = model.geom, model.static
+
+    def body(trail, x):
+        i, o, c, m = x
+        trail = field.project(trail, geom, o, params, t0 + i + 1, st.exposure_window)
+        trail = field.deposit(trail, c, params.deposit, m)
+        return field.diffuse(trail, params.damping, st.diffusion_window), None
+
+    k = occ.shape[0]
+    trail, _ = lax.scan(body, trail0, (jnp.arange(k), occ, cells, moved))
+    return trail

@@ -1,0 +1,199 @@
+"""Evolution-strategies tuning with optax.
+
+Spec (TOML, paths relative to it)::
+
+    arena = "../arenas/fig1.png"
+    steps = 3000               # the budget: the objective is read at this step
+    generations = 8
+    pairs = 4                  # antithetic pairs per generation
+    seeds = 1                  # seeds per candidate (fresh every generation)
+    sigma = 0.1                # perturbation, in units of each parameter's [lo, hi] range
+    learning_rate = 0.1        # adam
+    penalty = 1.0              # objective = octile length_ratio, or 1 + penalty with no path
+    heldout_seeds = 8
+    [tune]
+    sensor_offset = { init = 7.0, lo = 3.0, hi = 12.0 }
+
+Each generation is one vmapped batch of 2 * pairs * seeds runs; the objective comes from the
+JAX-native metrics of the final states (no host analysis in the loop).  The ES gradient uses
+centred-rank fitness shaping; optax's adam takes the step in normalised coordinates.
+"""
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from .errors import InputError
+from .params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
+
+KEYS = {"arena": str, "steps": int, "generations": int, "pairs": int, "seeds": int, "sigma": float,
+        "learning_rate": float, "penalty": float, "heldout_seeds": int, "tune": dict, "params": dict,
+        "population": int, "seed": int}
+
+
+def load_tune_spec(path):
+    path = Path(path)
+    try:
+        spec = tomllib.loads(path.read_text())
+    except OSError as e:
+        raise InputError(path, f"cannot read tune spec ({e})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(path, f"invalid TOML ({e})") from None
+    for k, v in spec.items():
+        if k not in KEYS:
+            raise InputError(path, f"unknown key {k!r}; allowed: {sorted(KEYS)}")
+        t = KEYS[k]
+        if t is float and isinstance(v, int):
+            v = spec[k] = float(v)
+        if not isinstance(v, t) or isinstance(v, bool):
+            raise InputError(path, f"{k} must be {t.__name__}, got {v!r}", k)
+    for k in ("arena", "steps", "tune"):
+        if k not in spec:
+            raise InputError(path, f"missing {k!r}")
+    spec.setdefault("generations", 8)
+    spec.setdefault("pairs", 4)
+    spec.setdefault("seeds", 1)
+    spec.setdefault("sigma", 0.1)
+    spec.setdefault("learning_rate", 0.1)
+    spec.setdefault("penalty", 1.0)
+    spec.setdefault("heldout_seeds", 8)
+    spec.setdefault("seed", 0)
+    for k in ("steps", "generations", "pairs", "seeds", "heldout_seeds"):
+        if spec[k] < 1:
+            raise InputError(path, f"{k} must be >= 1, got {spec[k]}", k)
+    if not spec["sigma"] > 0 or not spec["learning_rate"] > 0:
+        raise InputError(path, "sigma and learning_rate must be > 0")
+    arena = (path.parent / spec["arena"]).resolve()
+    if not arena.exists():
+        raise InputError(path, f"arena {spec['arena']!r} not found (looked for {arena})", "arena")
+    spec["arena"] = str(arena)
+    check_param_overrides(path, spec.get("params", {}), "[params]")
+    if not spec["tune"]:
+        raise InputError(path, "[tune] names no parameter")
+    for name, d in spec["tune"].items():
+        where = f"[tune].{name}"
+        if name not in PAPER_DEFAULTS or name in INT_PARAMS:
+            raise InputError(path, f"{name!r} is not a continuous model parameter", where)
+        if not isinstance(d, dict) or set(d) - {"init", "lo", "hi"} or not {"lo", "hi"} <= set(d):
+            raise InputError(path, "expected { init = x, lo = a, hi = b }", where)
+        d.setdefault("init", PAPER_DEFAULTS[name][0])
+        for k in ("init", "lo", "hi"):
+            check_param_overrides(path, {name: d[k]}, where)
+        if not d["lo"] < d["hi"] or not d["lo"] <= d["init"] <= d["hi"]:
+            raise InputError(path, f"need lo < hi and lo <= init <= hi, got {d}", where)
+    return spec
+
+
+def centred_ranks(x):
+    """Ranks scaled to [-0.5, 0.5] (fitness shaping)."""
+    r = jnp.argsort(jnp.argsort(x)).astype(jnp.float32)
+    return r / (x.size - 1) - 0.5
+
+
+def es_gradient(objective, eps, sigma):
+    """Antithetic ES gradient from objectives (2P,) = [f(+eps_i) ..., f(-eps_i) ...] and eps (P, D)."""
+    p = eps.shape[0]
+    r = centred_ranks(objective)
+    return ((r[:p] - r[p:])[:, None] * eps).sum(0) / (2 * p * sigma)
+
+
+class Tuner:
+    def __init__(self, spec):
+        from .arena import load_arena
+        from .stats.native import make_headline
+        from .step import Model
+        self.spec = spec
+        self.arena = load_arena(spec["arena"], population=spec.get("population"))
+        self.model = Model.build(self.arena)
+        self.names = list(spec["tune"])
+        self.lo = np.array([spec["tune"][n]["lo"] for n in self.names], np.float32)
+        self.hi = np.array([spec["tune"][n]["hi"] for n in self.names], np.float32)
+        self.headline = jax.vmap(make_headline(self.arena))
+
+    def to_params(self, z):
+        vals = self.lo + np.clip(np.asarray(z), 0, 1) * (self.hi - self.lo)
+        return {n: float(v) for n, v in zip(self.names, vals)}
+
+    def objective(self, param_dicts, seeds, frames=False):
+        """Objective per run (lower is better) from native metrics of the final states."""
+        from .batch import run_batch
+        base = self.spec.get("params", {})
+        plist = [self.model.params({**base, **d}) for d in param_dicts]
+        res = run_batch(self.model, plist, seeds, self.spec["steps"], self.spec["steps"], frames=frames)
+        h = self.headline(jnp.asarray(res.state.occ))
+        f = jnp.where(h["path_found"], h["length_ratio"], 1.0 + self.spec["penalty"])
+        return np.asarray(f), res
+
+    def run(self, progress=True, log=None):
+        s = self.spec
+        d = len(self.names)
+        z = jnp.asarray([(s["tune"][n]["init"] - lo) / (hi - lo) for n, lo, hi in zip(self.names, self.lo, self.hi)])
+        opt = optax.adam(s["learning_rate"])
+        state = opt.init(z)
+        rng = np.random.default_rng(s["seed"])
+        history = []
+        it = range(s["generations"])
+        if progress:
+            from tqdm import tqdm
+            it = tqdm(it, desc="tune", unit="gen")
+        for g in it:
+            eps = rng.standard_normal((s["pairs"], d)).astype(np.float32)
+            cand = np.concatenate([z + s["sigma"] * eps, z - s["sigma"] * eps])
+            seeds = [int(x) for x in rng.integers(0, 2**31 - 1, s["seeds"])]
+            dicts = [self.to_params(c) for c in cand for _ in seeds]
+            f, _ = self.objective(dicts, seeds * len(cand))
+            f_cand = f.reshape(len(cand), len(seeds)).mean(1)
+            grad = es_gradient(jnp.asarray(f_cand), jnp.asarray(eps), s["sigma"])
+            upd, state = opt.update(grad, state, z)
+            z = jnp.clip(optax.apply_updates(z, upd), 0.0, 1.0)
+            row = {"generation": g, "mean_objective": float(f_cand.mean()), "best_objective": float(f_cand.min()),
+                   "params": self.to_params(z)}
+            history.append(row)
+            if log:
+                log(row)
+        return self.to_params(z), history
+
+    def heldout(self, tuned: dict):
+        """Defaults vs tuned on held-out seeds: native objective and host Euclidean metrics."""
+        from .report import seed_metrics
+        from .stats.metrics import ArenaOptimum
+        n = self.spec["heldout_seeds"]
+        seeds = list(range(10**6, 10**6 + n))   # never drawn in training (those are random 31-bit)
+        defaults = {k: self.spec["tune"][k]["init"] for k in self.names}
+        out = {}
+        opt = ArenaOptimum(self.arena)
+        for label, d in (("defaults", defaults), ("tuned", tuned)):
+            f, res = self.objective([d] * n, seeds, frames=True)
+            rows = seed_metrics(res, opt)
+            ratios = [r["length_ratio"] for r in rows if r.get("length_ratio") is not None]
+            out[label] = {"params": d, "objective_mean": float(np.mean(f)), "objective": f.tolist(),
+                          "path_found_fraction": float(np.mean([bool(r["path_found"]) for r in rows])),
+                          "median_length_ratio": float(np.median(ratios)) if ratios else None}
+        return out
+
+
+def register(sub):
+    p = sub.add_parser("tune", help="evolution-strategies tuning of parameters (optax)")
+    p.add_argument("spec")
+    p.add_argument("--out", required=True)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd)
+
+
+def _cmd(args):
+    from .io import write_json
+    spec = load_tune_spec(args.spec)
+    tuner = Tuner(spec)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tuned, hist = tuner.run(progress=not args.quiet, log=lambda r: print(json.dumps(r), flush=True))
+    held = tuner.heldout(tuned)
+    result = {"spec": {k: v for k, v in spec.items()}, "history": hist, "tuned": tuned, "heldout": held}
+    write_json(out / "tune.json", result)
+    print(json.dumps(held, indent=1))

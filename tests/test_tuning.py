@@ -1,0 +1,97 @@
+"""ES gradient, optax tuning, seed studies, and jax.grad through the field vs finite differences."""
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from physarum_jax.gradients import record_agents, replay_field
+from physarum_jax.rollout import seed_keys
+from physarum_jax.studies import bootstrap_ci, seed_study, seeds_needed
+from physarum_jax.tune import centred_ranks, es_gradient, load_tune_spec, Tuner
+
+
+def test_es_gradient_points_downhill_on_a_quadratic():
+    rng = np.random.default_rng(0)
+    target = np.array([0.2, -0.5, 0.9])
+    z = np.zeros(3)
+    grads = []
+    for _ in range(200):
+        eps = rng.standard_normal((16, 3))
+        cand = np.concatenate([z + 0.1 * eps, z - 0.1 * eps])
+        f = ((cand - target) ** 2).sum(1)
+        grads.append(np.asarray(es_gradient(jnp.asarray(f), jnp.asarray(eps), 0.1)))
+    g = np.mean(grads, 0)
+    true = 2 * (z - target)
+    assert np.dot(g, true) / (np.linalg.norm(g) * np.linalg.norm(true)) > 0.95
+
+
+def test_centred_ranks():
+    assert np.allclose(centred_ranks(jnp.array([3.0, 1.0, 2.0])), [0.5, -0.5, 0.0])
+
+
+def test_bootstrap_and_seeds_needed():
+    x = np.random.default_rng(1).normal(10, 2, 400)
+    mean, lo, hi = bootstrap_ci(x)
+    assert lo < 10 < hi and abs((hi - lo) - 2 * 1.96 * 2 / 20) < 0.05
+    n = seeds_needed(x, 0.4)
+    assert n == int(np.ceil((2 * 1.959964 * x.std(ddof=1) / 0.4) ** 2))
+    rows = seed_study({"seed": np.arange(400.0), "m": x}, metrics=["m"], width=0.4)
+    assert rows[0]["n"] == 400 and rows[0]["seeds_needed"] == n
+
+
+def test_field_gradient_matches_finite_differences(small_model):
+    st = small_model.init(jax.random.key(0))
+    _, rk = seed_keys(0)
+    final, (occ, cells, moved) = jax.jit(lambda s: record_agents(small_model, s, rk, 30))(st)
+    trail0 = st.trail
+
+    def loss(vec, p):
+        p = dataclasses.replace(p, deposit=vec[0], source_strength=vec[1], damping=vec[2])
+        tr = replay_field(p, small_model, trail0, st.t, occ, cells, moved)
+        return jnp.mean(tr ** 2)
+
+    p = st.params
+    # Replaying with the run's own params reproduces the run's field exactly.
+    assert np.array_equal(np.asarray(replay_field(p, small_model, trail0, st.t, occ, cells, moved)),
+                          np.asarray(final.trail))
+    v = jnp.array([5.0, 6.375, 0.9])
+    g = np.asarray(jax.jit(jax.grad(loss))(v, p))
+    f = jax.jit(loss)
+    for i, h in enumerate((0.05, 0.05, 1e-3)):
+        e = np.zeros(3, np.float32)
+        e[i] = h
+        fd = (float(f(v + e, p)) - float(f(v - e, p))) / (2 * h)
+        assert abs(g[i] - fd) <= 2e-2 * abs(fd), (i, g[i], fd)
+
+
+def test_tune_one_generation(tmp_path):
+    from PIL import Image
+    g = np.full((30, 44), 100, np.uint8)
+    g[2:-2, 2:-2] = 0
+    g[14:16, 5:7] = 255
+    g[14:16, 37:39] = 255
+    Image.fromarray(g).save(tmp_path / "t.png")
+    (tmp_path / "t.toml").write_text("[arena]\npopulation = 500\n")
+    (tmp_path / "spec.toml").write_text("""
+arena = "t.png"
+steps = 100
+generations = 2
+pairs = 2
+heldout_seeds = 2
+[tune]
+sensor_offset = { init = 7.0, lo = 3.0, hi = 12.0 }
+""")
+    tuner = Tuner(load_tune_spec(tmp_path / "spec.toml"))
+    tuned, hist = tuner.run(progress=False)
+    assert len(hist) == 2 and 3.0 <= tuned["sensor_offset"] <= 12.0
+    held = tuner.heldout(tuned)
+    assert set(held) == {"defaults", "tuned"} and len(held["tuned"]["objective"]) == 2
+
+
+def test_tune_spec_errors(tmp_path):
+    from physarum_jax.errors import InputError
+    (tmp_path / "s.toml").write_text("arena = 'x.png'\nsteps = 10\n[tune]\ndivision_interval = { lo = 1, hi = 2 }\n")
+    with pytest.raises(InputError, match="not found|not a continuous"):
+        load_tune_spec(tmp_path / "s.toml")
