@@ -1,0 +1,107 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Path quality across a parameter sweep
+#
+# A grid over sensor offset and rotation angle on the Fig. 1 arena, several seeds each, run as
+# vmapped batches by `physarum_jax.sweep`.  We look at the distribution of `length_ratio`
+# (blob path / Euclidean geodesic optimum), success rates, a heatmap over the two parameters,
+# and example final frames.  Set `PHYSARUM_SMOKE=1` for a tiny, fast version (CI does).
+
+# %%
+import tempfile
+from pathlib import Path
+
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from _common import SMOKE, arena_path
+from physarum_jax.sweep import read_results, run_sweep
+
+work = Path(tempfile.mkdtemp())
+offsets = [5.0, 7.0] if SMOKE else [5.0, 7.0, 9.0, 11.0]
+angles = [30.0, 45.0] if SMOKE else [22.5, 45.0, 60.0]
+steps, every, seeds = (150, 50, 2) if SMOKE else (5000, 100, 4)
+spec = work / "spec.toml"
+spec.write_text(f"""
+arena = "{arena_path()}"
+steps = {steps}
+every = {every}
+seeds = {seeds}
+[grid]
+sensor_offset = {offsets}
+rotation_angle = {angles}
+""")
+results = run_sweep(spec, work / "out", progress=False)
+cols = read_results(results)
+print(len(cols["seed"]), "runs;", "columns:", ", ".join(list(cols)[:12]), "...")
+
+# %% [markdown]
+# ## Success rate and ratio per parameter set
+
+# %%
+keys = sorted(set(zip(cols["sensor_offset"], cols["rotation_angle"])))
+found = np.zeros((len(offsets), len(angles)))
+ratio = np.full((len(offsets), len(angles)), np.nan)
+for i, so in enumerate(offsets):
+    for j, ra in enumerate(angles):
+        sel = (cols["sensor_offset"] == so) & (cols["rotation_angle"] == ra)
+        found[i, j] = np.nanmean(cols["path_found"][sel])
+        r = cols["length_ratio"][sel]
+        if np.isfinite(r).any():
+            ratio[i, j] = np.nanmedian(r)
+fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
+for a, data, title in ((ax[0], found, "path found fraction"), (ax[1], ratio, "median length ratio")):
+    im = a.imshow(data, origin="lower", cmap="viridis")
+    a.set_xticks(range(len(angles)), [f"{x:g}" for x in angles])
+    a.set_yticks(range(len(offsets)), [f"{x:g}" for x in offsets])
+    a.set_xlabel("rotation angle (deg)")
+    a.set_ylabel("sensor offset (px)")
+    a.set_title(title)
+    fig.colorbar(im, ax=a)
+fig.tight_layout()
+print("path found fraction:\n", found, "\nmedian ratio:\n", ratio)
+
+# %% [markdown]
+# ## Distribution of length ratios
+
+# %%
+fig, ax = plt.subplots(figsize=(6, 3))
+r = cols["length_ratio"]
+ax.hist(r[np.isfinite(r)], bins=20)
+ax.set_xlabel("length ratio (blob / optimum)")
+ax.set_ylabel("runs")
+print("finite ratios:", np.isfinite(r).sum(), "of", r.size, "min", np.nanmin(r) if np.isfinite(r).any() else None)
+
+# %% [markdown]
+# ## Example final frames (paper defaults vs the first grid point)
+
+# %%
+import jax
+from physarum_jax import viz
+from physarum_jax.arena import load_arena
+from physarum_jax.batch import run_batch
+from physarum_jax.step import Model
+
+arena = load_arena(arena_path())
+model = Model.build(arena)
+res = run_batch(model, [model.params(), model.params({"sensor_offset": offsets[0], "rotation_angle": angles[0]})],
+                [0, 0], steps, every)
+fig, ax = plt.subplots(1, 2, figsize=(9, 4))
+for a, b, t in zip(ax, range(2), ("paper defaults", f"SO={offsets[0]}, RA={angles[0]}")):
+    a.imshow(viz.frame_rgb(arena.kind, res.occ[b, -1]))
+    a.set_title(t)
+    a.axis("off")

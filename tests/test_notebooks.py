@@ -1,0 +1,26 @@
+"""The notebooks execute (smoke switch on) and their .py and .ipynb pairs agree."""
+from pathlib import Path
+
+import jupytext
+import nbformat
+import pytest
+from nbclient import NotebookClient
+
+NB = Path(__file__).resolve().parents[1] / "notebooks"
+NAMES = ["path_quality", "seed_reproducibility", "tuning_curves"]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_pair_in_sync(name):
+    py = jupytext.read(NB / f"{name}.py")
+    ipynb = nbformat.read(NB / f"{name}.ipynb", as_version=4)
+    assert [c.source for c in py.cells] == [c.source for c in ipynb.cells]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_notebook_executes(name, monkeypatch):
+    monkeypatch.setenv("PHYSARUM_SMOKE", "1")
+    nb = jupytext.read(NB / f"{name}.py")
+    NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(NB)}}).execute()
+    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
+    assert not errors
