@@ -22,7 +22,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from physarum_jax.arena import classify, arena_from_masks
-from physarum_jax.batch import Batch, stack_params
+from physarum_jax.batch import Batch, mesh_for, shard_batch, stack_params
 from physarum_jax.step import Model
 
 
@@ -44,21 +44,27 @@ def time_case(arena, batch, claim, steps, repeats):
     params, axes = stack_params([model.params()] * batch)
     runner = Batch(model, axes, every, steps // every, frames=False)
     keys = runner.keys(list(range(batch)))
+    ndev = jax.device_count() if batch % jax.device_count() == 0 else 1
     t0 = time.perf_counter()
     state0 = runner.init(keys[0], params)
-    jax.block_until_ready(runner.advance(state0, keys[1]))
+    run_key = keys[1]
+    if ndev > 1:   # shard the batch over the (host) devices
+        mesh = mesh_for(ndev)
+        state0 = shard_batch(state0, runner.state_axes, mesh)
+        run_key = shard_batch(run_key, 0, mesh)
+    jax.block_until_ready(runner.advance(state0, run_key))
     compile_s = time.perf_counter() - t0
     rates, alive = [], []
     for _ in range(repeats):
         t = time.perf_counter()
-        st, sn = runner.advance(state0, keys[1])
+        st, sn = runner.advance(state0, run_key)
         jax.block_until_ready(st)
         dt = time.perf_counter() - t
         pop = np.asarray(sn.population, float)          # (snapshots, batch), every 10 steps
         agent_steps = pop.sum() * every
         rates.append(agent_steps / dt)
         alive.append(pop.mean() * batch)
-    return {"agent_steps_per_s": statistics.median(rates), "compile_s": compile_s,
+    return {"agent_steps_per_s": statistics.median(rates), "compile_s": compile_s, "devices": ndev,
             "repeat_rates": rates, "mean_alive": float(np.mean(alive)),
             "capacity": model.static.capacity}
 
@@ -109,6 +115,16 @@ def main(argv=None):
         from physarum_jax.io import write_json
         write_json(args.json, results)
     return results
+
+
+def register(sub):
+    p = sub.add_parser("bench", help="throughput benchmark (agent-steps/s)")
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--json")
+    p.add_argument("--cases", default="a,b,c")
+    p.add_argument("--claims", default="scatter,sort")
+    p.set_defaults(func=lambda a: main(["--cases", a.cases, "--claims", a.claims]
+                                       + (["--quick"] if a.quick else []) + (["--json", a.json] if a.json else [])))
 
 
 if __name__ == "__main__":

@@ -118,7 +118,8 @@ def cmd_optimum(args):
 
 
 def build_parser():
-    p = argparse.ArgumentParser(prog="physarum-jax", description=__doc__)
+    p = argparse.ArgumentParser(prog="physarum-jax", description=__doc__,
+                                epilog="physarum-jax --host-devices N CMD ... shards batches over N CPU devices")
     sub = p.add_subparsers(dest="cmd", required=True)
 
     r = sub.add_parser("run", help="run K seeds of one arena as a vmapped batch")
@@ -148,16 +149,36 @@ def build_parser():
     o.add_argument("--scen", help="Moving AI .scen file: one query per row")
     o.set_defaults(func=cmd_optimum)
 
-    from experiments import reproduce
+    from experiments import benchmark, reproduce
     from . import studies, sweep, tune
     reproduce.register(sub)
+    benchmark.register(sub)
     sweep.register(sub)
     studies.register(sub)
     tune.register(sub)
     return p
 
 
+def _host_devices(argv):
+    """``--host-devices N`` (before the subcommand): split the CPU into N XLA devices so that
+    batches shard over cores.  Must act before JAX starts its backend."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["--host-devices"] and len(argv) > 1:
+        n = argv[1]
+        if not n.isdigit() or int(n) < 1:
+            raise InputError("--host-devices", f"expected a positive integer, got {n!r}")
+        import os
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={n}").strip()
+        argv = argv[2:]
+    return argv
+
+
 def main(argv=None):
+    try:
+        argv = _host_devices(argv)
+    except InputError as e:
+        print(f"physarum-jax: error: {e}", file=sys.stderr)
+        return 2
     args = build_parser().parse_args(argv)
     try:
         args.func(args)

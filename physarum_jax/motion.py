@@ -43,16 +43,15 @@ def cell_of(pos, width):
     return cy * width + cx
 
 
-def propose(pos, heading, step_size, passable):
-    """Forward proposals: new positions (2, C), target flat cells (C,), and whether the target
-    is on the lattice and passable."""
-    h, w = passable.shape
+def propose(pos, heading, step_size, free):
+    """Forward proposals: new positions (2, C), target flat cells (C,), whether the target is
+    on the lattice, and whether it is also ``free`` (an (H, W) bool grid)."""
+    h, w = free.shape
     new = pos + step_size * heading
     cx, cy = cell_xy(new)
     inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h)
     cells = jnp.clip(cy, 0, h - 1) * w + jnp.clip(cx, 0, w - 1)
-    ok = inside & passable.reshape(-1)[cells]
-    return new, cells, ok
+    return new, cells, inside, inside & free.reshape(-1)[cells]
 
 
 def motor(pos, heading, alive, occ, passable, prio, random_heading, step_size, claim):
@@ -63,9 +62,11 @@ def motor(pos, heading, alive, occ, passable, prio, random_heading, step_size, c
     """
     h, w = passable.shape
     own = cell_of(pos, w)
-    new, cells, ok = propose(pos, heading, step_size, passable)
-    same = ok & (cells == own)
-    contend = alive & ok & ~same & ~occ.reshape(-1)[cells]
+    # One gather against "passable and empty at the start of the step"; the own cell is
+    # occupied, so a move within it is recognised by comparing cells.
+    new, cells, inside, ok = propose(pos, heading, step_size, passable & ~occ)
+    same = inside & (cells == own)
+    contend = alive & ok
     won = CLAIMS[claim](cells, prio, contend, h * w)
     moved = alive & (won | same)
     pos = jnp.where(moved, new, pos)
