@@ -87,7 +87,7 @@ def main(argv=None):
     ap.add_argument("--cases", default="a,b,c", help="comma list of a, b, c, gpu")
     ap.add_argument("--claims", default="scatter,sort")
     args = ap.parse_args(argv)
-    steps, repeats = (50, 3) if args.quick else (200, 5)
+    steps, repeats = (50, 3) if args.quick else (100, 5)
     cases = {"a": [("a", 416, 70000, 1)], "b": [("b", 200, 24000, 1)],
              "c": [("c", 200, 24000, 8)] + ([] if args.quick else [("c", 200, 24000, 32)]),
              "gpu": [("gpu", 416, 70000, 64)]}

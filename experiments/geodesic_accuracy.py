@@ -19,10 +19,16 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--benchmarks", default=str(Path(__file__).resolve().parents[2] / "shared" / "benchmarks"))
     ap.add_argument("--out", default="results/geodesic.json")
+    ap.add_argument("--octile-maps", help="comma list of Moving AI map stems (default: all)")
+    ap.add_argument("--no-euclidean", action="store_true")
     args = ap.parse_args()
     B = Path(args.benchmarks)
     report = {"octile": {}, "euclidean": {}}
-    for mp in sorted((B / "movingai").glob("*.map")):
+    maps = sorted((B / "movingai").glob("*.map"))
+    if args.octile_maps is not None:
+        want = set(args.octile_maps.split(",")) - {""}
+        maps = [m for m in maps if m.stem in want]
+    for mp in maps:
         free = read_map(mp)
         sc = read_scen(mp.with_suffix(".map.scen"))
         t = time.perf_counter()
@@ -34,7 +40,7 @@ def main():
         report["octile"][mp.stem] = {"queries": len(sc), "max_abs_err": float(max(errs)),
                                      "s_per_query": (time.perf_counter() - t) / len(sc)}
         print(mp.stem, report["octile"][mp.stem], flush=True)
-    for name in ("AR0500SR", "maze512-2-5", "random512-20-0"):
+    for name in () if args.no_euclidean else ("AR0500SR", "maze512-2-5", "random512-20-0"):
         fs = FreeSpace(read_map(B / "anyangle" / f"{name}.map"))
         anya = [ln.split(";") for ln in (B / "anyangle" / f"anya_{name}_result.csv").read_text().splitlines()[1:]]
         poly = [ln.split(";") for ln in (B / "anyangle" / f"polyanya_{name}_result.csv").read_text().splitlines()[1:]]

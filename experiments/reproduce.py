@@ -76,8 +76,16 @@ def outcome(rows, prefix=""):
             "median_clearance_mean": _median(g("clearance_mean"))}
 
 
-def run_figure(name, seeds=16, out="results/repro", quick=False, progress=True):
-    fig = FIGURES[name]
+def smoke_version(fig, steps=100, every=50):
+    """The same figure at a tiny step budget (the test suite's smoke run)."""
+    scale = steps / fig.steps
+    return dataclasses.replace(fig, steps=steps, every=every, after=0,
+                               panels=tuple(int(p * scale) for p in fig.panels),
+                               phases=tuple((lab, max(every, int(st * scale) // every * every)) for lab, st in fig.phases))
+
+
+def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
+    fig = smoke_version(FIGURES[name]) if smoke else FIGURES[name]
     out = Path(out) / name
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -127,6 +135,7 @@ def register(sub):
     p.add_argument("--seeds", type=int, default=None, help="seeds per figure (default 16; 2 with --quick)")
     p.add_argument("--out", default="results/repro")
     p.add_argument("--quick", action="store_true", help="fewer seeds, for a quick check of every figure")
+    p.add_argument("--smoke", action="store_true", help="100 steps per figure: checks the pipeline only")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd)
 
@@ -138,5 +147,5 @@ def _cmd(args):
         raise InputError("--seeds", f"must be >= 1, got {seeds}")
     names = sorted(FIGURES) if args.figure == "all" else [args.figure]
     for n in names:
-        s = run_figure(n, seeds, args.out, args.quick, progress=not args.quiet)
+        s = run_figure(n, seeds, args.out, progress=not args.quiet, smoke=args.smoke)
         print(json.dumps({"figure": n, "final": s["final"], "wall_s": round(s["wall_s"], 1)}))

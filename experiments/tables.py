@@ -1,0 +1,76 @@
+"""Markdown tables for the README from the JSON that the experiments wrote.
+
+    python experiments/tables.py [--results results]
+"""
+import argparse
+import json
+from pathlib import Path
+
+
+def fmt(v, nd=3):
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+def bench_table(rows):
+    out = ["| case | lattice | agents | batch | devices | claim | agent-steps/s | compile s | vs sequential |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['case']} | {r['lattice']} | {r['agents']} | {r['batch']} | {r.get('devices', 1)} | {r['claim']} | "
+                   f"{r['agent_steps_per_s'] / 1e6:.2f} M | {r['compile_s']:.1f} | "
+                   f"{fmt(r.get('speedup_vs_sequential'), 0)}x |")
+    return "\n".join(out)
+
+
+def geodesic_table(g):
+    out = ["| map | queries | metric | max error | mean rel. error | time per query |", "|---|---|---|---|---|---|"]
+    for name, r in g.get("octile", {}).items():
+        out.append(f"| {name} | {r['queries']} | octile | {r['max_abs_err']:.1e} (abs) | - | {r['s_per_query'] * 1e3:.1f} ms |")
+    for name, r in g.get("euclidean", {}).items():
+        out.append(f"| {name} | {r['queries']} | Euclidean vs Polyanya | {100 * r['max_rel_err']:.3f} % (rel) | "
+                   f"{100 * r['mean_rel_err']:.4f} % | {r['s_per_query'] * 1e3:.0f} ms (+{r['build_s']:.1f} s build) |")
+    return "\n".join(out)
+
+
+def repro_table(d):
+    out = ["| figure | seeds | path found | single path | no-loop path | median ratio | loops (>=1) | other |",
+           "|---|---|---|---|---|---|---|---|"]
+    for fig in sorted(p.name for p in d.iterdir() if (p / "summary.json").exists()):
+        s = json.loads((d / fig / "summary.json").read_text())
+        for label in ("readout", "final"):
+            o = s[label]
+            other = []
+            if "all_connected_fraction" in s and label == "final":
+                other.append(f"all 4 connected {fmt(s['all_connected_fraction'], 2)}, network/MST {fmt(s['median_network_ratio'], 3)}")
+            if "phases" in s and label == "final":
+                other.append("clearance off/on/stronger " + "/".join(fmt(p["median_clearance_mean"], 2) for p in s["phases"].values())
+                             + f", rises strictly: {fmt(s['clearance_rises_strictly'])}, path found "
+                             + "/".join(fmt(p["path_found_fraction"], 2) for p in s["phases"].values()))
+            if "solid_baseline" in s:
+                b = s["solid_baseline"][label]
+                other.append(f"solid baseline: no-loop path {fmt(b['no_loop_path_fraction'], 2)}, loops {fmt(b['loops_fraction'], 2)}, ratio {fmt(b['median_length_ratio'])}")
+            out.append(f"| {fig} ({label}) | {o['seeds']} | {fmt(o['path_found_fraction'], 2)} | {fmt(o['single_path_fraction'], 2)} | "
+                       f"{fmt(o['no_loop_path_fraction'], 2)} | {fmt(o['median_length_ratio'])} | {fmt(o['loops_fraction'], 2)} | {'; '.join(other)} |")
+    return "\n".join(out)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--results", default="results")
+    a = ap.parse_args()
+    r = Path(a.results)
+    for f in sorted(r.glob("bench*.json")):
+        print(f"\n{f}:\n" + bench_table(json.loads(f.read_text())))
+    if (r / "geodesic.json").exists():
+        print("\n" + geodesic_table(json.loads((r / "geodesic.json").read_text())))
+    if (r / "repro").exists():
+        print("\n" + repro_table(r / "repro"))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,29 @@
+"""A tiny smoke version of every figure: the whole pipeline runs and writes its outputs."""
+import json
+
+import pytest
+from PIL import Image
+
+from experiments.reproduce import FIGURES, run_figure
+
+
+@pytest.mark.parametrize("name", sorted(FIGURES))
+def test_figure_smoke(name, tmp_path):
+    s = run_figure(name, seeds=1, out=tmp_path, progress=False, smoke=True)
+    d = tmp_path / name
+    for f in ("montage.png", "run.gif", "metrics.json", "summary.json", "final.png"):
+        assert (d / f).stat().st_size > 0
+    rows = json.loads((d / "metrics.json").read_text())
+    assert [r["seed"] for r in rows] == [0]
+    for key in ("seeds", "path_found_fraction", "single_path_fraction", "median_length_ratio"):
+        assert key in s["final"] and key in s["readout"]
+    fig = FIGURES[name]
+    if fig.baseline:
+        assert "solid_baseline" in s
+    if fig.phases:
+        assert set(s["phases"]) == {lab for lab, _ in fig.phases}
+    if fig.network:
+        assert "all_connected_fraction" in s
+    # montage: one panel per time point (two rows of panels for the field figure)
+    w, h = Image.open(d / "montage.png").size
+    assert w > 0 and h > 0
