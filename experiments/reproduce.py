@@ -15,6 +15,7 @@ import math
 import time
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 
 from physarum_jax.arena import load_arena
@@ -39,7 +40,9 @@ class Figure:
     phases: tuple = ()       # (label, step) points at which to measure (Fig. 5)
     baseline: bool = False   # also run with solid obstacles on the same arena (Figs. 7/8)
     field: bool = False      # render the gradient field (Fig. 8)
+    wall_depth: int = 1      # repellent sites: wall px within this many px of the arena
     after: int = 0           # outcomes measured on snapshots after this step (Figs. 3/4)
+    arms: tuple = ()         # (label, wall factor after each sidecar event): arms run side by side (Fig. 5)
 
 
 FIGURES = {
@@ -47,8 +50,12 @@ FIGURES = {
     "fig2": Figure("fig2", 4500, 50, (1, 150, 411, 4292), 4, network=True),
     "fig3": Figure("fig3", 8000, 100, (4000, 4500, 5500, 8000), 4, pair=(0, 3), after=4000),
     "fig4": Figure("fig4", 8000, 100, (4000, 4500, 5500, 8000), 4, pair=(0, 2), after=4000),
+    # Fig. 5 runs the paper's sequence (off, on at 5000, x2 at 7500) beside two controls on
+    # the same seeds (repellent never on; on at 5000 but never stronger), so that the
+    # repellent's effect is not confounded with the blob's own continued shrinking.
     "fig5": Figure("fig5", 10000, 100, (1, 1, 146, 506, 2546, 4579, 5946, 9376), 4,
-                   phases=(("off", 5000), ("on", 7500), ("stronger", 10000))),
+                   phases=(("off", 5000), ("on", 7500), ("stronger", 10000)),
+                   arms=(("stronger", (1.0, 2.0)), ("on", (1.0, 1.0)), ("off", (0.0, 0.0)))),
     "fig6": Figure("fig6", 5500, 50, (1, 128, 239, 368, 2199, 5032), 3),
     "fig7": Figure("fig7", 17000, 100, (1, 90, 1560, 4350, 5730, 7050, 8240, 17000), 4, baseline=True),
     "fig8": Figure("fig8", 17000, 100, (1, 2000, 5000, 9000, 13000, 17000), 3, baseline=True, field=True),
@@ -63,6 +70,15 @@ def _frac(xs):
 def _median(xs):
     xs = [x for x in xs if x is not None and not (isinstance(x, float) and math.isnan(x))]
     return float(np.median(xs)) if xs else None
+
+
+def _slice(res, lo, hi):
+    """Runs lo..hi of a batch result (for figures that run several arms side by side)."""
+    import jax
+    state = jax.tree_util.tree_map(lambda x, ax: x[lo:hi] if ax == 0 else x, res.state, res.state_axes,
+                                   is_leaf=lambda x: x is None)
+    return dataclasses.replace(res, seeds=res.seeds[lo:hi], state=state, population=res.population[lo:hi],
+                               moved=res.moved[lo:hi], occ=res.occ[lo:hi], trail=res.trail[lo:hi])
 
 
 def outcome(rows, prefix=""):
@@ -90,10 +106,19 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     arena = load_arena(ARENAS / f"{fig.arena}.png")
-    model = Model.build(arena)
+    model = Model.build(arena, wall_depth=fig.wall_depth)
     seed_list = list(range(seeds))
-    res = run_batch(model, model.params(), seed_list, fig.steps, fig.every, chunk_steps=1000,
-                    field_frames=fig.field, progress=progress, checkpoint_dir=out / "checkpoint", desc=name)
+    base = model.params()
+    arms = fig.arms or (("main", None),)
+    plist, run_seeds = [], []
+    for _, factors in arms:
+        p = base if factors is None else dataclasses.replace(base, wall_event_factor=jnp.asarray(factors, jnp.float32))
+        plist += [p] * len(seed_list)
+        run_seeds += seed_list
+    full = run_batch(model, plist, run_seeds, fig.steps, fig.every, chunk_steps=1000, field_frames=fig.field,
+                     progress=progress, checkpoint_dir=out / "checkpoint", desc=name)
+    n = len(seed_list)
+    res = _slice(full, 0, n)          # the first arm is the paper's sequence
     opt = ArenaOptimum(arena)
     rows = seed_metrics(res, opt, fig.pair, fig.after)
     summary = {"figure": name, "arena": f"arenas/{fig.arena}.png", "steps": fig.steps, "pair": [p + 1 for p in fig.pair],
@@ -113,7 +138,19 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
                 r[f"phase_{label}"] = p
             summary["phases"][label] = {"step": int(res.t[i]), **outcome(ph)}
         cl = [summary["phases"][lab]["median_clearance_mean"] for lab, _ in fig.phases]
-        summary["clearance_rises_strictly"] = bool(all(c is not None for c in cl) and all(a < b for a, b in zip(cl, cl[1:])))
+        summary["phase_clearance_rises_strictly"] = bool(all(c is not None for c in cl) and all(a < b for a, b in zip(cl, cl[1:])))
+    if fig.arms:
+        summary["arms"], by_label = {}, {}
+        for k, (label, factors) in enumerate(arms):
+            by_label[label] = rows if k == 0 else seed_metrics(_slice(full, k * n, (k + 1) * n), opt, fig.pair)
+            summary["arms"][label] = {"wall_factors": list(factors), **outcome(by_label[label])}
+            if k:
+                write_json(out / f"metrics_{label}.json", by_label[label])
+        order = ("off", "on", "stronger")
+        cl = [summary["arms"][lab]["median_clearance_mean"] for lab in order]
+        summary["clearance_rises_strictly"] = bool(all(c is not None for c in cl) and cl[0] < cl[1] < cl[2])
+        per_seed = zip(*([r["clearance_mean"] for r in by_label[lab]] for lab in order))
+        summary["seeds_clearance_rising"] = _frac([None not in c and c[0] < c[1] < c[2] for c in per_seed])
     if fig.baseline:
         solid = load_arena(ARENAS / f"{fig.arena}.png", obstacle_mode="solid", coverage="habitable")
         sm = Model.build(solid)

@@ -93,6 +93,7 @@ class BatchResult:
     moved: np.ndarray            # (B, n) float32 fraction of agents that moved at that step (0 at t=0)
     occ: np.ndarray              # (B, n, H, W) bool (empty when frames are off)
     trail: np.ndarray            # (B, n, H, W) float32 (empty unless field frames are on)
+    state_axes: State = None     # which state leaves carry the batch axis (0) and which not (None)
 
 
 def _divisor_at_most(n, k):
@@ -165,7 +166,7 @@ def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=Tr
     occ = np.concatenate([_bt(s.occ, len(pseeds)) for s in snaps], 1)[:b] if frames else np.zeros((b, 0, 0, 0), bool)
     tr = (np.concatenate([_bt(s.trail, len(pseeds)) for s in snaps], 1)[:b] if field_frames
           else np.zeros((b, 0, 0, 0), np.float32))
-    return BatchResult(seeds, host, t, pop, mv, occ, tr)
+    return BatchResult(seeds, host, t, pop, mv, occ, tr, runner.state_axes)
 
 
 def _bt(x, b):

@@ -153,6 +153,7 @@ class Static:
     adapt_window: int = 9         # 6.3 division / removal neighbourhood
     exposure_window: int = 11     # 6.2 obstacle exposure window
     claim: str = "scatter"        # "scatter" (scatter-min) or "sort" (sort-and-claim); same winners
+    wall_depth: int = 1           # ours: wall repellent sites are wall px within this many px of the arena
 
     def __post_init__(self):
         if self.claim not in ("scatter", "sort"):

@@ -12,12 +12,13 @@ import numpy as np
 from scipy import ndimage
 
 from .params import PAPER_DEFAULTS
+from .state import wall_sites
 
 _NB = [(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dx, dy) != (0, 0)]
 
 
 class SequentialModel:
-    def __init__(self, arena, seed, params: dict | None = None):
+    def __init__(self, arena, seed, params: dict | None = None, wall_depth=1):
         self.p = {k: v[0] for k, v in PAPER_DEFAULTS.items()}
         self.p.update(arena.params)
         self.p.update(params or {})
@@ -25,7 +26,7 @@ class SequentialModel:
         self.h, self.w = arena.shape
         wall = arena.wall
         self.passable = ~wall
-        self.wall_edge = wall & ndimage.binary_dilation(~wall, structure=np.ones((3, 3), bool))
+        self.wall_edge = wall_sites(wall, wall_depth)
         self.obstacle = arena.obstacle
         self.sources = arena.sources > 0
         cells = np.flatnonzero(arena.coverable)

@@ -18,14 +18,20 @@ class Geometry:
 
     passable: jax.Array       # (H, W) bool: an agent may stand here
     coverable: jax.Array      # (H, W) bool: initial blob cells
-    wall_edge: jax.Array      # (H, W) float32: 1 at wall px 8-adjacent to passable px (repellent sites)
+    wall_edge: jax.Array      # (H, W) float32: 1 at repellent sites, the wall px within
+                              # Static.wall_depth (Chebyshev px) of a passable px
     obstacle: jax.Array       # (H, W) bool: exposure-mode obstacle px
     source_labels: jax.Array  # (H, W) int32: 0 none, k = source k
 
 
-def make_geometry(arena) -> Geometry:
+def wall_sites(wall, depth=1):
+    """(H, W) bool: wall px within ``depth`` (Chebyshev) px of a non-wall px."""
+    return wall & ndimage.binary_dilation(~wall, structure=np.ones((3, 3), bool), iterations=depth)
+
+
+def make_geometry(arena, wall_depth=1) -> Geometry:
     wall = arena.wall
-    edge = wall & ndimage.binary_dilation(~wall, structure=np.ones((3, 3), bool))
+    edge = wall_sites(wall, wall_depth)
     return Geometry(
         passable=jnp.asarray(~wall),
         coverable=jnp.asarray(arena.coverable),

@@ -72,7 +72,7 @@ class Model:
         # Ours: 5 % headroom for divisions (the blob only shrinks on the whole); overflow is counted.
         cap = capacity or int(arena.population * 1.05) + 64
         static = Static(h, w, cap, arena.n_sources, claim=claim, **windows)
-        return cls(arena, static, make_geometry(arena))
+        return cls(arena, static, make_geometry(arena, static.wall_depth))
 
     def params(self, overrides=None, src="parameters") -> Params:
         return make_params(self.arena, overrides, src)
