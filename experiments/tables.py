@@ -37,20 +37,30 @@ def geodesic_table(g):
     return "\n".join(out)
 
 
+def _summaries(d):
+    """figure name -> summary dict, from results/repro/figN/summary.json or docs/results/repro/figN.json."""
+    out = {}
+    for p in sorted(d.iterdir()):
+        f = p / "summary.json" if p.is_dir() else p
+        if f.exists() and f.suffix == ".json":
+            out[p.stem if not p.is_dir() else p.name] = json.loads(f.read_text())
+    return out
+
+
 def repro_table(d):
     out = ["| figure | seeds | path found | single path | no-loop path | median ratio | loops (>=1) | other |",
            "|---|---|---|---|---|---|---|---|"]
-    for fig in sorted(p.name for p in d.iterdir() if (p / "summary.json").exists()):
-        s = json.loads((d / fig / "summary.json").read_text())
+    for fig, s in _summaries(d).items():
         for label in ("readout", "final"):
             o = s[label]
             other = []
             if "all_connected_fraction" in s and label == "final":
                 other.append(f"all 4 connected {fmt(s['all_connected_fraction'], 2)}, network/MST {fmt(s['median_network_ratio'], 3)}")
-            if "phases" in s and label == "final":
-                other.append("clearance off/on/stronger " + "/".join(fmt(p["median_clearance_mean"], 2) for p in s["phases"].values())
-                             + f", rises strictly: {fmt(s['clearance_rises_strictly'])}, path found "
-                             + "/".join(fmt(p["path_found_fraction"], 2) for p in s["phases"].values()))
+            if "arms" in s and label == "final":
+                arms = [s["arms"][k] for k in ("off", "on", "stronger")]
+                other.append("at the last step, arms off/on/stronger: clearance mean " + "/".join(fmt(a["median_clearance_mean"], 2) for a in arms)
+                             + f" (rises strictly: {fmt(s['clearance_rises_strictly'])}; in {fmt(s['seeds_clearance_rising'], 2)} of seeds), path found "
+                             + "/".join(fmt(a["path_found_fraction"], 2) for a in arms))
             if "solid_baseline" in s:
                 b = s["solid_baseline"][label]
                 other.append(f"solid baseline: no-loop path {fmt(b['no_loop_path_fraction'], 2)}, loops {fmt(b['loops_fraction'], 2)}, ratio {fmt(b['median_length_ratio'])}")

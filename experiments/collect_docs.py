@@ -1,0 +1,30 @@
+"""Copy what the README shows from results/ (ignored by git) into docs/ (committed).
+
+    python experiments/collect_docs.py [--results results] [--docs docs]
+"""
+import argparse
+import shutil
+from pathlib import Path
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--results", default="results")
+    ap.add_argument("--docs", default="docs")
+    a = ap.parse_args()
+    res, docs = Path(a.results), Path(a.docs)
+    (docs / "figures").mkdir(parents=True, exist_ok=True)
+    (docs / "results" / "repro").mkdir(parents=True, exist_ok=True)
+    for d in sorted((res / "repro").glob("fig*")):
+        if (d / "summary.json").exists():
+            shutil.copy(d / "montage.png", docs / "figures" / f"{d.name}.png")
+            shutil.copy(d / "summary.json", docs / "results" / "repro" / f"{d.name}.json")
+    for f in list(res.glob("bench*.json")) + list(res.glob("geodesic*.json")) + list(res.glob("reference_drift.json")):
+        shutil.copy(f, docs / "results" / f.name)
+    for d in res.glob("tune*"):
+        if (d / "tune.json").exists():
+            shutil.copy(d / "tune.json", docs / "results" / f"{d.name}.json")
+
+
+if __name__ == "__main__":
+    main()
