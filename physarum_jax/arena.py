@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -144,14 +143,8 @@ def _check_type(src, where, value, typ):
 
 
 def load_sidecar(path: Path) -> dict:
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise InputError(path, f"cannot read sidecar ({e})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(path, f"invalid TOML ({e})") from None
+    from .io import read_toml
+    data = read_toml(path, "sidecar")
     unknown = set(data) - {"arena", "params", "events"}
     if unknown:
         raise InputError(path, f"unknown section or key {sorted(unknown)[0]!r}; "

@@ -7,6 +7,19 @@ import tempfile
 from pathlib import Path
 
 
+def read_toml(path, what) -> dict:
+    """Parse a TOML file; an unreadable file or bad TOML is one InputError naming it."""
+    import tomllib
+    from .errors import InputError
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(path, f"cannot read {what} ({e})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(path, f"invalid TOML ({e})") from None
+
+
 def _atomic(path, write):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -29,14 +29,13 @@ import io
 import itertools
 import json
 import math
-import tomllib
 from pathlib import Path
 
 import jax
 import numpy as np
 
 from .errors import InputError
-from .io import write_json, write_text
+from .io import read_toml, write_json, write_text
 from .params import INT_PARAMS, check_param_overrides
 
 SPEC_KEYS = {"arena", "steps", "every", "seeds", "memory_gb", "params", "grid", "random", "population"}
@@ -51,12 +50,7 @@ METRIC_KEYS = ("final_population", "overflow", "path_found", "single_path", "n_l
 def load_spec(path) -> dict:
     """Parse and validate a sweep spec; every problem is reported before any work starts."""
     path = Path(path)
-    try:
-        spec = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise InputError(path, f"cannot read sweep spec ({e})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(path, f"invalid TOML ({e})") from None
+    spec = read_toml(path, "sweep spec")
     for k in spec:
         if k not in SPEC_KEYS:
             raise InputError(path, f"unknown key {k!r}; allowed: {sorted(SPEC_KEYS)}")

@@ -21,7 +21,6 @@ centred-rank fitness shaping; optax's adam takes the step in normalised coordina
 from __future__ import annotations
 
 import json
-import tomllib
 from pathlib import Path
 
 import jax
@@ -38,13 +37,9 @@ KEYS = {"arena": str, "steps": int, "generations": int, "pairs": int, "seeds": i
 
 
 def load_tune_spec(path):
+    from .io import read_toml
     path = Path(path)
-    try:
-        spec = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise InputError(path, f"cannot read tune spec ({e})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(path, f"invalid TOML ({e})") from None
+    spec = read_toml(path, "tune spec")
     for k, v in spec.items():
         if k not in KEYS:
             raise InputError(path, f"unknown key {k!r}; allowed: {sorted(KEYS)}")

@@ -3,8 +3,9 @@ import json
 from pathlib import Path
 
 import numpy as np
+
+from experiments.draw_arenas import tiny_room
 import pytest
-from PIL import Image
 
 from physarum_jax.cli import main
 
@@ -14,12 +15,7 @@ DATA = Path(__file__).parent / "data"
 @pytest.fixture(scope="module")
 def tiny_png(tmp_path_factory):
     d = tmp_path_factory.mktemp("arena")
-    g = np.full((30, 44), 100, np.uint8)
-    g[2:-2, 2:-2] = 0
-    g[14:16, 5:7] = 255
-    g[14:16, 37:39] = 255
-    Image.fromarray(g).save(d / "tiny.png")
-    (d / "tiny.toml").write_text("[arena]\npopulation = 700\n")
+    tiny_room(d, population=700, name="tiny")
     return d / "tiny.png"
 
 

@@ -5,8 +5,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+from experiments.draw_arenas import tiny_room
 import pytest
-from PIL import Image
 
 from physarum_jax.errors import InputError
 from physarum_jax.sweep import load_spec, parameter_sets, read_results, run_sweep
@@ -28,12 +29,7 @@ ranges = { damping = [0.85, 0.95] }
 @pytest.fixture(scope="module")
 def spec_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("sweep")
-    g = np.full((30, 44), 100, np.uint8)
-    g[2:-2, 2:-2] = 0
-    g[14:16, 5:7] = 255
-    g[14:16, 37:39] = 255
-    Image.fromarray(g).save(d / "tiny.png")
-    (d / "tiny.toml").write_text("[arena]\npopulation = 600\n")
+    tiny_room(d, population=600, name="tiny")
     (d / "spec.toml").write_text(SPEC)
     return d
 

@@ -4,6 +4,8 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from experiments.draw_arenas import tiny_room
 import pytest
 
 from physarum_jax.gradients import record_agents, replay_field
@@ -67,13 +69,7 @@ def test_field_gradient_matches_finite_differences(small_model):
 
 
 def test_tune_one_generation(tmp_path):
-    from PIL import Image
-    g = np.full((30, 44), 100, np.uint8)
-    g[2:-2, 2:-2] = 0
-    g[14:16, 5:7] = 255
-    g[14:16, 37:39] = 255
-    Image.fromarray(g).save(tmp_path / "t.png")
-    (tmp_path / "t.toml").write_text("[arena]\npopulation = 500\n")
+    tiny_room(tmp_path, population=500, name="t")
     (tmp_path / "spec.toml").write_text("""
 arena = "t.png"
 steps = 100
