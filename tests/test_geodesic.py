@@ -120,7 +120,9 @@ def _anyangle_rows(name):
 @pytest.mark.parametrize("name", ["AR0500SR", "maze512-2-5", "random512-20-0"])
 def test_anyangle_maps_sample(name):
     fs = FreeSpace(read_map(SHARED / "anyangle" / f"{name}.map"))
-    for s, g, ref in _anyangle_rows(name)[:3]:
+    rows = _anyangle_rows(name)
+    # rows 55 and 109 of random512-20-0 start on a pinch point / squeeze past one (regressions)
+    for s, g, ref in [rows[i] for i in (0, 1, 2, 55, 109)]:
         got = fs.shortest(s, g)[0]
         assert ref - 1e-6 <= got <= ref * 1.001     # never shorter than the optimum; within 0.1 %
 

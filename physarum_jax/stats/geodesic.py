@@ -268,8 +268,13 @@ class FreeSpace:
         if float(x).is_integer() and float(y).is_integer():
             x, y = int(x), int(y)
             base = y * (self.w + 1) + x
-            ids = [base] + ([int(self._alt[base])] if self._alt[base] >= 0 else [])
-            return ids, [0.0] * len(ids)
+            if self._alt[base] < 0:
+                return [base], [0.0]
+            # A query point on a pinch point belongs to the cell whose top-left corner it is
+            # (the Moving AI convention: scenario cell (x, y) is the corner point (x, y)).
+            if self.cell_free(x, y):
+                return [int(self._endpoint(np.array([base]), 1, 1)[0])], [0.0]
+            return [base, int(self._alt[base])], [0.0, 0.0]
         ids, costs = [], []
         for cx in (math.floor(x), math.ceil(x)):
             for cy in (math.floor(y), math.ceil(y)):
@@ -301,7 +306,9 @@ class FreeSpace:
         start, goal = (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1]))
         if not (self.point_free(start) and self.point_free(goal)):
             return math.inf, None
-        if self.segment_free(start, goal):
+        on_pinch = any(float(p[0]).is_integer() and float(p[1]).is_integer() and self.is_pinch(int(p[0]), int(p[1]))
+                       for p in (start, goal))
+        if not on_pinch and self.segment_free(start, goal):
             return math.hypot(goal[0] - start[0], goal[1] - start[1]), np.array([start, goal])
         if self._graph is None:
             self._build()
@@ -322,26 +329,49 @@ class FreeSpace:
         path = [g_ids[k]]
         while pred[path[-1]] != n:
             path.append(int(pred[path[-1]]))
-        pts = [start] + [self._node_xy(v) for v in path[::-1]] + [goal]
-        pts = self._pull(pts)
+        ids = path[::-1]
+        pts = [self._node_xy(v) for v in ids]
+        # Lattice query points are graph nodes themselves (keeping their pinch side).
+        if tuple(map(float, pts[0])) != start:
+            pts, ids = [start] + pts, [None] + ids
+        if tuple(map(float, pts[-1])) != goal:
+            pts, ids = pts + [goal], ids + [None]
+        pts = self._pull(pts, ids)
         length = float(sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(pts[:-1], pts[1:])))
         return length, np.array(pts, float)
 
-    def _pull(self, pts):
+    def _side_ok(self, p, nid, d):
+        """A segment leaving lattice point ``p`` (graph node ``nid``) in direction ``d`` uses that
+        node: at a pinch point this keeps string pulling from squeezing through it."""
+        if nid is None:
+            return True
+        base = int(p[1]) * (self.w + 1) + int(p[0])
+        if self._alt[base] < 0:
+            return True
+        dx, dy = np.sign(d[0]), np.sign(d[1])
+        return int(self._endpoint(np.array([base]), dx, dy)[0]) == nid
+
+    def _visible(self, p, ip, q, iq):
+        d = (q[0] - p[0], q[1] - p[1])
+        return (self.segment_free(p, q) and self._side_ok(p, ip, d)
+                and self._side_ok(q, iq, (-d[0], -d[1])))
+
+    def _pull(self, pts, ids):
         """Greedy line-of-sight string pulling, repeated until no vertex can be dropped."""
         changed = True
         while changed and len(pts) > 2:
             changed = False
-            out = [pts[0]]
+            out, oid = [pts[0]], [ids[0]]
             i = 0
             while i < len(pts) - 1:
                 j = i + 1
-                while j + 1 < len(pts) and self.segment_free(pts[i], pts[j + 1]):
+                while j + 1 < len(pts) and self._visible(pts[i], ids[i], pts[j + 1], ids[j + 1]):
                     j += 1
                 changed |= j > i + 1
                 out.append(pts[j])
+                oid.append(ids[j])
                 i = j
-            pts = out
+            pts, ids = out, oid
         return pts
 
 
