@@ -89,7 +89,8 @@ def outcome(rows, prefix=""):
             "median_length_ratio": _median(g("length_ratio")),
             "median_n_loops": _median(g("n_loops")),
             "loops_fraction": _frac([n is not None and n >= 1 for n in g("n_loops")]),
-            "median_clearance_mean": _median(g("clearance_mean"))}
+            "median_clearance_mean": _median(g("clearance_mean")),
+            "median_clearance_min": _median(g("clearance_min"))}
 
 
 def smoke_version(fig, steps=100, every=50):

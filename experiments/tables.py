@@ -59,6 +59,7 @@ def repro_table(d):
             if "arms" in s and label == "final":
                 arms = [s["arms"][k] for k in ("off", "on", "stronger")]
                 other.append("at the last step, arms off/on/stronger: clearance mean " + "/".join(fmt(a["median_clearance_mean"], 2) for a in arms)
+                             + ", min " + "/".join(fmt(a.get("median_clearance_min"), 2) for a in arms)
                              + f" (rises strictly: {fmt(s['clearance_rises_strictly'])}; in {fmt(s['seeds_clearance_rising'], 2)} of seeds), path found "
                              + "/".join(fmt(a["path_found_fraction"], 2) for a in arms))
             if "solid_baseline" in s:
