@@ -171,7 +171,7 @@ def register(sub):
     p = sub.add_parser("reproduce", help="reproduce a figure of the paper (fig1..fig8, or all)")
     p.add_argument("figure", choices=sorted(FIGURES) + ["all"])
     p.add_argument("--seeds", type=int, default=None, help="seeds per figure (default 16; 2 with --quick)")
-    p.add_argument("--out", default="results/repro")
+    p.add_argument("--out", help="output folder (default results/repro, results/repro-quick with --quick)")
     p.add_argument("--quick", action="store_true", help="fewer seeds, for a quick check of every figure")
     p.add_argument("--smoke", action="store_true", help="100 steps per figure: checks the pipeline only")
     p.add_argument("--quiet", action="store_true")
@@ -184,6 +184,9 @@ def _cmd(args):
     if seeds < 1:
         raise InputError("--seeds", f"must be >= 1, got {seeds}")
     names = sorted(FIGURES) if args.figure == "all" else [args.figure]
+    out = args.out or ("results/repro-quick" if args.quick else ("results/repro-smoke" if args.smoke else "results/repro"))
+    t0 = time.perf_counter()
     for n in names:
-        s = run_figure(n, seeds, args.out, progress=not args.quiet, smoke=args.smoke)
+        s = run_figure(n, seeds, out, progress=not args.quiet, smoke=args.smoke)
         print(json.dumps({"figure": n, "final": s["final"], "wall_s": round(s["wall_s"], 1)}))
+    print(f"{len(names)} figure(s), {seeds} seed(s) each, in {time.perf_counter() - t0:.0f} s; outputs in {out}/")
