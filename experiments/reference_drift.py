@@ -19,6 +19,7 @@ from conftest import small_kind  # noqa: E402
 from physarum_jax.arena import arena_from_masks  # noqa: E402
 from physarum_jax.batch import run_batch  # noqa: E402
 from physarum_jax.io import write_json  # noqa: E402
+from physarum_jax.report import json_safe  # noqa: E402
 from physarum_jax.reference import SequentialModel  # noqa: E402
 from physarum_jax.stats.metrics import ArenaOptimum, path_metrics  # noqa: E402
 from physarum_jax.step import Model  # noqa: E402
@@ -54,6 +55,7 @@ def main():
                         "final": [{k: m[k] for k in keys} for m in par_metrics]},
            "sequential": {"moved_fraction": float(np.mean(seq_frac)), "population_mean": np.mean(seq_pop, 0).tolist(),
                           "final": [{k: m[k] for k in keys} for m in seq_metrics]}}
+    rep = json_safe(rep)
     write_json(a.out, rep)
     print(json.dumps({k: v for k, v in rep.items() if k != "t"}, indent=1))
 

@@ -32,9 +32,9 @@ from _common import SMOKE, arena_path
 from physarum_jax.sweep import read_results, run_sweep
 
 work = Path(tempfile.mkdtemp())
-offsets = [5.0, 7.0] if SMOKE else [5.0, 7.0, 9.0, 11.0]
-angles = [30.0, 45.0] if SMOKE else [22.5, 45.0, 60.0]
-steps, every, seeds = (150, 50, 2) if SMOKE else (5000, 100, 4)
+offsets = [5.0, 7.0] if SMOKE else [5.0, 7.0, 9.0]
+angles = [30.0, 45.0] if SMOKE else [30.0, 45.0, 60.0]
+steps, every, seeds = (150, 50, 2) if SMOKE else (4000, 100, 2)
 spec = work / "spec.toml"
 spec.write_text(f"""
 arena = "{arena_path()}"

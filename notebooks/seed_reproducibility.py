@@ -34,7 +34,7 @@ from physarum_jax.studies import bootstrap_ci, seeds_needed
 
 arena = load_arena(arena_path())
 model = Model.build(arena)
-steps, every, n = (150, 50, 4) if SMOKE else (5000, 100, 16)
+steps, every, n = (150, 50, 4) if SMOKE else (4000, 100, 8)
 
 # %% [markdown]
 # ## Bitwise equality across batch composition

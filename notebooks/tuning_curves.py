@@ -31,7 +31,7 @@ from _common import SMOKE, arena_path
 from physarum_jax.tune import Tuner, load_tune_spec
 
 work = Path(tempfile.mkdtemp())
-gens, pairs, steps, held = (2, 2, 100, 2) if SMOKE else (8, 4, 3000, 8)
+gens, pairs, steps, held = (2, 2, 100, 2) if SMOKE else (4, 3, 3000, 4)
 (work / "tune.toml").write_text(f"""
 arena = "{arena_path()}"
 steps = {steps}
