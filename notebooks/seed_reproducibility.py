@@ -19,8 +19,6 @@
 #    number of seeds needed for a given interval width.
 
 # %%
-import matplotlib
-matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 

@@ -23,8 +23,6 @@
 import tempfile
 from pathlib import Path
 
-import matplotlib
-matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from _common import SMOKE, arena_path
