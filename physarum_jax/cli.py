@@ -83,7 +83,7 @@ def cmd_optimum(args):
 
     path = Path(args.arena)
     if str(path).endswith(".map"):
-        from .movingai import read_map, read_scen
+        from .movingai import read_map
         free = read_map(path)
         corner = True   # Moving AI convention: octile between cell centres, any-angle between corners
     else:

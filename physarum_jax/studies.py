@@ -2,7 +2,6 @@
 intervals, and how many seeds a given interval width needs."""
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 

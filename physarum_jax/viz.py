@@ -17,7 +17,7 @@ def arena_rgb(kind: np.ndarray) -> np.ndarray:
     return np.repeat(g[..., None], 3, -1)
 
 
-def frame_rgb(kind, occ, sources=None) -> np.ndarray:
+def frame_rgb(kind, occ) -> np.ndarray:
     """(H, W, 3) uint8: arena greys, occupied cells amber, source px white on top."""
     img = arena_rgb(kind)
     img[np.asarray(occ, bool)] = BLOB

@@ -2,7 +2,6 @@
 import json
 from pathlib import Path
 
-import numpy as np
 
 from experiments.draw_arenas import tiny_room
 import pytest

@@ -3,11 +3,10 @@ import math
 
 import jax
 import numpy as np
-import pytest
 
 from physarum_jax.arena import HABITABLE, SOURCE, WALL, arena_from_masks
 from physarum_jax.stats import blob, native
-from physarum_jax.stats.geodesic import Geodesic, octile_distances
+from physarum_jax.stats.geodesic import octile_distances
 from physarum_jax.stats.metrics import ArenaOptimum, network_metrics, path_metrics, series_metrics
 
 

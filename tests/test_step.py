@@ -1,8 +1,5 @@
 """The step and rollouts: invariants, determinism, batch/slot/chunk/resume equality."""
-import dataclasses
-
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 

@@ -157,7 +157,6 @@ def _interior_lattice_points(x0, y0, x1, y1):
     dx, dy = x1 - x0, y1 - y0
     if not (float(x0).is_integer() and float(y0).is_integer() and float(x1).is_integer() and float(y1).is_integer()):
         pts = []
-        n = max(abs(dx), abs(dy))
         # Lattice points on a segment from a non-lattice start: check crossings of x = k.
         for k in range(math.ceil(min(x0, x1)), math.floor(max(x0, x1)) + 1):
             if dx:
@@ -169,7 +168,6 @@ def _interior_lattice_points(x0, y0, x1, y1):
                 t = (k - y0) / dy
                 if 0 < t < 1:
                     pts.append((round(x0), k))
-        del n
         return pts
     g = math.gcd(int(abs(dx)), int(abs(dy)))
     return [(int(x0 + dx * i // g), int(y0 + dy * i // g)) for i in range(1, g)]

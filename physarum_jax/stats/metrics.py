@@ -116,12 +116,17 @@ def frame_summary(occ, opt: ArenaOptimum, pair=(0, 1), closing=3) -> dict:
     ``single_path``: path found, no loop, and 95 % of the connecting component within
     SINGLE_PATH_RADIUS px of its own octile shortest path.  Uses the octile metric (exact
     Dijkstra between the sources' cells); the any-angle one is in :func:`path_metrics`."""
+    return _summary(occ, opt, pair, closing)[0]
+
+
+def _summary(occ, opt, pair, closing):
+    """(frame_summary dict, connecting component mask or None)."""
     mask, cm = _read(occ, opt, pair, closing)
     out = {"path_found": cm is not None, "n_loops": loops(mask), "population": int(np.asarray(occ).sum()),
            "blob_area": int(mask.sum()), "single_path": False, "octile_ratio": float("nan"),
            "path_spread": float("nan")}
     if cm is None:
-        return out
+        return out, None
     i, j = pair
     y0, x0, y1, x1 = _bbox(cm)
     a = tuple(int(v) for v in np.floor(opt.points[i]) - [x0, y0])
@@ -130,20 +135,19 @@ def frame_summary(occ, opt: ArenaOptimum, pair=(0, 1), closing=3) -> dict:
     out["octile_ratio"] = length / opt.octile(i, j)
     out["path_spread"] = spread_from_path(cm, poly + [x0, y0])
     out["single_path"] = bool(out["n_loops"] == 0 and out["path_spread"] <= SINGLE_PATH_RADIUS)
-    return out
+    return out, cm
 
 
 def path_metrics(occ, opt: ArenaOptimum, pair=(0, 1), closing=3) -> dict:
     """All metrics of one frame for the path between two sources (0-based indices)."""
-    out = frame_summary(occ, opt, pair, closing)
+    out, cm = _summary(occ, opt, pair, closing)
     i, j = pair
     opt_len, opt_poly = opt.pair(i, j)
     nan = float("nan")
     out.update(optimal_length=opt_len, path_length=nan, length_ratio=nan, hausdorff=nan,
                band_width=nan, clearance_min=nan, clearance_mean=nan)
-    if not out["path_found"]:
+    if cm is None:
         return out
-    _, cm = _read(occ, opt, pair, closing)
     length, poly = cropped_shortest(cm, opt.points[i], opt.points[j])
     out["path_length"] = length
     out["length_ratio"] = length / opt_len if opt_len > 0 else nan
