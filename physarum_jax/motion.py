@@ -49,29 +49,31 @@ def cell_of(pos, width):
     return cy * width + cx
 
 
-def propose(pos, heading, step_size, free):
-    """Forward proposals: new positions (2, C), target flat cells (C,), whether the target is
-    on the lattice, and whether it is also ``free`` (an (H, W) bool grid)."""
-    h, w = free.shape
+def propose(pos, heading, step_size, shape):
+    """Forward proposals: new positions (2, C) float32, target flat cells (C,) int32 (clamped)
+    and whether the target is on the (H, W) lattice (C,) bool."""
+    h, w = shape
     new = pos + step_size * heading
     cx, cy = cell_xy(new)
     inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h)
     cells = jnp.clip(cy, 0, h - 1) * w + jnp.clip(cx, 0, w - 1)
-    return new, cells, inside, inside & free.reshape(-1)[cells]
+    return new, cells, inside
 
 
-def motor(pos, heading, alive, occ, passable, prio, random_heading, step_size, claim):
+def motor(pos, heading, proposal, alive, occ, passable, prio, random_heading, claim):
     """One motor stage.  Returns (pos, heading, moved, new_cells, entered): ``entered`` is the
     (H, W) bool grid of cells a mover stands in now.
 
-    ``prio``: (C,) distinct uint32 from rng.priorities; ``random_heading``: (2, C) unit
-    vectors, the new heading of agents that could not move.
+    ``proposal``: :func:`propose` of ``pos`` and ``heading`` (the step computes it apart, see
+    step.py); ``prio``: (C,) distinct uint32 from rng.priorities; ``random_heading``: (2, C)
+    unit vectors, the new heading of agents that could not move.
     """
     h, w = passable.shape
     own = cell_of(pos, w)
+    new, cells, inside = proposal
     # One gather against "passable and empty at the start of the step"; the own cell is
     # occupied, so a move within it is recognised by comparing cells.
-    new, cells, inside, ok = propose(pos, heading, step_size, passable & ~occ)
+    ok = inside & (passable & ~occ).reshape(-1)[cells]
     same = inside & (cells == own)
     moved, entered = CLAIMS[claim](cells, prio, alive & (ok | same), h * w)
     pos = jnp.where(moved, new, pos)

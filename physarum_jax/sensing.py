@@ -13,24 +13,30 @@ def rotate(v, cos_a, sin_a):
     return jnp.stack([v[0] * cos_a - v[1] * sin_a, v[0] * sin_a + v[1] * cos_a])
 
 
-def sample(trail, x, y):
-    """Trail value at the cells holding continuous points (x, y), clamped to the lattice."""
-    h, w = trail.shape
+def cell_at(x, y, shape):
+    """Flat cell (C,) int32 holding the continuous points (x, y), clamped to the lattice."""
+    h, w = shape
     cx = jnp.clip(jnp.floor(x).astype(jnp.int32), 0, w - 1)
     cy = jnp.clip(jnp.floor(y).astype(jnp.int32), 0, h - 1)
-    return trail.reshape(-1)[cy * w + cx]
+    return cy * w + cx
 
 
-def read_sensors(trail, pos, heading, params):
-    """(FL, F, FR), each (C,) float32."""
+def sensor_cells(pos, heading, params, shape):
+    """(3, C) int32 flat cells under the FL, F and FR sensors of each agent."""
     sa = jnp.deg2rad(params.sensor_angle)
     c, s = jnp.cos(sa), jnp.sin(sa)
     so = params.sensor_offset
     x, y, dx, dy = pos[0], pos[1], heading[0], heading[1]
     lx, ly = dx * c + dy * s, dy * c - dx * s      # heading - SA
     rx, ry = dx * c - dy * s, dx * s + dy * c      # heading + SA
-    return (sample(trail, x + so * lx, y + so * ly), sample(trail, x + so * dx, y + so * dy),
-            sample(trail, x + so * rx, y + so * ry))
+    return jnp.stack([cell_at(x + so * lx, y + so * ly, shape), cell_at(x + so * dx, y + so * dy, shape),
+                      cell_at(x + so * rx, y + so * ry, shape)])
+
+
+def read_sensors(trail, cells):
+    """(FL, F, FR), each (C,) float32: the trail at :func:`sensor_cells`."""
+    flat = trail.reshape(-1)
+    return flat[cells[0]], flat[cells[1]], flat[cells[2]]
 
 
 def turn(fl, f, fr, u_rule, u_side, params):
@@ -47,9 +53,10 @@ def turn(fl, f, fr, u_rule, u_side, params):
     return jnp.where((f > fl) & (f > fr), 0, jnp.where((f < fl) & (f < fr), weakest, other))
 
 
-def sense(trail, pos, heading, u_rule, u_side, params):
-    """New headings (2, C) float32 unit vectors after the sensory stage."""
-    fl, f, fr = read_sensors(trail, pos, heading, params)
+def sense(trail, cells, heading, u_rule, u_side, params):
+    """New headings (2, C) float32 unit vectors after the sensory stage; ``cells`` from
+    :func:`sensor_cells` (the step computes them apart, see step.py)."""
+    fl, f, fr = read_sensors(trail, cells)
     d = turn(fl, f, fr, u_rule, u_side, params).astype(jnp.float32)
     ra = jnp.deg2rad(params.rotation_angle)
     new = rotate(heading, jnp.where(d == 0, 1.0, jnp.cos(ra)), d * jnp.sin(ra))

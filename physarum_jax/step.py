@@ -15,9 +15,10 @@ from .state import Geometry, State, init_state, make_geometry
 
 def _own_buffer(f, step, *args):
     """``f(*args)``, computed into a buffer of its own.  XLA:CPU otherwise fuses an elementwise
-    producer (here projection and deposit) into each gather that reads it and recomputes it per
-    read: the three sensor gathers then cost more than the rest of the step.  A ``cond`` on the
-    step counter, which is never batched, is a fusion boundary that survives vmap
+    producer into each gather that reads it: the field (projection, deposit) is recomputed per
+    sensor read, and a gather whose indices are computed in its own loop runs several times
+    slower than one reading them from memory (measured: README, Performance).  A ``cond`` on
+    the step counter, which is never batched, is a fusion boundary that survives vmap
     (``optimization_barrier`` is removed before fusion on CPU)."""
     return lax.cond(step >= 0, lambda a: f(*a), lambda a: f(*a), args)
 
@@ -28,20 +29,24 @@ def make_step(static: Static, geom: Geometry):
     def step(state: State, key) -> State:
         p = state.params
         s = state.t + 1  # the step being executed, 1-based
+        cap, shape = static.capacity, (static.height, static.width)
         sd = seeds(key, 8)
 
         trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window,
                               static.exposure_obstacles)
 
+        proposal = _own_buffer(functools.partial(motion.propose, shape=shape), s, state.pos, state.heading,
+                               p.step_size)
+        turn_bits = _own_buffer(functools.partial(agent_bits, n=cap), s, sd[1])
         pos, heading, moved, cells, entered = motion.motor(
-            state.pos, state.heading, state.alive, state.occ, geom.passable,
-            priorities(sd[0], static.capacity), random_directions(agent_bits(sd[1], static.capacity)),
-            p.step_size, static.claim)
-        occ = motion.occupancy(cells, state.alive, state.occ.shape)
+            state.pos, state.heading, proposal, state.alive, state.occ, geom.passable,
+            priorities(sd[0], cap), random_directions(turn_bits), static.claim)
+        occ = motion.occupancy(cells, state.alive, shape)
         trail = _own_buffer(field.deposit, s, trail, entered, p.deposit)
 
-        heading = sensing.sense(trail, pos, heading, to_uniform(agent_bits(sd[2], static.capacity)),
-                                to_uniform(agent_bits(sd[3], static.capacity)), p)
+        sensors = _own_buffer(functools.partial(sensing.sensor_cells, shape=shape), s, pos, heading, p)
+        heading = sensing.sense(trail, sensors, heading, to_uniform(agent_bits(sd[2], cap)),
+                                to_uniform(agent_bits(sd[3], cap)), p)
 
         trail = field.diffuse(trail, p.damping, static.diffusion_window)
 

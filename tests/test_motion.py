@@ -3,7 +3,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from physarum_jax.motion import claim_scatter, claim_sort, motor, occupancy
+from physarum_jax.motion import claim_scatter, claim_sort, motor, occupancy, propose
 from physarum_jax.rng import agent_bits, priorities
 
 
@@ -82,8 +82,9 @@ def _motor(pos, heading, occ_cells, passable):
     prio = jnp.arange(pos.shape[1], dtype=jnp.uint32)
     alive = jnp.ones(pos.shape[1], bool)
     new_heading = jnp.zeros_like(heading).at[1].set(1.0)      # what blocked agents turn to
-    return motor(pos, heading.astype(jnp.float32), alive, jnp.asarray(occ), jnp.asarray(passable),
-                 prio, new_heading, jnp.float32(1.0), "scatter"), w
+    heading = heading.astype(jnp.float32)
+    return motor(pos, heading, propose(pos, heading, jnp.float32(1.0), passable.shape), alive, jnp.asarray(occ),
+                 jnp.asarray(passable), prio, new_heading, "scatter"), w
 
 
 def test_blocked_moves():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from physarum_jax.params import make_params
-from physarum_jax.sensing import read_sensors, sense, turn
+from physarum_jax.sensing import read_sensors, sense, sensor_cells, turn
 
 P = make_params()
 
@@ -41,13 +41,15 @@ def test_sensor_positions_and_rotation():
     trail[27, 20] = 2.0
     pos = jnp.array([[20.5], [20.5]], jnp.float32)
     east = jnp.array([[1.0], [0.0]])
-    fl, f, fr = read_sensors(jnp.asarray(trail), pos, east, P)
+    cells = sensor_cells(pos, east, P, trail.shape)
+    fl, f, fr = read_sensors(jnp.asarray(trail), cells)
     assert (float(fl[0]), float(f[0]), float(fr[0])) == (5.0, 1.0, 2.0)
-    h = np.asarray(sense(jnp.asarray(trail), pos, east, jnp.ones(1) * 0.9, jnp.zeros(1), P))[:, 0]
+    h = np.asarray(sense(jnp.asarray(trail), cells, east, jnp.ones(1) * 0.9, jnp.zeros(1), P))[:, 0]
     assert np.allclose(h, [np.cos(-np.pi / 4), np.sin(-np.pi / 4)], atol=1e-6)   # rotated left by RA
 
 
 def test_sensor_off_lattice_reads_edge():
     trail = jnp.arange(100, dtype=jnp.float32).reshape(10, 10)
-    fl, f, fr = read_sensors(trail, jnp.array([[9.5], [5.5]]), jnp.array([[1.0], [0.0]]), P)
+    cells = sensor_cells(jnp.array([[9.5], [5.5]]), jnp.array([[1.0], [0.0]]), P, trail.shape)
+    fl, f, fr = read_sensors(trail, cells)
     assert float(f[0]) == float(trail[5, 9])
