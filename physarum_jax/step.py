@@ -13,7 +13,7 @@ from .rng import agent_bits, priorities, random_directions, seeds, to_uniform
 from .state import Geometry, State, init_state, make_geometry
 
 
-def _own_buffer(f, step, *args):
+def _own_buffer(step, f, *args):
     """``f(*args)``, computed into a buffer of its own.  XLA:CPU otherwise fuses an elementwise
     producer into each gather that reads it: the field (projection, deposit) is recomputed per
     sensor read, and a gather whose indices are computed in its own loop runs several times
@@ -31,22 +31,22 @@ def make_step(static: Static, geom: Geometry):
         s = state.t + 1  # the step being executed, 1-based
         cap, shape = static.capacity, (static.height, static.width)
         sd = seeds(key, 8)
+        own = functools.partial(_own_buffer, s)
 
         trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window,
                               static.exposure_obstacles)
 
-        proposal = _own_buffer(functools.partial(motion.propose, shape=shape), s, state.pos, state.heading,
-                               p.step_size)
-        turn_bits = _own_buffer(functools.partial(agent_bits, n=cap), s, sd[1])
+        proposal = own(functools.partial(motion.propose, shape=shape), state.pos, state.heading, p.step_size)
+        turn_bits = own(functools.partial(agent_bits, n=cap), sd[1])
         pos, heading, moved, cells, entered = motion.motor(
             state.pos, state.heading, proposal, state.alive, state.occ, geom.passable,
             priorities(sd[0], cap), random_directions(turn_bits), static.claim)
         occ = motion.occupancy(cells, state.alive, shape)
-        trail = _own_buffer(field.deposit, s, trail, entered, p.deposit)
+        trail = own(field.deposit, trail, entered, p.deposit)
 
-        sensors = _own_buffer(functools.partial(sensing.sensor_cells, shape=shape), s, pos, heading, p)
-        heading = sensing.sense(trail, sensors, heading, to_uniform(agent_bits(sd[2], cap)),
-                                to_uniform(agent_bits(sd[3], cap)), p)
+        sensors = own(functools.partial(sensing.sensor_cells, shape=shape), pos, heading, p)
+        u_rule, u_side = own(lambda a, b: (to_uniform(agent_bits(a, cap)), to_uniform(agent_bits(b, cap))), sd[2], sd[3])
+        heading = sensing.sense(trail, sensors, heading, u_rule, u_side, p)
 
         trail = field.diffuse(trail, p.damping, static.diffusion_window)
 
