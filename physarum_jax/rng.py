@@ -6,8 +6,11 @@ index for a fixed seed, so per-agent priorities drawn this way are distinct: tie
 impossible, which the claim kernels rely on.  (This is what keeps RNG off the hot path:
 threefry for every agent and every stream cost more than the rest of a step on CPU.)
 """
+import functools
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 _GOLDEN = 0x9E3779B9
 
@@ -52,7 +55,17 @@ def to_uniform(bits):
 
 
 _N_DIRECTIONS = 4096
-_ANGLES = (jnp.arange(_N_DIRECTIONS, dtype=jnp.float32) + 0.5) * (2 * jnp.pi / _N_DIRECTIONS)
+
+
+@functools.cache
+def direction_table():
+    """(cos, sin) of the 4096 equally spaced headings, numpy float32 (4096,) each, computed
+    once by XLA's own cos and sin (numpy's differ in the last bit of some entries).  Kept as
+    constants: computed in the step, XLA fuses the cos and sin into the gather that reads the
+    table and evaluates them per agent."""
+    with jax.ensure_compile_time_eval():
+        angles = (jnp.arange(_N_DIRECTIONS, dtype=jnp.float32) + 0.5) * (2 * jnp.pi / _N_DIRECTIONS)
+        return np.asarray(jnp.cos(angles)), np.asarray(jnp.sin(angles))
 
 
 def random_directions(bits):
@@ -60,4 +73,5 @@ def random_directions(bits):
 
     A table lookup: XLA:CPU's cos/sin cost more than the rest of the motor stage."""
     i = bits >> jnp.uint32(32 - 12)
-    return jnp.stack([jnp.cos(_ANGLES)[i], jnp.sin(_ANGLES)[i]])
+    cos, sin = direction_table()
+    return jnp.stack([jnp.asarray(cos)[i], jnp.asarray(sin)[i]])
