@@ -8,6 +8,7 @@ hosts call ``jax.distributed.initialize()`` first and every process sees the glo
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -101,24 +102,52 @@ def divisor_at_most(n, k):
     return max(d for d in range(1, min(n, k) + 1) if n % d == 0)
 
 
+def group_size_for(n_runs, n_devices, platform):
+    """Runs per compiled batch.  On several CPU devices, one run per device: a group of as many
+    runs as devices, groups in sequence (README, Performance: with more devices than cores,
+    several runs per device ran 2.5x slower than one).  Elsewhere, the whole batch at once."""
+    if platform == "cpu" and 1 < n_devices < n_runs:
+        return n_devices
+    return n_runs
+
+
 def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=True, field_frames=False,
-              progress=False, checkpoint_dir=None, n_devices=None, desc="simulate") -> BatchResult:
-    """Run ``len(seeds)`` simulations as one vmapped (and, on several devices, sharded) batch.
+              progress=False, checkpoint_dir=None, n_devices=None, desc="simulate", group_size=None) -> BatchResult:
+    """Run ``len(seeds)`` simulations as vmapped (and, on several devices, sharded) batches.
 
     ``params``: one Params for all, or a list (one per seed).  ``steps`` must be a multiple of
     ``every``.  Work is done in chunks of about ``chunk_steps``; with ``checkpoint_dir`` each
     finished chunk is saved and a rerun with the same arguments resumes after the last one.
+    Runs are made ``group_size`` at a time (default :func:`group_size_for`); results do not
+    depend on it.
     """
-    from .checkpoint import ChunkStore
     from .errors import InputError
 
     seeds = [int(s) for s in seeds]
     if steps % every:
         raise InputError("--steps", f"steps ({steps}) must be a multiple of the snapshot interval ({every})")
-    plist = params if isinstance(params, (list, tuple)) else [params] * len(seeds)
+    plist = list(params) if isinstance(params, (list, tuple)) else [params] * len(seeds)
     if len(plist) != len(seeds):
         raise ValueError("one parameter set per seed")
     ndev = n_devices or len(jax.devices())
+    size = group_size or group_size_for(len(seeds), ndev, jax.devices()[0].platform)
+    if size >= len(seeds):
+        return _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_frames, progress,
+                          checkpoint_dir, ndev, desc, {})
+    runners, parts = {}, []
+    starts = range(0, len(seeds), size)
+    for k, lo in enumerate(starts):
+        ck = None if checkpoint_dir is None else Path(checkpoint_dir) / f"group_{k:04d}"
+        parts.append(_run_group(model, plist[lo:lo + size], seeds[lo:lo + size], steps, every, chunk_steps,
+                                frames, field_frames, progress, ck, ndev, f"{desc} {k + 1}/{len(starts)}", runners))
+    return _concat(parts)
+
+
+def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_frames, progress, checkpoint_dir,
+               ndev, desc, runners) -> BatchResult:
+    """One compiled batch of runs; ``runners`` caches compiled programs across groups."""
+    from .checkpoint import ChunkStore
+
     if len(seeds) < ndev:
         ndev = len(seeds)   # a batch smaller than the mesh: one run per device, no padding
     pad = (-len(seeds)) % ndev
@@ -126,7 +155,10 @@ def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=Tr
     pbatch, axes = stack_params(pplist)
     n_total = steps // every
     n_chunk = divisor_at_most(n_total, max(1, chunk_steps // every))
-    runner = Batch(model, axes, every, n_chunk, frames, field_frames)
+    key = (repr(axes), len(pseeds), n_chunk)
+    if key not in runners:
+        runners[key] = Batch(model, axes, every, n_chunk, frames, field_frames)
+    runner = runners[key]
     init_keys, run_keys = runner.keys(pseeds)
     store = ChunkStore(checkpoint_dir, model, pseeds, pplist, steps, every, n_chunk) if checkpoint_dir else None
 
@@ -168,6 +200,18 @@ def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=Tr
     tr = (np.concatenate([_bt(s.trail, len(pseeds)) for s in snaps], 1)[:b] if field_frames
           else np.zeros((b, 0, 0, 0), np.float32))
     return BatchResult(seeds, host, t, pop, mv, occ, tr, runner.state_axes)
+
+
+def _concat(parts) -> BatchResult:
+    """Results of consecutive groups as one; every state leaf but ``t`` gets the batch axis."""
+    def batched(r):
+        return jax.tree_util.tree_map(lambda x, ax: x if ax == 0 else np.broadcast_to(x, (len(r.seeds),) + np.shape(x)),
+                                      r.state, r.state_axes, is_leaf=lambda x: x is None)
+    state = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *map(batched, parts))
+    axes = jax.tree_util.tree_map(lambda _: 0, parts[0].state_axes, is_leaf=lambda x: x is None)
+    cat = lambda f: np.concatenate([getattr(r, f) for r in parts])
+    return BatchResult([s for r in parts for s in r.seeds], state.replace(t=parts[0].state.t), parts[0].t,
+                       cat("population"), cat("moved"), cat("occ"), cat("trail"), axes.replace(t=None))
 
 
 def _bt(x, b):

@@ -120,7 +120,7 @@ def cmd_optimum(args):
 def build_parser():
     p = argparse.ArgumentParser(prog="physarum-jax", description=__doc__,
                                 epilog="physarum-jax --host-devices N CMD ... shards batches over N CPU devices "
-                                       "(fastest with N = runs per batch)")
+                                       "(one run per device; a larger batch runs in groups of N)")
     sub = p.add_subparsers(dest="cmd", required=True)
 
     r = sub.add_parser("run", help="run K seeds of one arena as a vmapped batch")

@@ -1,9 +1,11 @@
 """The step and rollouts: invariants, determinism, batch/slot/chunk/resume equality."""
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
 
-from physarum_jax.batch import run_batch
+from physarum_jax.batch import group_size_for, run_batch
 from physarum_jax.rollout import load_checkpoint, save_checkpoint, seed_keys
 from physarum_jax.step import Model
 
@@ -116,6 +118,31 @@ def test_chunking_and_batch_size_do_not_change_results(small_model, small_run):
     one = run_batch(small_model, small_model.params(), [2], 600, 100, chunk_steps=600)
     assert np.array_equal(one.occ[0], small_run.occ[2])
     assert np.array_equal(one.population[0], small_run.population[2])
+
+
+def test_groups_do_not_change_results(small_model, tmp_path):
+    """Runs made in consecutive groups (as on several CPU devices) equal one batch, with or
+    without checkpoints, whether a group's parameters differ per run (batched) or not."""
+    p = small_model.params()
+    plist = [p, dataclasses.replace(p, sensor_offset=p.sensor_offset - 1), p]
+    one = run_batch(small_model, plist, [0, 1, 2], 300, 100, chunk_steps=300)
+    grouped = run_batch(small_model, plist, [0, 1, 2], 300, 100, chunk_steps=300, group_size=2,
+                        checkpoint_dir=tmp_path)
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["group_0000", "group_0001"]
+    assert grouped.seeds == [0, 1, 2] and np.array_equal(grouped.t, one.t)
+    for f in ("occ", "population", "moved"):
+        assert np.array_equal(getattr(grouped, f), getattr(one, f))
+    for a, b in zip(jax.tree_util.tree_leaves(grouped.state), jax.tree_util.tree_leaves(one.state)):
+        assert np.array_equal(np.asarray(a), np.broadcast_to(np.asarray(b), np.shape(a)))
+    assert grouped.state_axes.t is None and grouped.state_axes.params.damping == 0
+    resumed = run_batch(small_model, plist, [0, 1, 2], 300, 100, chunk_steps=300, group_size=2,
+                        checkpoint_dir=tmp_path)    # every group done: read back, nothing run
+    assert np.array_equal(resumed.occ, grouped.occ)
+
+
+def test_group_size_for():
+    assert group_size_for(48, 16, "cpu") == 16 and group_size_for(8, 16, "cpu") == 8
+    assert group_size_for(48, 1, "cpu") == 48 and group_size_for(64, 8, "gpu") == 64
 
 
 def test_rollout_shrinks(small_run):
