@@ -4,6 +4,8 @@ Only the parameter fields that differ across the batch get a batch axis; the ste
 ``t`` never does, so the population tests stay real ``lax.cond``s under vmap.  With more
 than one device the batch axis is sharded over a 1-D mesh (``jax.sharding``); for several
 hosts call ``jax.distributed.initialize()`` first and every process sees the global mesh.
+On several CPU devices a batch larger than the device count runs as consecutive groups of
+one run per device (:func:`group_size_for`).
 """
 from __future__ import annotations
 
