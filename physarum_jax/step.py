@@ -45,7 +45,8 @@ def make_step(static: Static, geom: Geometry):
         trail = own(field.deposit, trail, entered, p.deposit)
 
         sensors = own(functools.partial(sensing.sensor_cells, shape=shape), pos, heading, p)
-        u_rule, u_side = own(lambda a, b: (to_uniform(agent_bits(a, cap)), to_uniform(agent_bits(b, cap))), sd[2], sd[3])
+        u_rule, u_side = own(lambda a, b: (to_uniform(agent_bits(a, cap)), to_uniform(agent_bits(b, cap))),
+                             sd[2], sd[3])
         heading = sensing.sense(trail, sensors, heading, u_rule, u_side, p)
 
         trail = field.diffuse(trail, p.damping, static.diffusion_window)

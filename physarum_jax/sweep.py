@@ -153,7 +153,7 @@ def _spec_hash(spec):
 def run_sweep(spec_path, out, progress=True, n_devices=None, chunk=None) -> Path:
     """Run (or resume) a sweep; returns the path of ``results.csv``."""
     from .arena import load_arena
-    from .batch import run_batch
+    from .batch import group_size_for, run_batch
     from .report import json_safe
     from .stats.metrics import ArenaOptimum
     from .step import Model
@@ -198,7 +198,10 @@ def run_sweep(spec_path, out, progress=True, n_devices=None, chunk=None) -> Path
                 bar.update(1)
             continue
         part = rows[c * chunk:(c + 1) * chunk]
-        pad = part + [part[-1]] * (chunk - len(part))      # one compiled batch size for every chunk
+        # One compiled batch size for every chunk: pad to a whole group (run_batch makes a chunk
+        # in groups of one run per device on several CPU devices, else all at once).
+        group = group_size_for(chunk, ndev, jax.devices()[0].platform)
+        pad = part + [part[-1]] * (-len(part) % group)
         plist = [model.params({**spec.get("params", {}), **p}) for _, p, _ in pad]
         res = run_batch(model, plist, [s for _, _, s in pad], spec["steps"], spec["every"],
                         chunk_steps=spec["steps"], n_devices=ndev)
