@@ -8,7 +8,7 @@ and the sort-and-claim kernels.  Every case is compiled first; then each of the 
 every case once, in turn, and a case's figure is its median.  Each repeat starts from the same initial blob and runs
 ``steps`` steps (projection, claim, sensing, diffusion, division every 10 and removal every 2
 steps, the blob shrinking); agent-steps count the agents alive at each step.  Compile time
-is measured separately.  The sequential NumPy reference is timed on case (b)'s arena.
+is measured separately.  The sequential engine (reference.py, numba) is timed on case (b)'s arena.
 """
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ from PIL import Image, ImageDraw
 
 from physarum_jax.arena import classify, arena_from_masks
 from physarum_jax.batch import Batch, divisor_at_most, mesh_for, shard_batch, stack_params
+from physarum_jax.reference import has_compiler
 from physarum_jax.step import Model
 
 
@@ -89,8 +90,11 @@ def time_cases(cases, repeats):
 
 
 def time_reference(arena, steps):
+    """Agent-steps/s of the sequential engine (compiled by numba where installed), one core;
+    the first step (numba's compile or cache load) is not timed."""
     from physarum_jax.reference import SequentialModel
     m = SequentialModel(arena, 0)
+    m.step()
     t = time.perf_counter()
     n = 0
     for _ in range(steps):
@@ -133,9 +137,10 @@ def run(args):
         results.append(row)
         print(json.dumps({k: v for k, v in row.items() if k != "repeat_rates"}), flush=True)
     ref_arena = arenas.get((200, 24000)) or bench_arena(200, 24000)
-    ref = time_reference(ref_arena, 3 if args.quick else 10)
+    ref = time_reference(ref_arena, 20 if args.quick else 300)
     results.append({"case": "sequential_reference", "lattice": "200x200", "agents": 24000, "batch": 1,
-                    "claim": "sequential", "agent_steps_per_s": ref, "compile_s": 0.0, "machine": machine})
+                    "claim": "sequential (numba)" if has_compiler() else "sequential (interpreted)",
+                    "agent_steps_per_s": ref, "compile_s": 0.0, "machine": machine})
     print(json.dumps(results[-1]), flush=True)
     for r in results[:-1]:
         r["speedup_vs_sequential"] = r["agent_steps_per_s"] / ref

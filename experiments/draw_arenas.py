@@ -29,18 +29,6 @@ def dot(d, x, y, r=2, v=SRC):
     d.ellipse([x - r, y - r, x + r, y + r], fill=v)
 
 
-def tiny_room(folder, population=600, name="tiny"):
-    """A 44x30 two-source room with its sidecar, for tests, notebooks' smoke mode and demos."""
-    folder = Path(folder)
-    g = np.full((30, 44), WALL, np.uint8)
-    g[2:-2, 2:-2] = HAB
-    g[14:16, 5:7] = SRC
-    g[14:16, 37:39] = SRC
-    Image.fromarray(g).save(folder / f"{name}.png")
-    (folder / f"{name}.toml").write_text(f"[arena]\npopulation = {population}\n")
-    return folder / f"{name}.png"
-
-
 def write(name, im, toml):
     im.save(OUT / f"{name}.png")
     (OUT / f"{name}.toml").write_text(toml.strip() + "\n")

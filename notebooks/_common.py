@@ -12,5 +12,5 @@ def arena_path():
     """The Fig. 1 arena, or in smoke mode a tiny two-source room written to a temp folder."""
     if not SMOKE:
         return ROOT / "arenas" / "fig1.png"
-    from experiments.draw_arenas import tiny_room
+    from physarum_jax.testing import tiny_room
     return tiny_room(tempfile.mkdtemp())

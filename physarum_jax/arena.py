@@ -43,6 +43,7 @@ class Arena:
     params: dict = dataclasses.field(default_factory=dict)   # Params overrides
     events: tuple = ()          # validated event dicts, sorted by step
     sidecar: str | None = None
+    query: tuple | None = None  # ((x, y) cell per source): point queries, measured from these cells
 
     @property
     def shape(self):
@@ -80,8 +81,10 @@ class Arena:
         return self.free_space
 
     def source_points(self):
-        """(S, 2) float64 (x, y) continuous points, one per source: the centre of the source
-        pixel nearest the component's centroid."""
+        """(S, 2) float64 (x, y) continuous points, one per source: the centre of the query
+        cell for point queries, else of the source pixel nearest the component's centroid."""
+        if self.query is not None:
+            return np.array([(x + 0.5, y + 0.5) for x, y in self.query], float)
         pts = []
         for k in range(1, self.n_sources + 1):
             ys, xs = np.nonzero(self.sources == k)

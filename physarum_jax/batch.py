@@ -114,14 +114,17 @@ def group_size_for(n_runs, n_devices, platform):
 
 
 def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=True, field_frames=False,
-              progress=False, checkpoint_dir=None, n_devices=None, desc="simulate", group_size=None) -> BatchResult:
+              progress=False, checkpoint_dir=None, n_devices=None, desc="simulate", group_size=None,
+              until=None) -> BatchResult:
     """Run ``len(seeds)`` simulations as vmapped (and, on several devices, sharded) batches.
 
     ``params``: one Params for all, or a list (one per seed).  ``steps`` must be a multiple of
     ``every``.  Work is done in chunks of about ``chunk_steps``; with ``checkpoint_dir`` each
     finished chunk is saved and a rerun with the same arguments resumes after the last one.
     Runs are made ``group_size`` at a time (default :func:`group_size_for`); results do not
-    depend on it.
+    depend on it.  ``until(t, occ) -> bool``, called after each chunk with the snapshot steps
+    (n,) and frames (B, n, H, W) so far, stops a group early when it returns True (the result
+    then ends at that chunk; a resumed run stops at the same chunk).
     """
     from .errors import InputError
 
@@ -135,18 +138,19 @@ def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=Tr
     size = group_size or group_size_for(len(seeds), ndev, jax.devices()[0].platform)
     if size >= len(seeds):
         return _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_frames, progress,
-                          checkpoint_dir, ndev, desc, {})
+                          checkpoint_dir, ndev, desc, {}, until)
     runners, parts = {}, []
     starts = range(0, len(seeds), size)
     for k, lo in enumerate(starts):
         ck = None if checkpoint_dir is None else Path(checkpoint_dir) / f"group_{k:04d}"
         parts.append(_run_group(model, plist[lo:lo + size], seeds[lo:lo + size], steps, every, chunk_steps,
-                                frames, field_frames, progress, ck, ndev, f"{desc} {k + 1}/{len(starts)}", runners))
+                                frames, field_frames, progress, ck, ndev, f"{desc} {k + 1}/{len(starts)}", runners,
+                                until))
     return _concat(parts)
 
 
 def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_frames, progress, checkpoint_dir,
-               ndev, desc, runners) -> BatchResult:
+               ndev, desc, runners, until=None) -> BatchResult:
     """One compiled batch of runs; ``runners`` caches compiled programs across groups."""
     from .checkpoint import ChunkStore
 
@@ -180,7 +184,17 @@ def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_fra
 
     n_chunks = n_total // n_chunk
     bar = _progress(progress, n_chunks, done, desc)
+    b = len(seeds)
+
+    def stop():
+        if until is None:
+            return False
+        t = np.concatenate([np.atleast_1d(s.t) for s in snaps])
+        return bool(until(t, np.concatenate([_bt(s.occ, len(pseeds)) for s in snaps], 1)[:b]))
+
     for i in range(done, n_chunks):
+        if stop():
+            break
         state, sn = runner.advance(state, run_keys)
         sn = jax.tree_util.tree_map(np.asarray, sn)
         snaps.append(sn)
@@ -192,7 +206,6 @@ def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_fra
     if bar is not None:
         bar.close()
 
-    b = len(seeds)
     host = jax.tree_util.tree_map(lambda x, ax: np.asarray(x)[:b] if ax == 0 else np.asarray(x),
                                   state, runner.state_axes, is_leaf=lambda x: x is None)
     t = np.concatenate([np.atleast_1d(s.t) for s in snaps])

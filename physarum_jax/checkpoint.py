@@ -13,8 +13,17 @@ import jax
 import numpy as np
 
 from .errors import InputError
-from .params import params_to_dict
+from .params import array_digests, params_to_dict
 from .rollout import Snapshots, load_checkpoint, save_checkpoint
+
+
+def _digest(*arrays):
+    import hashlib
+    h = hashlib.sha256()
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(a.tobytes() + str((a.dtype, a.shape)).encode())
+    return h.hexdigest()
 
 
 class ChunkStore:
@@ -26,7 +35,8 @@ class ChunkStore:
             "static": repr(model.static), "seeds": list(seeds), "steps": steps, "every": every,
             "chunk_snapshots": n_chunk,
             "params": [jax.tree_util.tree_map(lambda x: np.asarray(x).tolist(), params_to_dict(p)) for p in plist],
-            "schedules": [[np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(p)[-5:]] for p in plist],
+            "arrays": [array_digests(p) for p in plist],
+            "geometry": _digest(model.arena.kind, model.arena.sources),
         }
 
     def resume(self, fresh_state):

@@ -1,10 +1,12 @@
-"""Command line: ``physarum-jax run | optimum | reproduce | bench | sweep | study | tune``."""
+"""Command line: ``physarum-jax run | plan | optimum | reproduce | bench | sweep | study | tune``."""
 from __future__ import annotations
 
 import argparse
 import json
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from .errors import InputError
 
@@ -43,7 +45,10 @@ def load_any_arena(path, args):
             raise InputError(path, "a .map arena needs --start X,Y and --goal X,Y cells for its two sources")
         s, g = (tuple(int(v) for v in _xy(p, f)) for p, f in ((s, "--start"), (g, "--goal")))
         kw = {k: v for k, v in kw.items() if v is not None}
-        return map_arena(path, s, g, **kw)
+        r = getattr(args, "source_radius", None)
+        if r is not None and not (0 <= r <= 32):
+            raise InputError("--source-radius", f"must be in 0..32 px, got {r}")
+        return map_arena(path, s, g, **({} if r is None else {"source_radius": r}), **kw)
     from .arena import load_arena
     return load_arena(path, getattr(args, "sidecar", None), **kw)
 
@@ -62,12 +67,22 @@ def cmd_run(args):
     if args.steps % every:
         raise InputError("--every", f"{every} does not divide --steps {args.steps}")
     model = Model.build(arena, claim=args.claim)
-    params = model.params(_param_pairs(args.param), "--param")
+    overrides = _param_pairs(args.param)
+    params = model.params(overrides, "--param")
+    seeds = list(range(args.seed0, args.seed0 + args.seeds))
+    if args.engine == "sequential":
+        from .reference import has_compiler, run_sequential
+        if not has_compiler():
+            raise InputError("--engine", "the sequential engine needs numba: pip install -e '.[reference]'")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    seeds = list(range(args.seed0, args.seed0 + args.seeds))
-    res = run_batch(model, params, seeds, args.steps, every, chunk_steps=args.chunk,
-                    progress=not args.quiet, checkpoint_dir=out / "checkpoint")
+    if args.engine == "sequential":
+        import os
+        res = run_sequential(arena, seeds, args.steps, every, overrides, progress=not args.quiet,
+                             workers=os.cpu_count() or 1)
+    else:
+        res = run_batch(model, params, seeds, args.steps, every, chunk_steps=args.chunk,
+                        progress=not args.quiet, checkpoint_dir=out / "checkpoint")
     from .stats.metrics import ArenaOptimum
     rows = seed_metrics(res, ArenaOptimum(arena))
     write_pictures(out, arena, res)
@@ -76,6 +91,49 @@ def cmd_run(args):
              for r in rows]
     print(json.dumps(brief))
     print(f"wrote {out}/metrics.json, final.png, montage.png, run.gif")
+
+
+def cmd_plan(args):
+    from .io import write_json
+    from .plan import Query, draw_plans, query_arenas, read_queries, run_plans, summarise
+    from .report import json_safe
+
+    for flag, v, lo in (("--seeds", args.seeds, 1), ("--max-steps", args.max_steps, 1), ("--every", args.every, 1),
+                        ("--sample", args.sample or 1, 1)):
+        if v < lo:
+            raise InputError(flag, f"must be >= {lo}, got {v}")
+    if args.max_steps % args.every:
+        raise InputError("--every", f"{args.every} does not divide --max-steps {args.max_steps}")
+    r = args.source_radius
+    if not 0 <= r <= 32:
+        raise InputError("--source-radius", f"must be in 0..32 px, got {r}")
+    path = Path(args.arena)
+    kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
+    if str(path).endswith(".map"):
+        from .movingai import read_map
+        queries = read_queries(args, read_map(path))
+        arenas = query_arenas(path, queries, r, **kw)
+    else:
+        if args.start or args.goal or args.scen:
+            raise InputError(path, "a PNG arena's own sources are its query; --start/--goal/--scen are for .map files")
+        from .arena import load_arena
+        a = load_arena(path, **kw)
+        if a.n_sources < 2:
+            raise InputError(path, f"plan needs two sources, the arena has {a.n_sources}")
+        pts = np.floor(a.source_points()).astype(int)
+        queries, arenas = [Query(tuple(pts[0].tolist()), tuple(pts[1].tolist()))], [a]
+    overrides = _param_pairs(args.param)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = list(range(args.seed0, args.seed0 + args.seeds))
+    rows, res, _ = run_plans(arenas, queries, seeds, args.max_steps, args.every, args.until == "converged",
+                             overrides, progress=not args.quiet, checkpoint_dir=out / "checkpoint")
+    summary = summarise(rows)
+    write_json(out / "plans.json", json_safe(rows))
+    write_json(out / "summary.json", json_safe(summary))
+    draw_plans(out / "plans.png", arenas, rows, res)
+    print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
+    print(f"wrote {out}/plans.json, summary.json, plans.png")
 
 
 def cmd_optimum(args):
@@ -137,11 +195,41 @@ def build_parser():
     r.add_argument("--obstacle-mode", choices=["exposure", "solid"])
     r.add_argument("--coverage", choices=["habitable", "all"])
     r.add_argument("--sidecar")
-    r.add_argument("--claim", choices=["scatter", "sort"], default="scatter")
+    r.add_argument("--claim", choices=["scatter", "sort"], default="scatter",
+                   help="claim kernel of the parallel engine (identical winners; default %(default)s)")
+    r.add_argument("--engine", choices=["parallel", "sequential"], default="parallel",
+                   help="parallel: the JAX model (vmapped seeds); sequential: Jones's one-agent-at-a-time "
+                        "update (reference.py, compiled by numba; seeds in parallel processes, no checkpoints)")
     r.add_argument("--start", help="X,Y source cell (for .map arenas)")
     r.add_argument("--goal", help="X,Y source cell (for .map arenas)")
+    r.add_argument("--source-radius", type=int, default=None,
+                   help="px radius of the source discs of --start/--goal on a .map (default 3)")
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(func=cmd_run)
+
+    q = sub.add_parser("plan", help="plan paths: point queries on a map (or a PNG's sources), one vmapped batch",
+                       epilog="example: physarum-jax plan MAP.map --scen MAP.map.scen --sample 16 --min-length 100 "
+                              "--out runs/plan")
+    q.add_argument("arena", help="Moving AI .map (queries from --start/--goal or --scen) or arena PNG")
+    q.add_argument("--start", help="X,Y start cell (.map)")
+    q.add_argument("--goal", help="X,Y goal cell (.map)")
+    q.add_argument("--scen", help="Moving AI .scen file: one query per row")
+    q.add_argument("--sample", type=int, default=0, help="run K scenario rows chosen at random (default all)")
+    q.add_argument("--sample-seed", type=int, default=0, help="seed of --sample (default %(default)s)")
+    q.add_argument("--min-length", type=float, default=0.0, help="only scenarios with optimum >= this (default 0)")
+    q.add_argument("--seeds", type=int, default=1, help="seeds per query (default %(default)s)")
+    q.add_argument("--seed0", type=int, default=0, help="first seed (default %(default)s)")
+    q.add_argument("--max-steps", type=int, default=12000, help="step budget per run (default %(default)s)")
+    q.add_argument("--every", type=int, default=100, help="snapshot interval (default %(default)s)")
+    q.add_argument("--until", choices=["converged", "max-steps"], default="converged",
+                   help="stop when every run's path has converged (default) or run to --max-steps")
+    q.add_argument("--source-radius", type=int, default=3, help="px radius of the query source discs (default 3)")
+    q.add_argument("--population", type=int, help="initial agents (default: density 0.8 of the free cells)")
+    q.add_argument("--density", type=float, help="initial agents as a fraction of the free cells")
+    q.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")
+    q.add_argument("--out", required=True, help="output folder")
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=cmd_plan)
 
     o = sub.add_parser("optimum", help="octile and Euclidean optima between points")
     o.add_argument("arena", help="arena PNG or Moving AI .map")

@@ -30,10 +30,11 @@ def window_count(occ, k):
     return box_sum(occ.astype(jnp.float32), k)
 
 
-def diffuse(trail, damping, k=3):
-    """6.2: k x k mean filter at every site, then multiply by ``damping``.  The lattice edge is
-    mirrored, so with damping 1 the total is conserved."""
-    return box_sum(trail, k, "symmetric") * (damping / (k * k))
+def diffuse(trail, damping, k=3, edge="wall"):
+    """6.2: k x k mean filter at every site, then multiply by ``damping``.  ``edge="wall"``:
+    beyond the lattice lies wall whose trail has decayed to 0, so trail diffusing off the edge
+    is lost, as into a deep wall.  ``"mirror"``: zero flux, the total conserved at damping 1."""
+    return box_sum(trail, k, "symmetric" if edge == "mirror" else "zero") * (damping / (k * k))
 
 
 def exposed_obstacles(geom, occ, params, k):
@@ -45,7 +46,7 @@ def project(trail, geom, occ, params, step, exposure_window, exposure_obstacles=
     """Add this step's stimuli: attractant at active sources, repellent at wall edges and obstacles.
     ``exposure_obstacles`` (static) False skips the exposure test for arenas that have none."""
     active = jnp.concatenate([jnp.zeros(1, bool), step < params.source_off_step])
-    trail = trail + jnp.where(active[geom.source_labels], params.source_strength, 0.0)
+    trail = trail + jnp.where(active[params.source_labels], params.source_strength, 0.0)
     wall_f = scheduled(params.wall_factor, params.wall_event_step, params.wall_event_factor, step)
     trail = trail + geom.wall_edge * (params.wall_strength * wall_f)
     if not exposure_obstacles:

@@ -3,14 +3,20 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import tempfile
 from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser, as a package
+    import tomli as tomllib
+
+from .errors import InputError
 
 
 def read_toml(path, what) -> dict:
     """Parse a TOML file; an unreadable file or bad TOML is one InputError naming it."""
-    import tomllib
-    from .errors import InputError
     path = Path(path)
     try:
         return tomllib.loads(path.read_text())

@@ -60,22 +60,42 @@ def propose(pos, heading, step_size, shape):
     return new, cells, inside
 
 
-def motor(pos, heading, proposal, alive, occ, passable, prio, random_heading, claim):
+def motor(pos, heading, proposal, alive, occ, passable, prio, random_heading, claim, *, rounds=1):
     """One motor stage.  Returns (pos, heading, moved, new_cells, entered): ``entered`` is the
     (H, W) bool grid of cells a mover stands in now.
 
     ``proposal``: :func:`propose` of ``pos`` and ``heading`` (the step computes it apart, see
     step.py); ``prio``: (C,) distinct uint32 from rng.priorities; ``random_heading``: (2, C)
     unit vectors, the new heading of agents that could not move.
+
+    ``rounds`` (static) > 1 lets agents follow into cells vacated during this stage, as in
+    Jones's one-at-a-time update, with ``prio`` as that update's random order: in each further
+    round, an agent that has not moved and whose target is now empty claims it again if it
+    comes after the agent that left it (greater priority).  With enough rounds for the
+    longest chain of followers this is the sequential motor stage in priority order.
     """
     h, w = passable.shape
+    n = h * w
+    top = jnp.uint32(jnp.iinfo(jnp.uint32).max)
     own = cell_of(pos, w)
     new, cells, inside = proposal
     # One gather against "passable and empty at the start of the step"; the own cell is
     # occupied, so a move within it is recognised by comparing cells.
     ok = inside & (passable & ~occ).reshape(-1)[cells]
     same = inside & (cells == own)
-    moved, entered = CLAIMS[claim](cells, prio, alive & (ok | same), h * w)
+    moved, entered = CLAIMS[claim](cells, prio, alive & (ok | same), n)
+    if rounds > 1:
+        reachable = alive & inside & passable.reshape(-1)[cells]
+        left_by = jnp.full(n + 1, top, jnp.uint32)
+        won = moved & ~same
+    for _ in range(1, rounds):
+        # Each cell left so far holds its leaver's priority (its place in the order); a cell
+        # entered since, or never left, holds the top value, which no priority exceeds.
+        left_by = left_by.at[jnp.where(won, own, n)].set(prio)
+        after = jnp.where(entered, top, left_by[:n])
+        retry = reachable & ~moved & (prio > after[cells])
+        won, got = CLAIMS[claim](cells, prio, retry, n)
+        moved, entered = moved | won, entered | got
     pos = jnp.where(moved, new, pos)
     heading = jnp.where(alive & ~moved, random_heading, heading)
     return pos, heading, moved, jnp.where(moved, cells, own), entered.reshape(h, w)

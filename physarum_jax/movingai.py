@@ -5,6 +5,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
 
 from .arena import HABITABLE, SOURCE, WALL, arena_from_masks
 from .errors import InputError
@@ -72,15 +73,43 @@ def read_scen(path) -> list[Scenario]:
     return out
 
 
-def map_arena(path, start=None, goal=None, **kw):
-    """An arena from a ``.map``: blocked cells become wall; ``start``/``goal`` cells become sources."""
-    free = read_map(path)
+SOURCE_RADIUS = 3   # ours: px radius of the source disc of a point query (README, Model notes)
+
+
+def query_disc(free, cell, radius):
+    """(H, W) bool: the free cells within ``radius`` (Euclidean, cell centres) of ``cell`` that
+    are 4-connected to it inside the disc, so a disc never reaches through a thin wall."""
+    x, y = cell
+    h, w = free.shape
+    yy, xx = np.ogrid[:h, :w]
+    disc = free & ((xx - x) ** 2 + (yy - y) ** 2 <= radius * radius)
+    lab, _ = ndimage.label(disc)
+    return lab == lab[y, x]
+
+
+def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=None, **kw):
+    """An arena from a ``.map``: blocked cells become wall; the ``start``/``goal`` cells become
+    source discs of radius ``source_radius`` (:func:`query_disc`), and the path is measured
+    from the query cells themselves (``Arena.query``)."""
+    free = read_map(path) if free is None else free
     kind = np.where(free, HABITABLE, WALL).astype(np.uint8)
+    discs = []
     for name, p in (("start", start), ("goal", goal)):
         if p is None:
             continue
         x, y = p
-        if not (0 <= y < free.shape[0] and 0 <= x < free.shape[1]) or not free[y, x]:
-            raise InputError(path, f"{name} (x={x}, y={y}) is not a free cell of the map")
-        kind[y, x] = SOURCE
-    return arena_from_masks(kind, str(path), **kw)
+        if not (0 <= y < free.shape[0] and 0 <= x < free.shape[1]):
+            raise InputError(path, f"{name} (x={x}, y={y}) is off the map ({free.shape[1]}x{free.shape[0]})")
+        if not free[y, x]:
+            raise InputError(path, f"{name} (x={x}, y={y}) is a blocked cell")
+        d = query_disc(free, (x, y), source_radius)
+        if not ndimage.binary_dilation(d, np.ones((3, 3), bool))[free & ~d].any():
+            raise InputError(path, f"{name} (x={x}, y={y}) has no free cell around its source")
+        discs.append(d)
+    if len(discs) == 2 and (ndimage.binary_dilation(discs[0], np.ones((3, 3), bool)) & discs[1]).any():
+        raise InputError(path, f"start {tuple(start)} and goal {tuple(goal)} are too close: their source discs "
+                               f"(radius {source_radius}) touch and would merge into one source")
+    for d in discs:
+        kind[d] = SOURCE
+    query = (tuple(start), tuple(goal)) if len(discs) == 2 else None
+    return dataclasses.replace(arena_from_masks(kind, str(path), **kw), query=query)

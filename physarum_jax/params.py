@@ -70,6 +70,8 @@ class Params:
     removal_min: jax.Array
     removal_max: jax.Array
     random_side: jax.Array
+    # Sources (data, so that K queries on one arena run as one vmapped batch).
+    source_labels: jax.Array         # (H, W) int32: 0 none, k = source k (1-based)
     # Event schedule (data from the sidecar, applied inside the compiled rollout).
     source_off_step: jax.Array       # (S,) int32: step from which source k projects nothing
     wall_event_step: jax.Array       # (E,) int32, ascending; NEVER pads
@@ -97,15 +99,15 @@ def check_param_overrides(src, overrides: dict, where="[params]"):
 def make_params(arena=None, overrides: dict | None = None, src="parameters") -> Params:
     """Paper defaults, then the arena sidecar's [params] and events, then ``overrides``."""
     values = {k: v[0] for k, v in PAPER_DEFAULTS.items()}
-    n_sources, events = 1, ()
+    n_sources, events, labels = 1, (), np.zeros((1, 1), np.int32)   # no arena: no source anywhere
     if arena is not None:
         values.update(arena.params)
-        n_sources, events = arena.n_sources, arena.events
+        n_sources, events, labels = arena.n_sources, arena.events, arena.sources
     if overrides:
         check_param_overrides(src, overrides, where="")
         values.update(overrides)
     scal = {k: jnp.asarray(v, jnp.int32 if k in INT_PARAMS else jnp.float32) for k, v in values.items()}
-    return Params(**scal, **schedule_arrays(events, n_sources))
+    return Params(**scal, source_labels=jnp.asarray(labels, jnp.int32), **schedule_arrays(events, n_sources))
 
 
 def schedule_arrays(events, n_sources):
@@ -141,6 +143,17 @@ def params_to_dict(p: Params) -> dict:
     return {k: np.asarray(getattr(p, k)).tolist() for k in SCALAR_FIELDS}
 
 
+def array_digests(p: Params) -> dict:
+    """sha256 of every non-scalar field (sources, event schedules): keys a resume by content."""
+    import hashlib
+    out = {}
+    for f in dataclasses.fields(p):
+        if f.name not in PAPER_DEFAULTS:
+            a = np.ascontiguousarray(np.asarray(getattr(p, f.name)))
+            out[f.name] = hashlib.sha256(a.tobytes() + str((a.dtype, a.shape)).encode()).hexdigest()
+    return out
+
+
 @dataclasses.dataclass(frozen=True)
 class Static:
     """Shape-setting configuration: changing any of it recompiles.  Hashable (a jit static arg)."""
@@ -153,12 +166,24 @@ class Static:
     adapt_window: int = 9         # 6.3 division / removal neighbourhood
     exposure_window: int = 11     # 6.2 obstacle exposure window
     claim: str = "scatter"        # "scatter" (scatter-min) or "sort" (sort-and-claim); same winners
+    claim_rounds: int = 4         # ours: claim rounds per motor stage; > 1 lets agents follow into
+                                  # cells vacated in the same step (README, Model notes)
     wall_depth: int = 1           # ours: wall repellent sites are wall px within this many px of the arena
+    removal: str = "sequential"   # ours: agents judged one at a time in random order ("sequential",
+                                  # as Jones's update) or all at once ("parallel")
+    edge: str = "wall"            # ours: the lattice edge as wall ("wall": trail beyond it is 0) or
+                                  # mirrored ("mirror": zero flux, sensors read the edge cell)
     exposure_obstacles: bool = True  # the arena has exposure-mode obstacles (False skips their test)
 
     def __post_init__(self):
         if self.claim not in ("scatter", "sort"):
             raise InputError("claim", f"unknown claim kernel {self.claim!r}; use 'scatter' or 'sort'")
+        if self.removal not in ("sequential", "parallel"):
+            raise InputError("removal", f"unknown removal order {self.removal!r}; use 'sequential' or 'parallel'")
+        if self.edge not in ("wall", "mirror"):
+            raise InputError("edge", f"unknown lattice edge {self.edge!r}; use 'wall' or 'mirror'")
+        if not (isinstance(self.claim_rounds, int) and 1 <= self.claim_rounds <= 8):
+            raise InputError("claim_rounds", f"must be an integer in 1..8, got {self.claim_rounds!r}")
         for name in ("diffusion_window", "adapt_window", "exposure_window"):
             if getattr(self, name) % 2 != 1:
                 raise InputError(name, f"window must be odd, got {getattr(self, name)}")

@@ -77,9 +77,46 @@ def divide(pos, heading, alive, moved, occ, passable, params, seeds, window, cla
     return pos, heading, alive, moved, occ, jnp.sum(won & ~placed).astype(jnp.int32)
 
 
-def remove(pos, alive, occ, params, window):
-    """Removal test.  Returns (alive, occ).  Decided per cell (one agent per occupied cell), so
-    the occupancy update is elementwise rather than a scatter."""
-    n = window_count(occ, window)
-    keep = (n >= params.removal_min) & (n <= params.removal_max)
-    return alive & keep.reshape(-1)[cell_of(pos, occ.shape[1])], occ & keep
+def window_min(grid, k):
+    """(H, W) uint32: least value in the k x k window around each cell (off-lattice: max)."""
+    r = k // 2
+    top = jnp.uint32(jnp.iinfo(jnp.uint32).max)
+    rows = lax.reduce_window(grid, top, lax.min, (k, 1), (1, 1), ((r, r), (0, 0)))   # separable
+    return lax.reduce_window(rows, top, lax.min, (1, k), (1, 1), ((0, 0), (r, r)))
+
+
+def remove(pos, alive, occ, params, window, prio=None):
+    """Removal test.  Returns (alive, occ).  An agent survives iff its window count is in
+    ``removal_min..removal_max``.
+
+    ``prio=None``: every agent is judged on the occupancy at the start of the test, at once.
+    With ``prio`` ((C,) distinct uint32), agents are judged one at a time in priority order,
+    as in Jones's sequential update, where an agent removed earlier no longer counts for
+    those judged after it: in rounds, each agent still over the limit that holds the least
+    priority among such agents in its window is removed, then the counts are taken again;
+    an agent whose count has fallen within the limit keeps its place.  This equals the
+    one-at-a-time result in that order when ``removal_min <= 1`` (a count only falls during
+    the test, and never below the agent itself), so only agents over ``removal_max`` wait."""
+    h, w = occ.shape
+    cells = cell_of(pos, w)
+    out = lambda c: (c < params.removal_min) | (c > params.removal_max)  # noqa: E731
+    if prio is None:
+        # Decided per cell (one agent per occupied cell), so the occupancy update is elementwise.
+        n = window_count(occ, window)
+        keep = ~out(n)
+        return alive & keep.reshape(-1)[cells], occ & keep
+    top = jnp.uint32(jnp.iinfo(jnp.uint32).max)
+
+    def pending(occ, alive, waiting):
+        return waiting & alive & out(window_count(occ, window).reshape(-1)[cells])
+
+    def body(c):
+        alive, occ, waiting = c
+        grid = jnp.full(h * w + 1, top, jnp.uint32).at[jnp.where(waiting, cells, h * w)].set(prio)[:-1]
+        first = waiting & (window_min(grid.reshape(h, w), window).reshape(-1)[cells] == prio)
+        alive = alive & ~first
+        occ = occ & ~jnp.zeros(h * w + 1, bool).at[jnp.where(first, cells, h * w)].set(True)[:-1].reshape(h, w)
+        return alive, occ, pending(occ, alive, waiting & ~first)
+
+    alive, occ, _ = lax.while_loop(lambda c: jnp.any(c[2]), body, (alive, occ, pending(occ, alive, alive)))
+    return alive, occ

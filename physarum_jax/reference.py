@@ -1,34 +1,222 @@
-"""A sequential NumPy reference of the model: agents updated one at a time in random order,
-as in Jones's original implementation.  Used by tests and the benchmark to measure how far
-the parallel claim drifts from sequential semantics; slow by design (a Python loop per agent).
+"""The sequential model: agents updated one at a time in random order, as in Jones's original
+implementation.  It measures how far the parallel claim drifts from sequential semantics
+(README, Model notes) and runs as ``physarum-jax run --engine sequential``.
 
 It shares only the arena geometry with the JAX model.  Stimuli, diffusion and the rule
 details (sensor clamping, own-cell moves, window counts including the agent) are written
 again here, so the two implementations check each other.
+
+The agent stages (motor, sensory, division, removal) are plain Python loops over agents in
+``_motor``, ``_divide`` and ``_remove``.  With numba installed (``pip install -e
+".[reference]"``) the same functions are compiled, about 50x faster; ``compiled=False`` runs
+them interpreted (the NumPy reference), and the two agree bit for bit (tests/test_reference).
+Every random number is drawn per stage in NumPy, before the loop, so both consume one stream.
+The sensory stage reads a trail that nothing changes during it, so its order does not matter.
 """
 from __future__ import annotations
 
+import math
+
+import jax
 import numpy as np
 from scipy import ndimage
 
-from .params import PAPER_DEFAULTS
-from .state import wall_sites
+from .batch import BatchResult
+from .params import PAPER_DEFAULTS, make_params
+from .state import State, wall_sites
 
-_NB = [(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dx, dy) != (0, 0)]
+try:  # optional: the compiled engine
+    import numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    numba = None
+
+# The 8 neighbours (dx, dy), dy outer: the order in which an empty neighbour is chosen.
+_NB = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dx, dy) != (0, 0)], np.int64)
+
+
+def _motor(order, pos, cos_h, sin_h, u_head, heading, occ, closed, passable, trail, deposit, moved):
+    """Motor stage, one agent at a time in ``order``.  A move succeeds into a passable cell of
+    the lattice that is empty now (vacated earlier in this step counts as empty) and not
+    ``closed``, or into the agent's own cell.  Failures take heading ``2 pi u_head``.
+    Returns the number of moves made."""
+    h, w = occ.shape
+    made = 0
+    for k in range(order.shape[0]):
+        i = order[k]
+        x, y = pos[i, 0], pos[i, 1]
+        nx, ny = x + cos_h[i], y + sin_h[i]
+        cx, cy = int(math.floor(nx)), int(math.floor(ny))
+        ox, oy = int(math.floor(x)), int(math.floor(y))
+        same = cx == ox and cy == oy
+        if 0 <= cx < w and 0 <= cy < h and passable[cy, cx] and (same or not (occ[cy, cx] or closed[cy, cx])):
+            occ[oy, ox] = False
+            occ[cy, cx] = True
+            pos[i, 0], pos[i, 1] = nx, ny
+            trail[cy, cx] += deposit
+            moved[i] = True
+            made += 1
+        else:
+            heading[i] = 2.0 * math.pi * u_head[i]
+            moved[i] = False
+    return made
+
+
+def _sense(pos, cos_h, sin_h, cos_sa, sin_sa, so, ra, random_side, trail, mirror, u, heading):
+    """Sensory stage for every agent: FL, F, FR at heading -SA, 0, +SA and offset ``so``
+    (sensors off the lattice read 0, or the nearest edge cell if ``mirror``); rotate by ``ra``.  F
+    strongest: keep; F weakest: towards the stronger side, or with probability ``random_side``
+    (``u[1]``) a random side (coin ``u[0]``); otherwise towards the stronger side."""
+    h, w = trail.shape
+    for i in range(pos.shape[0]):
+        x, y, c, s = pos[i, 0], pos[i, 1], cos_h[i], sin_h[i]
+        r = np.empty(3)
+        for j in range(3):
+            d = j - 1   # -1 left (heading - SA), 0 forward, +1 right
+            dx = c * cos_sa - d * s * sin_sa if d else c
+            dy = s * cos_sa + d * c * sin_sa if d else s
+            ix, iy = int(math.floor(x + so * dx)), int(math.floor(y + so * dy))
+            cx, cy = min(max(ix, 0), w - 1), min(max(iy, 0), h - 1)
+            r[j] = trail[cy, cx] if mirror or (cx == ix and cy == iy) else 0.0
+        fl, f, fr = r[0], r[1], r[2]
+        coin = -1 if u[0, i] < 0.5 else 1
+        if f > fl and f > fr:
+            turn = 0
+        elif f < fl and f < fr:
+            if u[1, i] < random_side:
+                turn = coin
+            else:
+                turn = -1 if fl > fr else (1 if fr > fl else coin)
+        elif fl < fr:
+            turn = 1
+        elif fr < fl:
+            turn = -1
+        else:
+            turn = 0
+        heading[i] = (heading[i] + turn * ra) % (2.0 * math.pi)
+
+
+def _window(occ, cx, cy, r):
+    """Agents in the (2r+1)^2 window around (cx, cy), cells off the lattice counting 0."""
+    h, w = occ.shape
+    n = 0
+    for yy in range(max(cy - r, 0), min(cy + r + 1, h)):
+        for xx in range(max(cx - r, 0), min(cx + r + 1, w)):
+            n += occ[yy, xx]
+    return n
+
+
+def _divide(order, pos, moved, occ, count_occ, passable, lo, hi, r, nb, u, child_pos, child_head):
+    """Division, one parent at a time in ``order``: a parent that moved with a window count
+    (of ``count_occ``: ``occ`` itself, or a copy from before the stage) in [lo, hi] puts a
+    child in an empty passable neighbour chosen by ``u[0]``.  Children are written to
+    ``child_pos``/``child_head``; returns their number."""
+    h, w = occ.shape
+    n_new = 0
+    empty = np.empty((8, 2), np.int64)
+    for k in range(order.shape[0]):
+        i = order[k]
+        if not moved[i]:
+            continue
+        cx, cy = int(math.floor(pos[i, 0])), int(math.floor(pos[i, 1]))
+        c = _window(count_occ, cx, cy, r)
+        if c < lo or c > hi:
+            continue
+        m = 0
+        for j in range(8):
+            ex, ey = cx + nb[j, 0], cy + nb[j, 1]
+            if 0 <= ex < w and 0 <= ey < h and passable[ey, ex] and not occ[ey, ex]:
+                empty[m, 0], empty[m, 1] = ex, ey
+                m += 1
+        if m == 0:
+            continue
+        pick = min(int(u[0, i] * m), m - 1)
+        ex, ey = empty[pick, 0], empty[pick, 1]
+        occ[ey, ex] = True
+        child_pos[n_new, 0], child_pos[n_new, 1] = ex + u[1, i], ey + u[2, i]
+        child_head[n_new] = 2.0 * math.pi * u[3, i]
+        n_new += 1
+    return n_new
+
+
+def _remove(order, pos, occ, count_occ, lo, hi, r, keep):
+    """Removal, one agent at a time in ``order``: an agent whose window count of
+    ``count_occ`` (``occ`` itself: the agents removed before it no longer count) is outside
+    [lo, hi] is removed."""
+    for k in range(order.shape[0]):
+        i = order[k]
+        cx, cy = int(math.floor(pos[i, 0])), int(math.floor(pos[i, 1]))
+        c = _window(count_occ, cx, cy, r)
+        if c < lo or c > hi:
+            keep[i] = False
+            occ[cy, cx] = False
+
+
+if numba is not None:
+    _window_c = numba.njit(cache=True)(_window)
+    _KERNELS_C = {"motor": numba.njit(cache=True)(_motor), "sense": numba.njit(cache=True)(_sense)}
+
+    # _divide and _remove call _window; compile them against the compiled one.
+    def _bind(f):
+        g = dict(f.__globals__, _window=_window_c)
+        return numba.njit(cache=True)(type(f)(f.__code__, g, f.__name__, f.__defaults__, f.__closure__))
+
+    _KERNELS_C.update(divide=_bind(_divide), remove=_bind(_remove))
+else:  # pragma: no cover
+    _KERNELS_C = None
+_KERNELS_PY = {"motor": _motor, "sense": _sense, "divide": _divide, "remove": _remove}
+
+
+def has_compiler() -> bool:
+    return numba is not None
+
+
+def _scheduled(base, events, key, s):
+    """The factor in force at step ``s``: ``base`` until the first event that sets ``key``."""
+    val = base
+    for ev in sorted(events, key=lambda e: e["step"]):
+        if key in ev and ev["step"] <= s:
+            val = ev[key]
+    return val
 
 
 class SequentialModel:
-    def __init__(self, arena, seed, params: dict | None = None, wall_depth=1):
+    """One sequential run.  ``params``: overrides of the paper defaults (after the sidecar's);
+    the sidecar's events are followed (sources removed, repellent factors).
+
+    Two switches take one parallel mechanism into the sequential update, to measure the drift
+    it causes (README, Model notes): ``vacated="closed"``: a cell occupied at the start of the
+    step stays closed to others during it; ``adapt="parallel"``: division and removal count
+    windows on the occupancy from before their stage, as the parallel model once did
+    (``"parallel-division"``, ``"parallel-removal"``: one of them)."""
+
+    def __init__(self, arena, seed, params: dict | None = None, wall_depth=1, compiled=None,
+                 adapt_window=9, exposure_window=11, diffusion_window=3, edge="wall",
+                 vacated="open", adapt="sequential"):
         self.p = {k: v[0] for k, v in PAPER_DEFAULTS.items()}
         self.p.update(arena.params)
         self.p.update(params or {})
+        compiled = has_compiler() if compiled is None else compiled
+        if compiled and not has_compiler():
+            raise RuntimeError("the compiled sequential engine needs numba: pip install -e '.[reference]'")
+        self.k = _KERNELS_C if compiled else _KERNELS_PY
+        self.r_adapt, self.k_exp, self.k_diff = adapt_window // 2, exposure_window, diffusion_window
+        self.edge = edge
+        if vacated not in ("open", "closed") or adapt not in ("sequential", "parallel", "parallel-division",
+                                                              "parallel-removal"):
+            raise ValueError(f"vacated must be open/closed and adapt sequential/parallel, got {vacated!r}, {adapt!r}")
+        self.vacated, self.adapt = vacated, adapt
+        self.events = list(arena.events)
         self.rng = np.random.default_rng(seed)
         self.h, self.w = arena.shape
         wall = arena.wall
-        self.passable = ~wall
+        self.passable = np.ascontiguousarray(~wall)
         self.wall_edge = wall_sites(wall, wall_depth)
         self.obstacle = arena.obstacle
-        self.sources = arena.sources > 0
+        self.source_labels = np.asarray(arena.sources)
+        self.off_step = np.full(arena.n_sources + 1, np.iinfo(np.int64).max)
+        for ev in self.events:
+            for k in ev.get("remove_sources", []):
+                self.off_step[k] = min(self.off_step[k], ev["step"])
         cells = np.flatnonzero(arena.coverable)
         pick = self.rng.choice(cells, arena.population, replace=False)
         self.pos = np.stack([pick % self.w, pick // self.w], 1) + self.rng.uniform(0, 0.999, (len(pick), 2))
@@ -36,6 +224,7 @@ class SequentialModel:
         self.moved = np.zeros(len(pick), bool)
         self.occ = np.zeros((self.h, self.w), bool)
         self.occ.flat[pick] = True
+        self._open = np.zeros_like(self.occ)
         self.trail = np.zeros((self.h, self.w))
         self.t = 0
         self.moves_tried = 0
@@ -44,106 +233,155 @@ class SequentialModel:
     def _count(self, k):
         return ndimage.uniform_filter(self.occ.astype(float), k, mode="constant") * k * k
 
-    def _cell(self, x, y):
-        return int(np.floor(x)), int(np.floor(y))
+    def _project(self, s):
+        p = self.p
+        active = s < self.off_step
+        active[0] = False
+        self.trail[active[self.source_labels]] += p["source_strength"]
+        wall_f = _scheduled(p["wall_factor"], self.events, "wall_repellent", s)
+        self.trail[self.wall_edge] += p["wall_strength"] * wall_f
+        if self.obstacle.any():
+            obst_f = _scheduled(p["obstacle_factor"], self.events, "obstacle_repellent", s)
+            cnt = np.rint(self._count(self.k_exp))
+            exposed = self.obstacle & (cnt <= p["exposure_threshold"])
+            self.trail[self.obstacle] += np.where(exposed, p["obstacle_exposed"], p["obstacle_covered"])[self.obstacle] * obst_f
+
+    def _sense(self):
+        """Sensory stage (order-free: the trail does not change during it)."""
+        p = self.p
+        n = len(self.pos)
+        u = self.rng.random((2, n))
+        sa = np.deg2rad(p["sensor_angle"])
+        self.k["sense"](self.pos, np.cos(self.heading), np.sin(self.heading), math.cos(sa), math.sin(sa),
+                        float(p["sensor_offset"]), float(np.deg2rad(p["rotation_angle"])), float(p["random_side"]),
+                        self.trail, self.edge == "mirror", u, self.heading)
 
     def step(self):
         p = self.p
         s = self.t + 1
-        self.trail[self.sources] += p["source_strength"]
-        self.trail[self.wall_edge] += p["wall_strength"] * p["wall_factor"]
-        if self.obstacle.any():
-            cnt = np.rint(self._count(11))
-            exposed = self.obstacle & (cnt <= p["exposure_threshold"])
-            self.trail[self.obstacle] += np.where(exposed, p["obstacle_exposed"], p["obstacle_covered"])[self.obstacle] * p["obstacle_factor"]
-        order = self.rng.permutation(len(self.pos))
-        self.moved[:] = False
-        for i in order:  # motor stage, one agent at a time
-            x, y = self.pos[i]
-            nx, ny = x + p["step_size"] * np.cos(self.heading[i]), y + p["step_size"] * np.sin(self.heading[i])
-            cx, cy = self._cell(nx, ny)
-            ox, oy = self._cell(x, y)
-            self.moves_tried += 1
-            same = (cx, cy) == (ox, oy)
-            ok = 0 <= cx < self.w and 0 <= cy < self.h and self.passable[cy, cx] and (same or not self.occ[cy, cx])
-            if not ok:
-                self.heading[i] = self.rng.uniform(0, 2 * np.pi)
-                continue
-            self.occ[oy, ox] = False
-            self.occ[cy, cx] = True
-            self.pos[i] = nx, ny
-            self.trail[cy, cx] += p["deposit"]
-            self.moved[i] = True
-            self.moves_made += 1
-        sa, ra, so = np.deg2rad(p["sensor_angle"]), np.deg2rad(p["rotation_angle"]), p["sensor_offset"]
-        for i in order:  # sensory stage
-            x, y = self.pos[i]
-            h = self.heading[i]
-            fl, f, fr = (self._sense(x + so * np.cos(a), y + so * np.sin(a)) for a in (h - sa, h, h + sa))
-            coin = -1 if self.rng.random() < 0.5 else 1
-            if f > fl and f > fr:
-                d = 0
-            elif f < fl and f < fr:
-                if self.rng.random() < p["random_side"]:
-                    d = coin
-                else:
-                    d = -1 if fl > fr else (1 if fr > fl else coin)
-            elif fl < fr:
-                d = 1
-            elif fr < fl:
-                d = -1
-            else:
-                d = 0
-            self.heading[i] = (h + d * ra) % (2 * np.pi)
-        pad = np.pad(self.trail, 1, mode="symmetric")
-        self.trail = ndimage.uniform_filter(pad, 3, mode="constant")[1:-1, 1:-1] * p["damping"]
+        n = len(self.pos)
+        self._project(s)
+        order = self.rng.permutation(n)
+        u_head = self.rng.random(n)
+        step = p["step_size"]
+        self.moves_tried += n
+        closed = self.occ.copy() if self.vacated == "closed" else self._open
+        self.moves_made += self.k["motor"](order, self.pos, step * np.cos(self.heading), step * np.sin(self.heading),
+                                           u_head, self.heading, self.occ, closed, self.passable, self.trail,
+                                           float(p["deposit"]), self.moved)
+        self._sense()
+        k = self.k_diff
+        pad = np.pad(self.trail, k // 2, mode="symmetric" if self.edge == "mirror" else "constant")
+        self.trail = ndimage.uniform_filter(pad, k, mode="constant")[k // 2:-(k // 2), k // 2:-(k // 2)] * p["damping"]
         if s % p["division_interval"] == 0:
             self._divide()
         if s % p["removal_interval"] == 0:
             self._remove()
         self.t = s
 
-    def _sense(self, x, y):
-        cx = min(max(int(np.floor(x)), 0), self.w - 1)
-        cy = min(max(int(np.floor(y)), 0), self.h - 1)
-        return self.trail[cy, cx]
-
-    def _window(self, cx, cy, r=4):
-        return self.occ[max(cy - r, 0):cy + r + 1, max(cx - r, 0):cx + r + 1].sum()
+    def _counted(self, stage):
+        """The occupancy that division or removal (``stage``) counts windows on."""
+        return self.occ.copy() if self.adapt in ("parallel", f"parallel-{stage}") else self.occ
 
     def _divide(self):
         p = self.p
-        new_pos, new_head = [], []
-        for i in self.rng.permutation(len(self.pos)):
-            if not self.moved[i]:
-                continue
-            cx, cy = self._cell(*self.pos[i])
-            if not p["division_min"] <= self._window(cx, cy) <= p["division_max"]:
-                continue
-            empty = [(cx + dx, cy + dy) for dx, dy in _NB
-                     if 0 <= cx + dx < self.w and 0 <= cy + dy < self.h
-                     and self.passable[cy + dy, cx + dx] and not self.occ[cy + dy, cx + dx]]
-            if not empty:
-                continue
-            ex, ey = empty[self.rng.integers(len(empty))]
-            self.occ[ey, ex] = True
-            new_pos.append((ex + self.rng.random(), ey + self.rng.random()))
-            new_head.append(self.rng.uniform(0, 2 * np.pi))
-        if new_pos:
-            self.pos = np.concatenate([self.pos, new_pos])
-            self.heading = np.concatenate([self.heading, new_head])
-            self.moved = np.concatenate([self.moved, np.zeros(len(new_pos), bool)])
+        n = len(self.pos)
+        order = self.rng.permutation(n)
+        u = self.rng.random((4, n))
+        cpos, chead = np.empty((n, 2)), np.empty(n)
+        m = self.k["divide"](order, self.pos, self.moved, self.occ, self._counted("division"), self.passable, float(p["division_min"]),
+                             float(p["division_max"]), self.r_adapt, _NB, u, cpos, chead)
+        if m:
+            self.pos = np.concatenate([self.pos, cpos[:m]])
+            self.heading = np.concatenate([self.heading, chead[:m]])
+            self.moved = np.concatenate([self.moved, np.zeros(m, bool)])
 
     def _remove(self):
         p = self.p
-        keep = np.ones(len(self.pos), bool)
-        for i in self.rng.permutation(len(self.pos)):
-            cx, cy = self._cell(*self.pos[i])
-            if not p["removal_min"] <= self._window(cx, cy) <= p["removal_max"]:
-                keep[i] = False
-                self.occ[cy, cx] = False
+        n = len(self.pos)
+        order = self.rng.permutation(n)
+        keep = np.ones(n, bool)
+        self.k["remove"](order, self.pos, self.occ, self._counted("removal"), float(p["removal_min"]), float(p["removal_max"]),
+                         self.r_adapt, keep)
         self.pos, self.heading, self.moved = self.pos[keep], self.heading[keep], self.moved[keep]
 
     @property
     def population(self):
         return len(self.pos)
+
+
+def _run_one(arena, seed, steps, every, params, frames, model_kw):
+    """One sequential run: (population, moved fraction and frames per snapshot, final model)."""
+    m = SequentialModel(arena, int(seed), params, **model_kw)
+    pop, mv, oc = [m.population], [0.0], [m.occ.copy()] if frames else []
+    for t in range(1, steps + 1):
+        made, n = m.moves_made, m.population
+        m.step()
+        if t % every == 0:
+            pop.append(m.population)
+            mv.append((m.moves_made - made) / max(n, 1))
+            if frames:
+                oc.append(m.occ.copy())
+    m.k = m.rng = None   # kernels and generator stay behind (not picklable / not needed)
+    return pop, mv, oc, m
+
+
+def run_sequential(arena, seeds, steps, every, params: dict | None = None, *, progress=False, frames=True,
+                   workers=1, desc="sequential", **model_kw):
+    """``len(seeds)`` sequential runs as a :class:`BatchResult` shaped like
+    :func:`batch.run_batch`'s (snapshots every ``every`` steps, t=0 included), so that reports
+    and metrics read both engines alike.  Runs go ``workers`` at a time in separate processes.
+    ``model_kw``: :class:`SequentialModel` options."""
+    if steps % every:
+        raise ValueError(f"steps ({steps}) must be a multiple of the snapshot interval ({every})")
+    jobs = [(arena, s, steps, every, params, frames, model_kw) for s in seeds]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(seeds), desc=desc, unit="run")
+    if workers > 1 and len(seeds) > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        ctx = multiprocessing.get_context("spawn")   # JAX's threads do not survive fork
+        with ProcessPoolExecutor(min(workers, len(seeds)), mp_context=ctx) as ex:
+            futs = [ex.submit(_run_one, *j) for j in jobs]
+            outs = []
+            for f in futs:
+                outs.append(f.result())
+                if bar is not None:
+                    bar.update(1)
+    else:
+        outs = []
+        for j in jobs:
+            outs.append(_run_one(*j))
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    pops, moved, occs, models = zip(*outs)
+    cap = max(m.population for m in models)
+    b = len(models)
+    pos, head, alive = np.zeros((b, 2, cap), np.float32), np.zeros((b, 2, cap), np.float32), np.zeros((b, cap), bool)
+    for k, m in enumerate(models):
+        n = m.population
+        pos[k, :, :n] = m.pos.T
+        head[k, :, :n] = np.cos(m.heading), np.sin(m.heading)
+        alive[k, :n] = True
+    pb = _stack(make_params(arena, params), b)
+    state = State(pos=pos, heading=head, alive=alive, moved=np.zeros((b, cap), bool),
+                  occ=np.stack([m.occ for m in models]), trail=np.stack([m.trail.astype(np.float32) for m in models]),
+                  t=np.int32(steps), overflow=np.zeros(b, np.int32), params=pb)
+    t = np.arange(0, steps + 1, every)
+    occ = np.array(occs, bool) if frames else np.zeros((b, 0, 0, 0), bool)
+    return BatchResult([int(s) for s in seeds], state, t, np.array(pops, np.int32), np.array(moved, np.float32), occ,
+                       np.zeros((b, 0, 0, 0), np.float32), _axes(state))
+
+
+def _stack(params, b):
+    """``params`` with every leaf given a leading batch axis of size ``b`` (numpy)."""
+    return jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (b,) + np.shape(x)).copy(), params)
+
+
+def _axes(state):
+    axes = jax.tree_util.tree_map(lambda _: 0, state)
+    return axes.replace(t=None)

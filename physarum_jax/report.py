@@ -28,7 +28,11 @@ def seed_metrics(result, opt: ArenaOptimum, pair=(0, 1), after=0, network=True) 
             ser = series_metrics(frames, times, opt, pair)
             row.update({k: v for k, v in ser.items() if k not in ("series", "readout_index")})
             ri = ser["readout_index"]
-            ro = last if ri == frames.shape[0] - 1 else path_metrics(frames[ri], opt, pair)
+            if ri is None:   # no snapshot holds a thin network: the run reports no path
+                ro = {k: (False if isinstance(v, bool) else None) for k, v in last.items()}
+                ro["optimal_length"] = last["optimal_length"]
+            else:
+                ro = last if ri == frames.shape[0] - 1 else path_metrics(frames[ri], opt, pair)
             row.update({f"readout_{k}": v for k, v in ro.items()})
             row["series"] = ser["series"]
             if network and arena.n_sources > 2:

@@ -3,7 +3,9 @@
 Positions and headings are component-major (2, C) arrays: row 0 is x (columns), row 1 is y
 (rows); headings are unit vectors.  Angles are measured from +x towards +y and "left" is
 heading - angle.  Rotations use the angle-addition formula with the traced SA/RA, so no
-per-agent trigonometry is needed.  A sensor beyond the lattice reads the nearest edge cell.
+per-agent trigonometry is needed.  A sensor beyond the lattice reads 0, the trail of the wall
+that the lattice edge stands for (``Static.edge = "wall"``), or the nearest edge cell
+(``"mirror"``).
 """
 import jax.numpy as jnp
 
@@ -13,30 +15,34 @@ def rotate(v, cos_a, sin_a):
     return jnp.stack([v[0] * cos_a - v[1] * sin_a, v[0] * sin_a + v[1] * cos_a])
 
 
-def cell_at(x, y, shape):
-    """Flat cell (C,) int32 holding the continuous points (x, y), clamped to the lattice."""
+def cell_at(x, y, shape, edge="wall"):
+    """Flat cell (C,) int32 holding the continuous points (x, y).  Off the lattice: H * W (a
+    cell that reads 0) with ``edge="wall"``, the nearest edge cell with ``"mirror"``."""
     h, w = shape
-    cx = jnp.clip(jnp.floor(x).astype(jnp.int32), 0, w - 1)
-    cy = jnp.clip(jnp.floor(y).astype(jnp.int32), 0, h - 1)
-    return cy * w + cx
+    ix, iy = jnp.floor(x).astype(jnp.int32), jnp.floor(y).astype(jnp.int32)
+    cx, cy = jnp.clip(ix, 0, w - 1), jnp.clip(iy, 0, h - 1)
+    if edge == "mirror":
+        return cy * w + cx
+    return jnp.where((cx == ix) & (cy == iy), cy * w + cx, h * w)
 
 
-def sensor_cells(pos, heading, params, shape):
-    """(3, C) int32 flat cells under the FL, F and FR sensors of each agent."""
+def sensor_cells(pos, heading, params, shape, edge="wall"):
+    """(3, C) int32 flat cells under the FL, F and FR sensors of each agent (see :func:`cell_at`)."""
     sa = jnp.deg2rad(params.sensor_angle)
     c, s = jnp.cos(sa), jnp.sin(sa)
     so = params.sensor_offset
     x, y, dx, dy = pos[0], pos[1], heading[0], heading[1]
     lx, ly = dx * c + dy * s, dy * c - dx * s      # heading - SA
     rx, ry = dx * c - dy * s, dx * s + dy * c      # heading + SA
-    return jnp.stack([cell_at(x + so * lx, y + so * ly, shape), cell_at(x + so * dx, y + so * dy, shape),
-                      cell_at(x + so * rx, y + so * ry, shape)])
+    return jnp.stack([cell_at(x + so * lx, y + so * ly, shape, edge), cell_at(x + so * dx, y + so * dy, shape, edge),
+                      cell_at(x + so * rx, y + so * ry, shape, edge)])
 
 
 def read_sensors(trail, cells):
     """(FL, F, FR), each (C,) float32: the trail at :func:`sensor_cells`."""
     flat = trail.reshape(-1)
-    return flat[cells[0]], flat[cells[1]], flat[cells[2]]
+    get = lambda c: flat.at[c].get(mode="fill", fill_value=0.0)  # noqa: E731 - off the lattice: 0
+    return get(cells[0]), get(cells[1]), get(cells[2])
 
 
 def turn(fl, f, fr, u_rule, u_side, params):

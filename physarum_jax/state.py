@@ -21,7 +21,7 @@ class Geometry:
     wall_edge: jax.Array      # (H, W) float32: 1 at repellent sites, the wall px within
                               # Static.wall_depth (Chebyshev px) of a passable px
     obstacle: jax.Array       # (H, W) bool: exposure-mode obstacle px
-    source_labels: jax.Array  # (H, W) int32: 0 none, k = source k
+                              # (sources are data of the run: Params.source_labels)
 
 
 def wall_sites(wall, depth=1):
@@ -37,7 +37,6 @@ def make_geometry(arena, wall_depth=1) -> Geometry:
         coverable=jnp.asarray(arena.coverable),
         wall_edge=jnp.asarray(edge, jnp.float32),
         obstacle=jnp.asarray(arena.obstacle),
-        source_labels=jnp.asarray(arena.sources, jnp.int32),
     )
 
 

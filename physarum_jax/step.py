@@ -40,16 +40,16 @@ def make_step(static: Static, geom: Geometry):
         turn_bits = own(functools.partial(agent_bits, n=cap), sd[1])
         pos, heading, moved, cells, entered = motion.motor(
             state.pos, state.heading, proposal, state.alive, state.occ, geom.passable,
-            priorities(sd[0], cap), random_directions(turn_bits), static.claim)
+            priorities(sd[0], cap), random_directions(turn_bits), static.claim, rounds=static.claim_rounds)
         occ = motion.occupancy(cells, state.alive, shape)
         trail = own(field.deposit, trail, entered, p.deposit)
 
-        sensors = own(functools.partial(sensing.sensor_cells, shape=shape), pos, heading, p)
+        sensors = own(functools.partial(sensing.sensor_cells, shape=shape, edge=static.edge), pos, heading, p)
         u_rule, u_side = own(lambda a, b: (to_uniform(agent_bits(a, cap)), to_uniform(agent_bits(b, cap))),
                              sd[2], sd[3])
         heading = sensing.sense(trail, sensors, heading, u_rule, u_side, p)
 
-        trail = field.diffuse(trail, p.damping, static.diffusion_window)
+        trail = field.diffuse(trail, p.damping, static.diffusion_window, static.edge)
 
         alive, overflow = state.alive, state.overflow
 
@@ -64,7 +64,8 @@ def make_step(static: Static, geom: Geometry):
 
         alive, occ = lax.cond(
             s % p.removal_interval == 0,
-            lambda a: population.remove(pos, a[0], a[1], p, static.adapt_window),
+            lambda a: population.remove(pos, a[0], a[1], p, static.adapt_window,
+                                        priorities(sd[7], cap) if static.removal == "sequential" else None),
             lambda a: a, (alive, occ))
 
         return State(pos=pos, heading=heading, alive=alive, moved=moved, occ=occ, trail=trail,

@@ -39,7 +39,8 @@ from .io import read_toml, write_json, write_text
 from .params import INT_PARAMS, check_param_overrides
 
 SPEC_KEYS = {"arena", "steps", "every", "seeds", "memory_gb", "params", "grid", "random", "population"}
-METRIC_KEYS = ("final_population", "overflow", "path_found", "single_path", "n_loops", "path_length",
+METRIC_KEYS = ("final_population", "overflow", "connected", "width", "spread", "path_found", "single_path",
+               "n_loops", "path_length",
                "optimal_length", "length_ratio", "hausdorff", "band_width", "clearance_min", "clearance_mean",
                "octile_ratio", "path_spread", "blob_area", "single_path_step", "converged_step", "readout_step",
                "readout_path_found", "readout_single_path", "readout_n_loops", "readout_path_length",

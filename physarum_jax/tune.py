@@ -122,7 +122,8 @@ class Tuner:
         plist = [self.model.params({**base, **d}) for d in param_dicts]
         res = run_batch(self.model, plist, seeds, self.spec["steps"], self.spec["steps"], frames=frames)
         h = self.headline(jnp.asarray(res.state.occ))
-        f = jnp.where(h["path_found"], h["length_ratio"], 1.0 + self.spec["penalty"])
+        # A blob that is not a thin network (filled, barely shrunk) scores as no path.
+        f = jnp.where(h["path_found"], h["octile_ratio"], 1.0 + self.spec["penalty"])
         return np.asarray(f), res
 
     def run(self, progress=True, log=None):

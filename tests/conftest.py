@@ -5,24 +5,14 @@ CI runs the small configuration; ``PHYSARUM_FULL=1`` runs the larger matrix wher
 import os
 
 import jax
-import numpy as np
 import pytest
 
-from physarum_jax.arena import HABITABLE, SOURCE, WALL, arena_from_masks
+from physarum_jax.arena import arena_from_masks
 from physarum_jax.batch import run_batch
 from physarum_jax.step import Model
+from physarum_jax.testing import small_kind
 
 FULL = os.environ.get("PHYSARUM_FULL") == "1"
-
-
-def small_kind(h=40, w=56, pillar=True):
-    k = np.full((h, w), WALL, np.uint8)
-    k[3:h - 3, 3:w - 3] = HABITABLE
-    if pillar:
-        k[h // 3:h - 3, w // 2 - 2:w // 2 + 2] = WALL
-    k[h // 2 - 1:h // 2 + 2, 6:9] = SOURCE
-    k[h // 2 - 1:h // 2 + 2, w - 9:w - 6] = SOURCE
-    return k
 
 
 @pytest.fixture(scope="session")

@@ -3,7 +3,7 @@ import json
 from pathlib import Path
 
 
-from experiments.draw_arenas import tiny_room
+from physarum_jax.testing import tiny_room
 import pytest
 
 from physarum_jax.cli import main

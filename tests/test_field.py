@@ -11,17 +11,28 @@ from physarum_jax.params import make_params
 from physarum_jax.state import make_geometry
 
 
-def test_diffusion_conserves_mass_without_damping():
+def test_diffusion_edge_mirror_conserves_wall_absorbs():
     x = np.random.default_rng(0).uniform(0, 10, (23, 31)).astype(np.float32)
-    x[0, 0] = 500.0   # mass at the corner must not leak off the lattice
-    y = np.asarray(field.diffuse(jnp.asarray(x), 1.0))
+    x[0, 0] = 500.0
+    # Mirrored edge: nothing leaks off the lattice.
+    y = np.asarray(field.diffuse(jnp.asarray(x), 1.0, edge="mirror"))
     assert np.isclose(y.sum(), x.sum(), rtol=1e-5)
+    # Edge as wall: what diffuses off the lattice is lost: the corner keeps 4/9 of its own
+    # 3x3 share, exactly what scipy's zero-padded mean filter gives.
+    y = np.asarray(field.diffuse(jnp.asarray(x), 1.0))
+    ref = ndimage.uniform_filter(x.astype(float), 3, mode="constant")
+    assert np.allclose(y, ref, rtol=1e-5) and y.sum() < x.sum()
+    lost = x.sum() - y.sum()
+    edge_mass = ref.sum() - x.sum()
+    assert np.isclose(-edge_mass, lost, rtol=1e-4)
 
 
 def test_diffusion_decays_exactly_by_damping_in_interior():
     x = np.full((12, 12), 3.0, np.float32)
-    y = np.asarray(field.diffuse(jnp.asarray(x), jnp.float32(0.9)))
+    y = np.asarray(field.diffuse(jnp.asarray(x), jnp.float32(0.9), edge="mirror"))
     assert np.allclose(y, 3.0 * 0.9, rtol=1e-6)
+    y = np.asarray(field.diffuse(jnp.asarray(x), jnp.float32(0.9)))
+    assert np.allclose(y[1:-1, 1:-1], 3.0 * 0.9, rtol=1e-6) and np.allclose(y[0, 1:-1], 3.0 * 0.9 * 6 / 9)
     z = np.zeros((15, 15), np.float32)
     z[7, 7] = 9.0
     w = np.asarray(field.diffuse(jnp.asarray(z), 0.9))

@@ -72,19 +72,19 @@ def test_tie_break_is_random_not_by_index():
     assert 150 < wins < 250
 
 
-def _motor(pos, heading, occ_cells, passable):
+def _motor(pos, heading, occ_cells, passable, claim="scatter", rounds=1, prio=None):
     pos = jnp.asarray(pos, jnp.float32).T
     heading = jnp.stack([jnp.cos(jnp.asarray(heading)), jnp.sin(jnp.asarray(heading))])
     w = passable.shape[1]
     occ = np.zeros(passable.shape, bool)
     for c in occ_cells:
         occ.flat[c] = True
-    prio = jnp.arange(pos.shape[1], dtype=jnp.uint32)
+    prio = jnp.arange(pos.shape[1], dtype=jnp.uint32) if prio is None else jnp.asarray(prio, jnp.uint32)
     alive = jnp.ones(pos.shape[1], bool)
     new_heading = jnp.zeros_like(heading).at[1].set(1.0)      # what blocked agents turn to
     heading = heading.astype(jnp.float32)
     return motor(pos, heading, propose(pos, heading, jnp.float32(1.0), passable.shape), alive, jnp.asarray(occ),
-                 jnp.asarray(passable), prio, new_heading, "scatter"), w
+                 jnp.asarray(passable), prio, new_heading, claim, rounds=rounds), w
 
 
 def test_blocked_moves():
@@ -110,3 +110,31 @@ def test_winner_moves_loser_stays_and_same_cell_move():
     assert np.flatnonzero(np.asarray(entered)).tolist() == [0, 12]   # cells entered, own cell included
     occ = np.asarray(occupancy(new_cells, jnp.ones(3, bool), (5, 5)))
     assert occ.sum() == 3 and occ.flat[12] and occ.flat[13]
+
+
+def test_claim_rounds_let_followers_into_vacated_cells():
+    """A chain heading east in a corridor, front agent first: with one claim round only the
+    front moves; each further round lets the next follower into the cell just vacated, but
+    only if it comes after the leaver in the priority order (the sequential update's order).
+    Two followers of one vacated cell: the earlier one gets in.  Both kernels agree."""
+    passable = np.ones((3, 8), bool)
+    pos = [[3.5, 1.5], [2.5, 1.5], [1.5, 1.5]]
+    heading = [0.0, 0.0, 0.0]
+    cells = [1 * 8 + 3, 1 * 8 + 2, 1 * 8 + 1]
+    for rounds, prio, want in ((1, [0, 1, 2], [True, False, False]), (2, [0, 1, 2], [True, True, False]),
+                               (3, [0, 1, 2], [True, True, True]), (3, [1, 0, 2], [True, False, False]),
+                               (3, [0, 2, 1], [True, True, False])):
+        outs = [_motor(pos, heading, cells, passable, claim, rounds, prio)[0] for claim in ("sort", "scatter")]
+        for a, b in zip(*outs):
+            assert np.array_equal(np.asarray(a), np.asarray(b))
+        assert np.asarray(outs[0][2]).tolist() == want, (rounds, prio)
+        occ = np.asarray(occupancy(outs[0][3], jnp.ones(3, bool), (3, 8)))
+        assert occ.sum() == 3
+    # Agents 1 (from the west) and 2 (from the north-west, diagonal) both follow into (3, 1):
+    # the one with the lesser priority of those after the leaver gets in.
+    pos2 = [[3.5, 1.5], [2.5, 1.5], [2.5, 0.5]]
+    heading2 = [0.0, 0.0, np.pi / 4]
+    for prio, winner in (([0, 1, 2], 1), ([0, 2, 1], 2), ([1, 0, 2], 2)):
+        (p, h, moved, new_cells, entered), _ = _motor(pos2, heading2, [11, 10, 2], passable, rounds=2, prio=prio)
+        assert np.flatnonzero(np.asarray(moved)).tolist() == [0, winner]
+        assert int(new_cells[winner]) == 11

@@ -76,3 +76,24 @@ def test_division_needs_an_empty_passable_neighbour():
     out = divide(pos, jnp.zeros((2, 4)), alive, jnp.asarray([True, False, False, False]), _occ([(5, 5)], shape),
                  jnp.asarray(passable), P, jnp.array([1, 2, 3], jnp.uint32), 9, "scatter")
     assert np.asarray(out[2]).sum() == 1 and int(out[5]) == 0
+
+
+def test_sequential_order_removal_equals_one_at_a_time():
+    """With priorities, removal equals judging agents one at a time in priority order, the
+    removed no longer counting (Jones's update); judged all at once, far more go."""
+    from physarum_jax.rng import priorities
+    rng = np.random.default_rng(0)
+    occ = np.zeros((30, 30), bool)
+    occ[3:27, 3:27] = rng.random((24, 24)) < 0.97
+    ys, xs = np.nonzero(occ)
+    n = len(xs)
+    pos, alive = _agents(list(zip(xs, ys)), 30, n + 5)
+    prio = np.asarray(priorities(jnp.uint32(7), n + 5))
+    a, o = remove(pos, alive, jnp.asarray(occ), P, 9, jnp.asarray(prio))
+    oc, keep = occ.copy(), np.asarray(alive).copy()
+    for i in np.argsort(prio[:n]):
+        x, y = xs[i], ys[i]
+        if oc[max(y - 4, 0):y + 5, max(x - 4, 0):x + 5].sum() > 79:
+            keep[i], oc[y, x] = False, False
+    assert np.array_equal(np.asarray(a), keep) and np.array_equal(np.asarray(o), oc)
+    assert 0 < (~keep[:n]).sum() < (~np.asarray(remove(pos, alive, jnp.asarray(occ), P, 9)[0])[:n]).sum()

@@ -48,8 +48,13 @@ def test_sensor_positions_and_rotation():
     assert np.allclose(h, [np.cos(-np.pi / 4), np.sin(-np.pi / 4)], atol=1e-6)   # rotated left by RA
 
 
-def test_sensor_off_lattice_reads_edge():
-    trail = jnp.arange(100, dtype=jnp.float32).reshape(10, 10)
-    cells = sensor_cells(jnp.array([[9.5], [5.5]]), jnp.array([[1.0], [0.0]]), P, trail.shape)
-    fl, f, fr = read_sensors(trail, cells)
-    assert float(f[0]) == float(trail[5, 9])
+def test_sensor_off_lattice_reads_wall_or_edge():
+    """Beyond the lattice a sensor reads the wall's 0 (edge="wall"), or the edge cell ("mirror")."""
+    trail = jnp.arange(1, 101, dtype=jnp.float32).reshape(10, 10)
+    pos, east = jnp.array([[9.5], [5.5]]), jnp.array([[1.0], [0.0]])
+    for edge, want in (("wall", 0.0), ("mirror", float(trail[5, 9]))):
+        fl, f, fr = read_sensors(trail, sensor_cells(pos, east, P, trail.shape, edge))
+        assert float(f[0]) == want
+    # On the lattice both read the same cell.
+    pos = jnp.array([[1.5], [5.5]])
+    assert float(read_sensors(trail, sensor_cells(pos, east, P, trail.shape))[1][0]) == float(trail[5, 8])

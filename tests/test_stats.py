@@ -8,7 +8,7 @@ import pytest
 from physarum_jax.arena import HABITABLE, SOURCE, WALL, arena_from_masks
 from physarum_jax.stats import blob, native
 from physarum_jax.stats.geodesic import octile_distances
-from physarum_jax.stats.metrics import ArenaOptimum, network_metrics, path_metrics, series_metrics
+from physarum_jax.stats.metrics import ArenaOptimum, frame_summary, network_metrics, path_metrics, series_metrics
 
 
 def ring(mask, cx, cy, r0, r1):
@@ -117,9 +117,42 @@ def test_series_readout_rule(opt):
     frames = np.stack([full, full, band, band, band, broken])
     s = series_metrics(frames, np.arange(6) * 100, opt)
     assert s["single_path_step"] == 200 and s["converged_step"] is None   # breaks at the end
-    assert s["readout_step"] == 400                                       # last connected snapshot
+    assert s["readout_step"] == 400                                       # last thin snapshot
+    assert s["series"]["connected"][:2] == [True, True] and s["series"]["path_found"][:2] == [False, False]
     s = series_metrics(frames[:5], np.arange(5) * 100, opt)
-    assert s["converged_step"] == 200 and s["readout_step"] == 200
+    assert s["converged_step"] == 200 and s["readout_step"] == 400
+    # A blob that never thins is never a path: no readout at all.
+    s = series_metrics(frames[:2], np.arange(2) * 100, opt)
+    assert s["readout_step"] is None and s["readout_index"] is None
+
+
+def test_filled_blob_is_never_a_path(opt):
+    """Connected but filled: no path, no ratios, on the host and in the native metrics alike;
+    a band's width reads as its width; an obstacle field filled between its obstacles fails
+    on its spread though its bands are thin."""
+    a = opt.arena
+    full = np.zeros(a.shape, bool)
+    full[2:-2, 2:-2] = True
+    f = frame_summary(full, opt)
+    assert f["connected"] and not f["path_found"] and np.isnan(f["octile_ratio"]) and f["width"] > 16
+    m = path_metrics(full, opt)
+    assert not m["path_found"] and np.isnan(m["length_ratio"])
+    h = jax.jit(native.make_headline(a))(full)
+    assert bool(h["connected"]) and not bool(h["path_found"]) and not np.isfinite(float(h["octile_ratio"]))
+    band = np.zeros(a.shape, bool)
+    band[27:35, 8:92] = True
+    f = frame_summary(band, opt)
+    assert f["path_found"] and 7 < f["width"] <= 8
+    h = jax.jit(native.make_headline(a))(band)
+    assert bool(h["path_found"]) and abs(float(h["width"]) - f["width"]) < 1e-4
+    assert abs(float(h["octile_ratio"]) - f["octile_ratio"]) < 1e-5
+    # Without the width test, the filled blob still fails on its spread (area per px of the
+    # optimum) and on its cover (share of the free space); each test alone rejects it.
+    g = frame_summary(full, opt, thin_width=1e9, max_cover=1.0)
+    assert g["spread"] > 40 and not g["path_found"]
+    g = frame_summary(full, opt, thin_width=1e9, max_spread=1e9)
+    assert g["cover"] > 0.9 and not g["path_found"]
+    assert frame_summary(full, opt, thin_width=1e9, max_spread=1e9, max_cover=1.0)["path_found"]
 
 
 def test_closing_matches_native():
@@ -129,18 +162,29 @@ def test_closing_matches_native():
 
 
 def test_native_metrics_match_host(small_arena, small_run):
-    f = jax.jit(native.make_headline(small_arena))
+    """In-jit reading == host reading: connectivity, width, spread, cover, path found and
+    octile length.  (The 40x56 test arena's blob still covers over 30 % of it at step 600,
+    so the cover limit is lifted here to see both readings.)"""
+    f = jax.jit(native.make_headline(small_arena, max_cover=1.0))
+    opt = ArenaOptimum(small_arena)
+    pts = np.floor(small_arena.source_points()).astype(int)
+    seen = set()
     for b in range(small_run.occ.shape[0]):
-        for i in (0, 3, -1):
+        for i in range(small_run.occ.shape[1]):
             occ = small_run.occ[b, i]
-            h = f(occ)
+            h, fs = f(occ), frame_summary(occ, opt, thin_width=1e9, max_spread=1e9, max_cover=1.0)
             mask = blob.blob_mask(occ, small_arena)
-            src = np.argwhere(small_arena.sources == 1)
-            host = min(octile_distances(mask, (c[1], c[0]))[small_arena.sources == 2].min() for c in src)
-            assert bool(h["path_found"]) == np.isfinite(host)
+            host = octile_distances(mask, tuple(pts[0]))[pts[1][1], pts[1][0]]
+            assert bool(h["connected"]) == fs["connected"] == np.isfinite(host)
             if np.isfinite(host):
                 assert abs(float(h["path_length"]) - host) <= 1e-5 * host    # float32 vs float64
+                assert abs(float(h["width"]) - fs["width"]) <= 1e-4 * fs["width"]
+                assert abs(float(h["spread"]) - fs["spread"]) <= 1e-4 * fs["spread"]
+                assert abs(float(h["cover"]) - fs["cover"]) <= 1e-5
+            assert bool(h["path_found"]) == frame_summary(occ, opt, max_cover=1.0)["path_found"]
             assert int(h["population"]) == occ.sum() and int(h["area"]) == mask.sum()
+            seen.add(bool(h["path_found"]))
+    assert seen == {True, False}    # the run passes from a filled blob to a path
 
 
 def test_native_metrics_vmap(small_arena, small_run):

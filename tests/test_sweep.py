@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 
-from experiments.draw_arenas import tiny_room
+from physarum_jax.testing import tiny_room
 import pytest
 
 from physarum_jax.errors import InputError

@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments.draw_arenas import tiny_room
+from physarum_jax.testing import tiny_room
 import pytest
 
 from physarum_jax.gradients import record_agents, replay_field

@@ -93,3 +93,31 @@ def skeleton_length(mask):
     """Total centreline length (px) of the mask."""
     _, adj = skeleton_graph(mask)
     return float(adj.sum() / 2)
+
+
+def inner_distance(mask):
+    """(H, W) octile distance from each cell of ``mask`` to the nearest cell outside it (cells
+    off the lattice count as outside); 0 outside.  The host twin of native.inner_distance."""
+    mask = np.asarray(mask, bool)
+    d = np.where(mask, np.inf, 0.0)
+    h, w = mask.shape
+    while True:
+        p = np.pad(d, 1, constant_values=0.0)
+        best = d.copy()
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                if dy or dx:
+                    best = np.minimum(best, p[1 + dy:1 + dy + h, 1 + dx:1 + dx + w] + (math.sqrt(2) if dy and dx else 1.0))
+        best = np.where(mask, best, 0.0)
+        if np.array_equal(best, d):
+            return d
+        d = best
+
+
+def band_width(component):
+    """Mean band width (px) of a component mask: ``4 * mean inner distance - 2``, exact for a
+    straight band of even width (inner distances 1, 2, .., w/2, w/2, .., 1)."""
+    component = np.asarray(component, bool)
+    if not component.any():
+        return math.inf
+    return float(4.0 * inner_distance(component)[component].mean() - 2.0)

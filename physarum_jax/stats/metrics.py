@@ -14,7 +14,7 @@ from scipy import ndimage
 from scipy.sparse.csgraph import minimum_spanning_tree
 from scipy.spatial.distance import directed_hausdorff
 
-from .blob import blob_mask, components, loops, skeleton_length, source_components
+from .blob import band_width, blob_mask, components, loops, skeleton_length, source_components
 from .geodesic import Geodesic, octile_path
 
 # Ours: a blob "holds a single path" when 95 % of its connecting component lies within this
@@ -24,6 +24,17 @@ SINGLE_PATH_RADIUS = 12.0
 
 CONVERGED_TOL = 0.005   # converged: ratio changes by < 0.5 % for the rest of the run
 
+# Ours: a blob holds a path only as a thin network: the mean band width of its connecting
+# component (blob.band_width: from each cell's distance to the outside, so loops and branches
+# a band wide pass, as in Fig. 6) is at most this many px.  A filled or barely shrunk blob
+# scores about the arena's breadth.  The component also holds at most MAX_SPREAD px of area
+# per px of the optimal path and at most MAX_COVER of the free space, which a blob filling
+# an obstacle field or a small map (thin between the obstacles) fails.  Chosen on the
+# training arenas (README, Model notes).
+THIN_WIDTH = 16.0
+MAX_SPREAD = 40.0
+MAX_COVER = 0.3
+
 
 class ArenaOptimum:
     """Geodesic optimum and clearance map of one arena, computed once and reused."""
@@ -32,6 +43,7 @@ class ArenaOptimum:
         self.arena = arena
         self.points = arena.source_points()
         self.geo = Geodesic(arena.free_space)
+        self.free_area = float(blob_mask(np.ones(arena.shape, bool), arena, 1).sum())   # what a blob can cover
         self._pairs = {}
         # Distance (px) from each cell centre to the nearest non-free cell or the lattice edge.
         self.clearance = ndimage.distance_transform_edt(np.pad(arena.free_space, 1))[1:-1, 1:-1]
@@ -110,21 +122,27 @@ def _read(occ, opt, pair, closing):
     return mask, (lab == comp[i]) if found else None
 
 
-def frame_summary(occ, opt: ArenaOptimum, pair=(0, 1), closing=3) -> dict:
-    """Cheap per-snapshot reading: path found, loops, single path, octile ratio.
+def frame_summary(occ, opt: ArenaOptimum, pair=(0, 1), closing=3, thin_width=THIN_WIDTH,
+                  max_spread=MAX_SPREAD, max_cover=MAX_COVER) -> dict:
+    """Cheap per-snapshot reading: connected, width, path found, loops, single path, octile ratio.
 
-    ``single_path``: path found, no loop, and 95 % of the connecting component within
+    ``connected``: one 4-connected blob component holds both sources.  ``width``: that
+    component's mean band width (:func:`blob.band_width`); ``spread``: its area per px of
+    the optimal octile path; ``cover``: its share of the free space.  ``path_found``:
+    connected and thin (``width <= thin_width``, ``spread <= max_spread`` and ``cover <=
+    max_cover``); a filled blob is never a path, and its ratios are NaN.  ``single_path``: path found, no loop, and 95 % of the component within
     SINGLE_PATH_RADIUS px of its own octile shortest path.  Uses the octile metric (exact
     Dijkstra between the sources' cells); the any-angle one is in :func:`path_metrics`."""
-    return _summary(occ, opt, pair, closing)[0]
+    return _summary(occ, opt, pair, closing, thin_width, max_spread, max_cover)[0]
 
 
-def _summary(occ, opt, pair, closing):
-    """(frame_summary dict, connecting component mask or None)."""
+def _summary(occ, opt, pair, closing, thin_width=THIN_WIDTH, max_spread=MAX_SPREAD, max_cover=MAX_COVER):
+    """(frame_summary dict, connecting component mask if a path is found, else None)."""
     mask, cm = _read(occ, opt, pair, closing)
-    out = {"path_found": cm is not None, "n_loops": loops(mask), "population": int(np.asarray(occ).sum()),
-           "blob_area": int(mask.sum()), "single_path": False, "octile_ratio": float("nan"),
-           "path_spread": float("nan")}
+    out = {"connected": cm is not None, "width": float("nan"), "spread": float("nan"), "cover": float("nan"),
+           "path_found": False, "n_loops": loops(mask),
+           "population": int(np.asarray(occ).sum()), "blob_area": int(mask.sum()), "single_path": False,
+           "octile_ratio": float("nan"), "path_spread": float("nan")}
     if cm is None:
         return out, None
     i, j = pair
@@ -132,23 +150,34 @@ def _summary(occ, opt, pair, closing):
     a = tuple(int(v) for v in np.floor(opt.points[i]) - [x0, y0])
     b = tuple(int(v) for v in np.floor(opt.points[j]) - [x0, y0])
     length, poly = octile_path(cm[y0:y1, x0:x1], a, b)
+    out["width"] = band_width(cm)
+    out["spread"] = float(cm.sum()) / opt.octile(i, j)
+    out["cover"] = float(cm.sum()) / opt.free_area
+    if not (out["width"] <= thin_width and out["spread"] <= max_spread and out["cover"] <= max_cover):
+        return out, None
+    out["path_found"] = True
     out["octile_ratio"] = length / opt.octile(i, j)
     out["path_spread"] = spread_from_path(cm, poly + [x0, y0])
     out["single_path"] = bool(out["n_loops"] == 0 and out["path_spread"] <= SINGLE_PATH_RADIUS)
     return out, cm
 
 
-def path_metrics(occ, opt: ArenaOptimum, pair=(0, 1), closing=3) -> dict:
-    """All metrics of one frame for the path between two sources (0-based indices)."""
+def path_metrics(occ, opt: ArenaOptimum, pair=(0, 1), closing=3, with_path=False) -> dict:
+    """All metrics of one frame for the path between two sources (0-based indices);
+    ``with_path`` adds ``path``, the blob's path as a list of [x, y] points (None if none)."""
     out, cm = _summary(occ, opt, pair, closing)
     i, j = pair
     opt_len, opt_poly = opt.pair(i, j)
     nan = float("nan")
     out.update(optimal_length=opt_len, path_length=nan, length_ratio=nan, hausdorff=nan,
                band_width=nan, clearance_min=nan, clearance_mean=nan)
+    if with_path:
+        out["path"] = None
     if cm is None:
         return out
     length, poly = cropped_shortest(cm, opt.points[i], opt.points[j])
+    if with_path:
+        out["path"] = np.asarray(poly, float).round(3).tolist()
     out["path_length"] = length
     out["length_ratio"] = length / opt_len if opt_len > 0 else nan
     out["band_width"] = float(cm.sum()) / length if length > 0 else nan
@@ -186,8 +215,9 @@ def series_metrics(frames, times, opt: ArenaOptimum, pair=(0, 1), closing=3) -> 
     ``single_path_step``: first snapshot whose blob holds a single path (see
     SINGLE_PATH_RADIUS).  ``converged_step``: first snapshot from which every later snapshot
     holds a single path whose (octile) ratio differs from this one's by less than 0.5 %.
-    ``readout_step`` (the readout rule): ``converged_step`` if any, else the last snapshot
-    with a path found, else the last snapshot.
+    ``readout_step`` (the readout rule): the last snapshot at which a path is found (the blob
+    joins the sources as a thin network, see :func:`frame_summary`); None where none is, and
+    then the run reports no path.
     """
     rows = [frame_summary(f, opt, pair, closing) for f in frames]
     single = np.array([r["single_path"] for r in rows])
@@ -200,15 +230,12 @@ def series_metrics(frames, times, opt: ArenaOptimum, pair=(0, 1), closing=3) -> 
             break
         if np.all(np.abs(ratio[k:] - ratio[k]) < CONVERGED_TOL * ratio[k]):
             conv = k
-    if conv is not None:
-        ro = conv
-    elif found.any():
-        ro = int(np.flatnonzero(found)[-1])
-    else:
-        ro = len(rows) - 1
+    ro = int(np.flatnonzero(found)[-1]) if found.any() else None
     return {"single_path_step": single_step,
             "converged_step": int(times[conv]) if conv is not None else None,
-            "readout_step": int(times[ro]), "readout_index": ro,
-            "series": {"t": [int(t) for t in times], "path_found": found.tolist(),
+            "readout_step": None if ro is None else int(times[ro]), "readout_index": ro,
+            "series": {"t": [int(t) for t in times], "path_found": found.tolist(), "connected": [r["connected"] for r in rows],
+                       "width": [r["width"] for r in rows], "spread": [r["spread"] for r in rows],
+                       "cover": [r["cover"] for r in rows],
                        "single_path": single.tolist(), "n_loops": [r["n_loops"] for r in rows],
                        "octile_ratio": ratio.tolist(), "population": [r["population"] for r in rows]}}

@@ -1,0 +1,117 @@
+"""Seeded arena generator: arenas nobody drew by hand, for training and test sets.
+
+``generate(kind, seed)`` returns an (H, W) uint8 kind-code array (arena.HABITABLE, WALL,
+OBSTACLE, SOURCE) with a wall margin, and two source discs far apart in free space:
+
+- ``rooms``: two or three rooms side by side, separated by walls with one or two doors each;
+- ``pillars``: an open arena with wall pillars (rectangles and discs) between the sources;
+- ``corridors``: a network of straight corridors 8-40 px wide carved out of wall;
+- ``obstacles``: an open arena with a field of small obstacles (exposure mode, as Fig. 7).
+
+Every random choice comes from ``numpy.random.default_rng(seed)``, so (kind, seed, shape)
+fixes the arena.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from .arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
+
+KINDS = ("rooms", "pillars", "corridors", "obstacles")
+MARGIN = 8          # wall px around the arena
+SOURCE_RADIUS = 3   # px
+
+
+def _disc(shape, cx, cy, r):
+    yy, xx = np.ogrid[:shape[0], :shape[1]]
+    return (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
+
+
+def _rooms(rng, h, w):
+    k = np.full((h, w), HABITABLE, np.uint8)
+    n = int(rng.integers(2, 4))
+    xs = np.linspace(MARGIN, w - MARGIN, n + 1)[1:-1] + rng.integers(-w // 12, w // 12 + 1, n - 1)
+    for x in xs.astype(int):
+        t = int(rng.integers(4, 11))
+        k[:, x - t // 2:x + (t + 1) // 2] = WALL
+        for _ in range(int(rng.integers(1, 3))):
+            dw = int(rng.integers(8, 41))
+            y0 = int(rng.integers(MARGIN, h - MARGIN - dw))
+            k[y0:y0 + dw, x - t // 2:x + (t + 1) // 2] = HABITABLE
+    return k
+
+
+def _pillars(rng, h, w):
+    k = np.full((h, w), HABITABLE, np.uint8)
+    for _ in range(int(rng.integers(3, 8))):
+        cx, cy = int(rng.integers(w // 5, 4 * w // 5)), int(rng.integers(MARGIN + 8, h - MARGIN - 8))
+        if rng.random() < 0.5:
+            k[_disc((h, w), cx, cy, int(rng.integers(6, 20)))] = WALL
+        else:
+            a, b = int(rng.integers(4, 16)), int(rng.integers(10, 40))
+            a, b = (a, b) if rng.random() < 0.5 else (b, a)
+            k[max(cy - b, 0):cy + b, max(cx - a, 0):cx + a] = WALL
+    return k
+
+
+def _corridors(rng, h, w):
+    k = np.full((h, w), WALL, np.uint8)
+    # A random tree of axis-parallel corridors joining random waypoints.
+    pts = [(int(rng.integers(MARGIN + 20, w - MARGIN - 20)), int(rng.integers(MARGIN + 20, h - MARGIN - 20)))
+           for _ in range(int(rng.integers(4, 8)))]
+    pts.sort()
+    for (x0, y0), (x1, y1) in zip(pts[:-1], pts[1:]):
+        cw = int(rng.integers(8, 41))
+        r = cw // 2
+        xm = x1 if rng.random() < 0.5 else x0
+        ym = y0 if xm == x1 else y1
+        for (ax, ay), (bx, by) in (((x0, y0), (xm, ym)), ((xm, ym), (x1, y1))):
+            k[max(min(ay, by) - r, 0):max(ay, by) + r + 1, max(min(ax, bx) - r, 0):max(ax, bx) + r + 1] = HABITABLE
+    return k
+
+
+def _obstacles(rng, h, w):
+    k = np.full((h, w), HABITABLE, np.uint8)
+    for _ in range(int(rng.integers(20, 45))):
+        cx, cy = int(rng.integers(w // 6, 5 * w // 6)), int(rng.integers(MARGIN, h - MARGIN))
+        k[_disc((h, w), cx, cy, int(rng.integers(3, 8)))] = OBSTACLE
+    return k
+
+
+_DRAW = {"rooms": _rooms, "pillars": _pillars, "corridors": _corridors, "obstacles": _obstacles}
+
+
+def generate(kind: str, seed: int, shape=(160, 240)) -> np.ndarray:
+    """(H, W) uint8 kind codes of a ``kind`` arena drawn with ``seed``; see the module doc."""
+    if kind not in _DRAW:
+        raise ValueError(f"unknown arena kind {kind!r}; known: {', '.join(KINDS)}")
+    h, w = shape
+    rng = np.random.default_rng(seed)
+    k = _DRAW[kind](rng, h, w)
+    k[:MARGIN], k[-MARGIN:], k[:, :MARGIN], k[:, -MARGIN:] = WALL, WALL, WALL, WALL
+    # Keep the largest 4-connected free region; the sources go to its far ends.
+    free = k == HABITABLE
+    lab, n = ndimage.label(free)
+    if n == 0:
+        raise ValueError(f"{kind} arena with seed {seed} has no free space")
+    big = lab == (np.argmax(np.bincount(lab.ravel())[1:]) + 1)
+    k[free & ~big] = WALL
+    # Source discs must fit in free space: erode by the radius, then take the points furthest
+    # left and right (ties broken at random).
+    room = ndimage.binary_erosion(big, np.ones((2 * SOURCE_RADIUS + 1,) * 2, bool))
+    ys, xs = np.nonzero(room if room.any() else big)
+    order = np.lexsort((rng.random(xs.size), xs))
+    for i in (order[0], order[-1]):
+        k[_disc((h, w), xs[i], ys[i], SOURCE_RADIUS) & big] = SOURCE
+    if ndimage.label(k == SOURCE, structure=np.ones((3, 3), bool))[1] != 2:
+        raise ValueError(f"{kind} arena with seed {seed} at {shape} leaves no room for two separate sources")
+    return k
+
+
+def generated_arena(kind: str, seed: int, shape=(160, 240), **kw):
+    """:func:`generate` as an :class:`~physarum_jax.arena.Arena` (``kw``: population, density,
+    obstacle_mode, coverage).  Obstacle fields default to exposure mode, the rest to solid."""
+    k = generate(kind, seed, shape)
+    kw.setdefault("obstacle_mode", "exposure" if kind == "obstacles" else "solid")
+    return arena_from_masks(k, f"generated:{kind}:{seed}", **kw)

@@ -1,0 +1,176 @@
+"""Path planning queries: ``physarum-jax plan``.
+
+K queries (start, goal) on one map run as one compiled, vmapped batch: the map's geometry is
+shared and each query's source discs are data of its run (``Params.source_labels``), so no
+query recompiles.  A run stops at convergence (:class:`Convergence`) or at ``max_steps``.
+
+Outputs in ``DIR``: ``plans.json`` (one object per (query, seed), read at the readout step),
+``summary.json`` (overall and per scenario bucket) and ``plans.png`` (each blob path over the
+map beside the optimal one).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .errors import InputError
+from .stats.metrics import CONVERGED_TOL, ArenaOptimum, frame_summary, path_metrics
+
+WINDOW = 5   # ours: snapshots a path must hold, ratio within CONVERGED_TOL, to count as converged
+
+
+@dataclasses.dataclass(frozen=True)
+class Query:
+    start: tuple              # (x, y) cell
+    goal: tuple
+    bucket: int | None = None
+    octile_optimum: float | None = None   # from the .scen file where there is one
+
+
+class Convergence:
+    """The stopping rule: a run has converged at snapshot k when a path is found (a thin
+    network, metrics.frame_summary) at snapshots k - WINDOW + 1 .. k and its octile ratio
+    stays within CONVERGED_TOL of the ratio at k over them.  ``converged_step`` is the step
+    of the first such k.  Readings are cached, so each snapshot is read once."""
+
+    def __init__(self, opts, pairs, window=WINDOW):
+        self.opts, self.pairs, self.window = opts, pairs, window
+        self.rows = [[] for _ in opts]
+        self.converged = [None] * len(opts)    # snapshot index
+
+    def update(self, t, occ):
+        for b, (opt, rows) in enumerate(zip(self.opts, self.rows)):
+            while len(rows) < occ.shape[1]:
+                rows.append(frame_summary(occ[b, len(rows)], opt, self.pairs[b]))
+                k = len(rows) - 1
+                if self.converged[b] is None and k + 1 >= self.window:
+                    w = rows[k + 1 - self.window:k + 1]
+                    r = rows[k]["octile_ratio"]
+                    if all(x["path_found"] for x in w) and all(abs(x["octile_ratio"] - r) < CONVERGED_TOL * r for x in w):
+                        self.converged[b] = k
+        return all(c is not None for c in self.converged)
+
+
+def read_queries(args, free):
+    """The queries of a ``plan`` command line (a .map's --start/--goal or --scen rows)."""
+    from .cli import _xy
+    if args.scen:
+        from .movingai import read_scen
+        rows = read_scen(args.scen)
+        rows = [r for r in rows if r.optimal >= args.min_length]
+        if not rows:
+            raise InputError(args.scen, f"no scenario with optimal length >= {args.min_length}")
+        if args.sample and args.sample < len(rows):
+            pick = np.random.default_rng(args.sample_seed).choice(len(rows), args.sample, replace=False)
+            rows = [rows[i] for i in sorted(pick)]
+        return [Query(r.start, r.goal, r.bucket, r.optimal) for r in rows]
+    if args.start or args.goal:
+        if not (args.start and args.goal):
+            raise InputError("--start/--goal", "give both --start X,Y and --goal X,Y")
+        s, g = (tuple(int(v) for v in _xy(p, f)) for p, f in ((args.start, "--start"), (args.goal, "--goal")))
+        return [Query(s, g)]
+    raise InputError(args.arena, "a .map needs --start X,Y --goal X,Y or --scen FILE")
+
+
+def query_arenas(path, queries, source_radius, **kw):
+    """One arena per query (the same map, its own source discs); a query that cannot be
+    connected is refused, with its optimum as infinite."""
+    from .movingai import map_arena, read_map
+    from .stats.geodesic import octile_length
+    free = read_map(path)
+    out = []
+    for q in queries:
+        a = map_arena(path, q.start, q.goal, source_radius, free=free, **kw)
+        if not math.isfinite(octile_length(free, q.start, q.goal)):
+            raise InputError(path, f"start {q.start} and goal {q.goal} are not connected (optimum infinite)")
+        out.append(a)
+    return out
+
+
+def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, params=None, progress=True,
+              checkpoint_dir=None, chunk_steps=None, window=WINDOW):
+    """Run every (query, seed) as one batch; returns (rows, result, convergence)."""
+    from .batch import run_batch
+    from .params import make_params
+    from .step import Model
+    model = Model.build(arenas[0])
+    plist, run_seeds, opts, pairs, qi = [], [], [], [], []
+    optima = [ArenaOptimum(a) for a in arenas]
+    for k, a in enumerate(arenas):
+        p = make_params(a, params, "--param")
+        for s in seeds:
+            plist.append(p)
+            run_seeds.append(s)
+            opts.append(optima[k])
+            pairs.append((0, 1))
+            qi.append(k)
+    conv = Convergence(opts, pairs, window)
+    res = run_batch(model, plist, run_seeds, max_steps, every, chunk_steps=chunk_steps or max(every, 500),
+                    progress=progress, checkpoint_dir=checkpoint_dir, desc="plan",
+                    until=conv.update if until_converged else None)
+    conv.update(res.t, res.occ)
+    rows = []
+    for b, (s, k) in enumerate(zip(run_seeds, qi)):
+        q, opt = queries[k], opts[b]
+        c = conv.converged[b]
+        found = [r["path_found"] for r in conv.rows[b]]
+        ro = c if c is not None else (max(i for i, f in enumerate(found) if f) if any(found) else None)
+        row = {"query": k, "seed": int(s), "start": list(q.start), "goal": list(q.goal), "bucket": q.bucket,
+               "octile_optimum": opt.octile(0, 1), "optimal_length": opt.pair(0, 1)[0],
+               "converged_step": None if c is None else int(res.t[c]), "steps_run": int(res.t[-1]),
+               "readout_step": None if ro is None else int(res.t[ro]),
+               "path_found": False, "path_length": None, "length_ratio": None, "path": None}
+        if ro is not None:
+            m = path_metrics(res.occ[b, ro], opt, with_path=True)
+            row.update(path_found=bool(m["path_found"]), path_length=m["path_length"],
+                       length_ratio=m["length_ratio"], path=m["path"])
+        rows.append(row)
+    return rows, res, conv
+
+
+def summarise(rows):
+    def block(rs):
+        ratios = [r["length_ratio"] for r in rs if r["path_found"] and r["length_ratio"] is not None]
+        conv = [r["converged_step"] for r in rs if r["converged_step"] is not None]
+        return {"runs": len(rs), "path_found_fraction": float(np.mean([r["path_found"] for r in rs])),
+                "median_length_ratio": float(np.median(ratios)) if ratios else None,
+                "converged_fraction": float(np.mean([r["converged_step"] is not None for r in rs])),
+                "median_converged_step": float(np.median(conv)) if conv else None}
+    out = block(rows)
+    buckets = sorted({r["bucket"] for r in rows if r["bucket"] is not None})
+    if buckets:
+        out["buckets"] = {str(bk): block([r for r in rows if r["bucket"] == bk]) for bk in buckets}
+    return out
+
+
+def draw_plans(path, arenas, rows, result, max_panels=16):
+    """plans.png: for the first seed of each query, the map with the blob at the readout
+    (yellow), the optimal path (blue) and the blob's path (red)."""
+    from PIL import Image, ImageDraw
+
+    from .io import save_image
+    from .viz import label, montage
+    panels, seen = [], set()
+    for b, r in enumerate(rows):
+        if r["query"] in seen or len(panels) >= max_panels:
+            continue
+        seen.add(r["query"])
+        a = arenas[r["query"]]
+        scale = max(1, 256 // max(a.shape))
+        g = np.where(a.free_space, 0, 90).astype(np.uint8)
+        rgb = np.stack([g, g, g], -1)
+        if r["readout_step"] is not None:
+            occ = result.occ[b, int(np.flatnonzero(result.t == r["readout_step"])[0])]
+            rgb[occ] = (150, 120, 20)
+        rgb[a.sources > 0] = 255
+        im = Image.fromarray(rgb).resize((a.shape[1] * scale, a.shape[0] * scale), Image.NEAREST)
+        d = ImageDraw.Draw(im)
+        opt_poly = ArenaOptimum(a).pair(0, 1)[1]
+        for poly, colour in ((opt_poly, (80, 140, 255)), (r["path"], (255, 60, 60))):
+            if poly is not None and len(poly) > 1:
+                d.line([(float(x) * scale, float(y) * scale) for x, y in poly], fill=colour, width=max(1, scale))
+        ratio = "no path" if not r["path_found"] else f"ratio {r['length_ratio']:.3f}"
+        panels.append(label(np.asarray(im), f"q{r['query']} {tuple(r['start'])}->{tuple(r['goal'])} {ratio}"))
+    save_image(path, montage(panels, min(4, len(panels))))

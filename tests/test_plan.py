@@ -1,0 +1,71 @@
+"""`plan`: point queries as source discs, vmapped queries equal single-query runs, the CLI's
+outputs, and bad queries refused in one line."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from physarum_jax.cli import main
+from physarum_jax.errors import InputError
+from physarum_jax.movingai import map_arena, read_map
+from physarum_jax.plan import Query, query_arenas, run_plans
+
+MAP = Path(__file__).parent / "data" / "arena.map"   # Moving AI arena.map (49x49), see data/PROVENANCE.md
+Q = [Query((1, 11), (44, 25)), Query((1, 39), (47, 14))]
+
+
+def test_query_discs_clip_to_free_cells_and_keep_the_query_point():
+    free = read_map(MAP)
+    a = map_arena(MAP, (1, 11), (44, 25), source_radius=3)
+    assert a.n_sources == 2 and a.query == ((1, 11), (44, 25))
+    assert np.array_equal(np.floor(a.source_points()).astype(int), [[1, 11], [44, 25]])
+    assert free[a.sources > 0].all()                     # discs never cover a blocked cell
+    assert (a.sources == 1).sum() < 29                   # clipped at the map's edge (a full disc is 29)
+    assert (map_arena(MAP, (1, 11), (44, 25), source_radius=0).sources > 0).sum() == 2
+
+
+@pytest.mark.parametrize("start, goal, msg", [
+    ((1, 11), (1, 11), "too close"), ((1, 11), (2, 12), "too close"), ((0, 0), (44, 25), "blocked cell"),
+    ((1, 11), (90, 5), "off the map")])
+def test_bad_queries(start, goal, msg):
+    with pytest.raises(InputError, match=msg):
+        map_arena(MAP, start, goal)
+
+
+def test_two_queries_in_one_batch_equal_single_query_runs():
+    arenas = query_arenas(MAP, Q, 3)
+    both, res, _ = run_plans(arenas, Q, [0], 300, 50, until_converged=False, progress=False)
+    for k in range(2):
+        one, r1, _ = run_plans(arenas[k:k + 1], Q[k:k + 1], [0], 300, 50, until_converged=False, progress=False)
+        assert np.array_equal(res.occ[k], r1.occ[0])
+        assert {x: both[k][x] for x in ("path_found", "length_ratio", "readout_step")} == \
+               {x: one[0][x] for x in ("path_found", "length_ratio", "readout_step")}
+    assert not np.array_equal(res.occ[0, -1], res.occ[1, -1])   # the queries differ
+
+
+def test_plan_cli_writes_outputs(tmp_path, capsys):
+    scen = tmp_path / "two.scen"
+    scen.write_text("version 1\n" + "".join(f"0\tarena.map\t49\t49\t{q.start[0]}\t{q.start[1]}\t{q.goal[0]}\t"
+                                            f"{q.goal[1]}\t50\n" for q in Q))
+    out = tmp_path / "plan"
+    assert main(["plan", str(MAP), "--scen", str(scen), "--max-steps", "200", "--every", "50", "--out", str(out),
+                 "--quiet"]) == 0
+    rows = json.loads((out / "plans.json").read_text())
+    assert len(rows) == 2 and {tuple(r["start"]) for r in rows} == {q.start for q in Q}
+    for r in rows:
+        assert set(r) >= {"start", "goal", "path_found", "path_length", "optimal_length", "octile_optimum",
+                          "length_ratio", "converged_step", "steps_run", "path"}
+        assert r["steps_run"] == 200 and (r["path"] is None) == (not r["path_found"])
+    s = json.loads((out / "summary.json").read_text())
+    assert s["runs"] == 2 and "0" in s["buckets"]
+    assert (out / "plans.png").stat().st_size > 0
+
+
+def test_plan_cli_bad_input_is_one_line(tmp_path, capsys):
+    out = tmp_path / "x"
+    assert main(["plan", str(MAP), "--start", "1,11", "--goal", "1,11", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "too close" in err[0] and not out.exists()
+    assert main(["plan", str(MAP), "--start", "1,11", "--out", str(out)]) == 2
+    assert "--goal" in capsys.readouterr().err and not out.exists()
