@@ -180,7 +180,7 @@ def register(sub):
 
 def _cmd(args):
     from physarum_jax.errors import InputError
-    seeds = args.seeds or (2 if args.quick else 16)
+    seeds = args.seeds if args.seeds is not None else (2 if args.quick else 16)
     if seeds < 1:
         raise InputError("--seeds", f"must be >= 1, got {seeds}")
     names = sorted(FIGURES) if args.figure == "all" else [args.figure]

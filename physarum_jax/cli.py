@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 from pathlib import Path
 
@@ -21,6 +23,8 @@ def _param_pairs(items):
             out[k.strip()] = float(v)
         except ValueError:
             raise InputError("--param", f"value of {k!r} is not a number: {v!r}") from None
+        if not math.isfinite(out[k.strip()]):
+            raise InputError("--param", f"value of {k!r} must be finite, got {v!r}")
     from .params import INT_PARAMS
     return {k: int(v) if k in INT_PARAMS and v == int(v) else v for k, v in out.items()}
 
@@ -31,6 +35,20 @@ def _xy(text, flag):
     except ValueError:
         raise InputError(flag, f"expected X,Y, got {text!r}") from None
     return x, y
+
+
+def check_out(out):
+    """An output folder that can be made: not empty, not a file, not under a file."""
+    if not str(out).strip():
+        raise InputError("--out", "must name a folder, got an empty string")
+    p = Path(out)
+    for q in [p, *p.parents]:
+        if q.exists():
+            if not q.is_dir():
+                raise InputError("--out", f"{q} exists and is not a folder")
+            if not os.access(q, os.W_OK):
+                raise InputError("--out", f"cannot write under {q}")
+            break
 
 
 def load_any_arena(path, args):
@@ -58,11 +76,15 @@ def cmd_run(args):
     from .report import seed_metrics, write_metrics, write_pictures
     from .step import Model
 
+    check_out(args.out)
+    for flag, v in (("--steps", args.steps), ("--seeds", args.seeds), ("--chunk", args.chunk)):
+        if v < 1:
+            raise InputError(flag, f"must be >= 1, got {v}")
+    if args.every < 0:
+        raise InputError("--every", f"must be >= 0 (0: steps/50), got {args.every}")
+    if not 0 <= args.seed0 <= 2**31 - 1 - args.seeds:
+        raise InputError("--seed0", f"seeds must lie in 0..2**31-1, got first seed {args.seed0}")
     arena = load_any_arena(args.arena, args)
-    if args.steps < 1:
-        raise InputError("--steps", f"must be >= 1, got {args.steps}")
-    if args.seeds < 1:
-        raise InputError("--seeds", f"must be >= 1, got {args.seeds}")
     every = args.every or max(1, args.steps // 50)
     if args.steps % every:
         raise InputError("--every", f"{every} does not divide --steps {args.steps}")
@@ -95,6 +117,7 @@ def cmd_run(args):
 
 def cmd_plan(args):
     from .io import write_json
+    check_out(args.out)
     from .plan import Query, draw_plans, query_arenas, read_queries, run_plans, summarise
     from .report import json_safe
 
@@ -153,7 +176,9 @@ def cmd_optimum(args):
     if args.scen:
         from .movingai import read_scen
         queries = [(s.start, s.goal) for s in read_scen(args.scen)]
-    elif args.start and args.goal:
+    elif args.start or args.goal:
+        if not (args.start and args.goal):
+            raise InputError("--start/--goal", "give both --start X,Y and --goal X,Y")
         queries = [(_xy(args.start, "--start"), _xy(args.goal, "--goal"))]
     elif not str(path).endswith(".map"):
         pts = arena.source_points()
@@ -171,14 +196,39 @@ def cmd_optimum(args):
         # Any-angle between corner points (x, y) for .map files, cell centres for arenas.
         off = 0.0 if corner else 0.5
         eu, _ = geo.shortest((s[0] + off, s[1] + off), (g[0] + off, g[1] + off))
-        out.append({"start": list(s), "goal": list(g), "octile": oct_, "euclidean": eu})
+        row = {"start": list(s), "goal": list(g), "octile": oct_, "euclidean": eu}
+        if not math.isfinite(oct_):   # JSON has no Infinity
+            row.update(octile=None, euclidean=None, reason="start and goal are not connected")
+        out.append(row)
     print(json.dumps(out, indent=None if len(out) > 1 else 1))
 
 
+class _UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line with a hint, not argparse's usage block."""
+
+    def error(self, message):
+        raise _UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
+
+
+def _version():
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("physarum-jax")
+    except PackageNotFoundError:   # run from a source tree that is not installed
+        return "unknown"
+
+
 def build_parser():
-    p = argparse.ArgumentParser(prog="physarum-jax", description=__doc__,
+    p = _Parser(prog="physarum-jax", description=__doc__,
                                 epilog="physarum-jax --host-devices N CMD ... shards batches over N CPU devices "
                                        "(one run per device; a larger batch runs in groups of N)")
+    p.add_argument("--version", action="version", version=f"physarum-jax {_version()}")
+    p.add_argument("--host-devices", metavar="N",
+                   help="split the CPU into N XLA devices (accepted anywhere; default: one per core)")
     sub = p.add_subparsers(dest="cmd", required=True)
 
     r = sub.add_parser("run", help="run K seeds of one arena as a vmapped batch")
@@ -249,18 +299,33 @@ def build_parser():
 
 
 def _host_devices(argv):
-    """``--host-devices N`` (before the subcommand): split the CPU into N XLA devices so that
+    """``--host-devices N`` (anywhere on the line): split the CPU into N XLA devices so that
     batches shard over them; one run per device fills the cores best (README, Performance).
-    Must act before JAX starts its backend."""
+    Must act before JAX starts its backend.  Also lets ``--start -1,0`` be read as a value."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["--host-devices"] and len(argv) > 1:
-        n = argv[1]
-        if not n.isdigit() or int(n) < 1:
-            raise InputError("--host-devices", f"expected a positive integer, got {n!r}")
-        import os
-        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={n}").strip()
-        argv = argv[2:]
-    return argv
+    out, i = [], 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok == "--host-devices" or tok.startswith("--host-devices="):
+            n = tok.split("=", 1)[1] if "=" in tok else (argv[i + 1] if i + 1 < len(argv) else "")
+            i += 1 if "=" in tok else 2
+            if not n.isdigit() or int(n) < 1:
+                raise InputError("--host-devices", f"expected a positive integer, got {n!r}")
+            os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                                       f" --xla_force_host_platform_device_count={n}").strip()
+            continue
+        if tok in ("--start", "--goal") and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+        # Fast by default: one XLA:CPU device per core, so a batch uses every core (README,
+        # Performance).  Only the CPU platform reads this flag.
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                                   f" --xla_force_host_platform_device_count={os.cpu_count() or 1}").strip()
+    return out
 
 
 def main(argv=None):
@@ -269,7 +334,11 @@ def main(argv=None):
     except InputError as e:
         print(f"physarum-jax: error: {e}", file=sys.stderr)
         return 2
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except _UsageError as e:
+        print(e, file=sys.stderr)
+        return 2
     try:
         args.func(args)
     except InputError as e:

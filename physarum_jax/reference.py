@@ -315,11 +315,10 @@ def _run_one(arena, seed, steps, every, params, frames, model_kw):
     m = SequentialModel(arena, int(seed), params, **model_kw)
     pop, mv, oc = [m.population], [0.0], [m.occ.copy()] if frames else []
     for t in range(1, steps + 1):
-        made, n = m.moves_made, m.population
         m.step()
         if t % every == 0:
             pop.append(m.population)
-            mv.append((m.moves_made - made) / max(n, 1))
+            mv.append(m.moved.sum() / max(m.population, 1))   # as the parallel snapshots: movers alive now
             if frames:
                 oc.append(m.occ.copy())
     m.k = m.rng = None   # kernels and generator stay behind (not picklable / not needed)

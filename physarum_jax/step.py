@@ -68,7 +68,8 @@ def make_step(static: Static, geom: Geometry):
                                         priorities(sd[7], cap) if static.removal == "sequential" else None),
             lambda a: a, (alive, occ))
 
-        return State(pos=pos, heading=heading, alive=alive, moved=moved, occ=occ, trail=trail,
+        # An agent removed on the step it moved no longer counts as a mover.
+        return State(pos=pos, heading=heading, alive=alive, moved=moved & alive, occ=occ, trail=trail,
                      t=s, overflow=overflow + lost, params=p)
 
     return step

@@ -70,3 +70,45 @@ def test_run_on_moving_ai_map(tmp_path, capsys):
     assert main(["run", str(DATA / "arena.map"), "--start", "5,25", "--goal", "40,25", "--steps", "100",
                  "--every", "50", "--seeds", "1", "--out", str(out), "--quiet"]) == 0
     assert json.loads((out / "metrics.json").read_text())[0]["optimal_length"] > 30
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["run", "{png}", "--out", "{out}", "--param", "division_interval=inf"], "must be finite"),
+    (["run", "{png}", "--out", "{out}", "--param", "removal_interval=nan"], "must be finite"),
+    (["run", "{png}", "--out", "{out}", "--every", "-5"], "--every"),
+    (["run", "{png}", "--out", "{out}", "--chunk", "0"], "--chunk"),
+    (["run", "{png}", "--out", "{out}", "--seed0", "18446744073709551616"], "--seed0"),
+    (["run", "{png}", "--out", ""], "empty string"),
+    (["run", "{png}", "--out", "{file}"], "not a folder"),
+    (["run", "{png}", "--out", "{file}/sub"], "not a folder"),
+    (["run", "{png}", "--steps", "x", "--out", "{out}"], "invalid int value"),
+    (["run", "{png}", "--bogus", "--out", "{out}"], "unrecognized arguments"),
+    (["optimum", str(DATA / "arena.map"), "--start", "1,11"], "give both"),
+    (["optimum", str(DATA / "arena.map"), "--start", "-1,0", "--goal", "3,3"], "not a free cell"),
+    (["reproduce", "fig1", "--seeds", "0", "--out", "{out}"], "--seeds"),
+    (["--host-devices", "0", "run", "{png}", "--out", "{out}"], "--host-devices"),
+])
+def test_bad_input_is_one_line_and_writes_nothing(tiny_png, tmp_path, capsys, args, msg):
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    out = tmp_path / "never"
+    args = [a.format(png=tiny_png, out=out, file=f) for a in args]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and msg in err[0] and "Traceback" not in err[0], err
+    assert not out.exists()
+
+
+def test_version_and_host_devices_after_the_subcommand(capsys, monkeypatch):
+    monkeypatch.setenv("XLA_FLAGS", "")   # restored after the test
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.startswith("physarum-jax ")
+    from physarum_jax.cli import _host_devices
+    assert _host_devices(["optimum", "x.map", "--host-devices", "3", "--start", "-1,2"]) == \
+        ["optimum", "x.map", "--start=-1,2"]
+    import os
+    assert os.environ["XLA_FLAGS"] == "--xla_force_host_platform_device_count=3"
+    monkeypatch.setenv("XLA_FLAGS", "")
+    _host_devices(["optimum", "x.map"])    # no flag: one device per core
+    assert os.environ["XLA_FLAGS"] == f"--xla_force_host_platform_device_count={os.cpu_count()}"

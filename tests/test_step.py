@@ -148,3 +148,35 @@ def test_group_size_for():
 def test_rollout_shrinks(small_run):
     pop = small_run.population
     assert (pop[:, -1] < pop[:, 0]).all() and (np.asarray(small_run.state.overflow) == 0).all()
+
+
+def _corridor_kind(pad):
+    """A room with two sources and a 6-px corridor running east to x=89: the lattice edge
+    (pad 0) or a wall of ``pad`` px."""
+    from physarum_jax.arena import HABITABLE, SOURCE, WALL
+    k = np.full((40, 90 + pad), WALL, np.uint8)
+    k[3:37, 3:50] = HABITABLE
+    k[17:23, 50:90] = HABITABLE
+    k[10:13, 8:11] = SOURCE
+    k[27:30, 8:11] = SOURCE
+    return k
+
+
+def test_dead_end_at_lattice_edge_retracts_like_one_at_a_wall():
+    """With the lattice edge as wall, a corridor dead-ending at the edge empties like the same
+    corridor ending at a wall (agents in its far 30 px agree within seed noise); with the
+    mirrored edge of old it stays full."""
+    from physarum_jax.arena import arena_from_masks
+    seeds, steps = [0, 1, 2], 1200
+
+    def corridor(pad, edge):
+        m = Model.build(arena_from_masks(_corridor_kind(pad), f"pad{pad}", population=1500), edge=edge)
+        r = run_batch(m, m.params(), seeds, steps, 400, chunk_steps=steps)
+        return r.occ[:, :, 17:23, 60:90].sum((2, 3)).astype(float)   # (seeds, snapshots)
+
+    at_edge, at_wall = corridor(0, "wall"), corridor(12, "wall")
+    se = np.sqrt(at_edge.var(0, ddof=1) / len(seeds) + at_wall.var(0, ddof=1) / len(seeds))
+    assert (np.abs(at_edge.mean(0) - at_wall.mean(0)) <= 3 * se + 6).all(), (at_edge.mean(0), at_wall.mean(0))
+    assert at_wall.mean(0)[-1] < 0.75 * at_wall.mean(0)[0]                 # it does retract
+    mirrored = corridor(0, "mirror")
+    assert mirrored.mean(0)[-1] > 1.3 * at_wall.mean(0)[-1]                # the old edge held it
