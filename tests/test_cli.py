@@ -105,6 +105,7 @@ def test_version_and_host_devices_after_the_subcommand(capsys, monkeypatch):
         main(["--version"])
     assert e.value.code == 0 and capsys.readouterr().out.startswith("physarum-jax ")
     from physarum_jax.cli import _host_devices
+    monkeypatch.setenv("XLA_FLAGS", "")
     assert _host_devices(["optimum", "x.map", "--host-devices", "3", "--start", "-1,2"]) == \
         ["optimum", "x.map", "--start=-1,2"]
     import os
