@@ -45,10 +45,9 @@ def load(name):
         m = name[4:]
         s, g = MAP_QUERIES[m]
         return map_arena(BENCH / f"{m}.map", s, g), None, (0, 1), 0, 1
-    sys.path.insert(0, str(ROOT))
-    from experiments.reproduce import FIGURES
+    from physarum_jax.reproduce import FIGURES, arena_path
     fig = FIGURES[name]
-    return load_arena(ROOT / "arenas" / f"{fig.arena}.png"), fig.steps, fig.pair, fig.after, fig.wall_depth
+    return load_arena(arena_path(fig.arena)), fig.steps, fig.pair, fig.after, fig.wall_depth
 
 
 def parse_variant(text):

@@ -16,7 +16,7 @@ from physarum_jax.batch import run_batch
 from physarum_jax.stats.metrics import ArenaOptimum, path_metrics
 from physarum_jax.step import Model
 
-from experiments.reproduce import ARENAS
+from physarum_jax.reproduce import arena_path
 
 
 def main():
@@ -24,7 +24,7 @@ def main():
     ap.add_argument("depth", type=int)
     ap.add_argument("--seeds", type=int, default=2)
     a = ap.parse_args()
-    arena = load_arena(ARENAS / "fig5.png")
+    arena = load_arena(arena_path("fig5"))
     model = Model.build(arena, wall_depth=a.depth)
     opt = ArenaOptimum(arena)
     base = model.params()

@@ -288,7 +288,7 @@ def build_parser():
     o.add_argument("--scen", help="Moving AI .scen file: one query per row")
     o.set_defaults(func=cmd_optimum)
 
-    from experiments import benchmark, reproduce
+    from . import benchmark, reproduce
     from . import studies, sweep, tune
     reproduce.register(sub)
     benchmark.register(sub)

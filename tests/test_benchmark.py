@@ -1,7 +1,7 @@
 """The benchmark harness on a tiny case: every field the README table and JSON promise."""
 import json
 
-from experiments import benchmark
+from physarum_jax import benchmark
 
 
 def test_time_cases_reports_each_case(tmp_path, monkeypatch):

@@ -4,7 +4,7 @@ import json
 import pytest
 from PIL import Image
 
-from experiments.reproduce import FIGURES, run_figure
+from physarum_jax.reproduce import FIGURES, run_figure
 
 
 @pytest.mark.parametrize("name", sorted(FIGURES))

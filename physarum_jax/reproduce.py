@@ -18,14 +18,22 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from physarum_jax.arena import load_arena
-from physarum_jax.batch import run_batch
-from physarum_jax.io import write_json
-from physarum_jax.report import json_safe, seed_metrics, write_pictures
-from physarum_jax.stats.metrics import ArenaOptimum, path_metrics
-from physarum_jax.step import Model
+from .arena import load_arena
+from .batch import run_batch
+from .io import write_json
+from .report import json_safe, seed_metrics, write_pictures
+from .stats.metrics import ArenaOptimum, path_metrics
+from .step import Model
 
-ARENAS = Path(__file__).resolve().parent.parent / "arenas"
+def arena_path(name):
+    """The packaged figure arena ``name`` (``arenas/NAME.png`` with its sidecar), as a path;
+    an installed wheel carries them as package data (``physarum_jax.arenas``)."""
+    from importlib.resources import files
+    try:
+        base = files("physarum_jax.arenas")
+    except ModuleNotFoundError:   # a source tree (editable install): the top-level arenas/
+        base = Path(__file__).resolve().parent.parent / "arenas"
+    return Path(str(base / f"{name}.png"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,7 +114,7 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
     out = Path(out) / name
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    arena = load_arena(ARENAS / f"{fig.arena}.png")
+    arena = load_arena(arena_path(fig.arena))
     model = Model.build(arena, wall_depth=fig.wall_depth)
     seed_list = list(range(seeds))
     base = model.params()
@@ -153,7 +161,7 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
         per_seed = zip(*([r["clearance_mean"] for r in by_label[lab]] for lab in order))
         summary["seeds_clearance_rising"] = _frac([None not in c and c[0] < c[1] < c[2] for c in per_seed])
     if fig.baseline:
-        solid = load_arena(ARENAS / f"{fig.arena}.png", obstacle_mode="solid", coverage="habitable")
+        solid = load_arena(arena_path(fig.arena), obstacle_mode="solid", coverage="habitable")
         sm = Model.build(solid)
         bres = run_batch(sm, sm.params(), seed_list, fig.steps, fig.every, chunk_steps=1000, progress=progress,
                          checkpoint_dir=out / "checkpoint_solid", desc=f"{name} solid")
@@ -179,7 +187,7 @@ def register(sub):
 
 
 def _cmd(args):
-    from physarum_jax.errors import InputError
+    from .errors import InputError
     seeds = args.seeds if args.seeds is not None else (2 if args.quick else 16)
     if seeds < 1:
         raise InputError("--seeds", f"must be >= 1, got {seeds}")

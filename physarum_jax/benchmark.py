@@ -22,10 +22,10 @@ import jax
 import numpy as np
 from PIL import Image, ImageDraw
 
-from physarum_jax.arena import classify, arena_from_masks
-from physarum_jax.batch import Batch, divisor_at_most, mesh_for, shard_batch, stack_params
-from physarum_jax.reference import has_compiler
-from physarum_jax.step import Model
+from .arena import classify, arena_from_masks
+from .batch import Batch, divisor_at_most, mesh_for, shard_batch, stack_params
+from .reference import has_compiler
+from .step import Model
 
 
 def bench_arena(size, agents):
@@ -92,7 +92,7 @@ def time_cases(cases, repeats):
 def time_reference(arena, steps):
     """Agent-steps/s of the sequential engine (compiled by numba where installed), one core;
     the first step (numba's compile or cache load) is not timed."""
-    from physarum_jax.reference import SequentialModel
+    from .reference import SequentialModel
     m = SequentialModel(arena, 0)
     m.step()
     t = time.perf_counter()
@@ -112,7 +112,7 @@ def add_arguments(ap):
 
 def run(args):
     """Time the requested cases and the sequential reference; returns the JSON rows."""
-    from physarum_jax.errors import InputError
+    from .errors import InputError
     steps, repeats = (50, 3) if args.quick else (100, 5)
     cases = {"a": [("a", 416, 70000, 1)], "b": [("b", 200, 24000, 1)],
              "c": [("c", 200, 24000, 8)] + ([] if args.quick else [("c", 200, 24000, 32)]),
@@ -145,7 +145,7 @@ def run(args):
     for r in results[:-1]:
         r["speedup_vs_sequential"] = r["agent_steps_per_s"] / ref
     if args.json:
-        from physarum_jax.io import write_json
+        from .io import write_json
         write_json(args.json, results)
     return results
 
@@ -164,7 +164,7 @@ def register(sub):
 
 if __name__ == "__main__":
     import sys
-    from physarum_jax.errors import InputError
+    from .errors import InputError
     try:
         main()
     except InputError as e:
