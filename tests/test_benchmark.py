@@ -23,7 +23,9 @@ def test_main_writes_json(tmp_path, monkeypatch):
     out = tmp_path / "bench.json"
     benchmark.main(["--quick", "--cases", "b", "--json", str(out)])
     rows = json.loads(out.read_text())
-    assert [r["claim"] for r in rows] == ["scatter", "sort", "sequential"]
+    from physarum_jax.reference import has_compiler
+    seq = "sequential (numba)" if has_compiler() else "sequential (interpreted)"
+    assert [r["claim"] for r in rows] == ["scatter", "sort", seq]
     for r in rows[:2]:
         for k in ("case", "lattice", "agents", "batch", "claim", "agent_steps_per_s", "compile_s"):
             assert k in r
