@@ -7,6 +7,7 @@ after the last chunk; a different plan in the same directory is refused.
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 import jax
@@ -44,11 +45,15 @@ class ChunkStore:
         if not plan_file.exists():
             plan_file.write_text(json.dumps(self.plan, indent=1))
             return None, 0, []
-        old = json.loads(plan_file.read_text())
+        try:
+            old = json.loads(plan_file.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise InputError(plan_file, f"damaged checkpoint plan ({e.__class__.__name__}); "
+                             "rerun with --restart to discard it") from None
         if old != json.loads(json.dumps(self.plan)):
             diff = sorted(k for k in self.plan if old.get(k) != json.loads(json.dumps(self.plan))[k])
-            raise InputError(self.dir, f"holds a different run (differs in {', '.join(diff)}); "
-                             "use a new directory or delete it")
+            raise InputError(self.dir, f"holds a different run (changed: {', '.join(diff)}); "
+                             "use a new folder, or --restart to discard it")
         ck = self.dir / "state.npz"
         if not ck.exists():
             return None, 0, []
@@ -57,8 +62,13 @@ class ChunkStore:
         done = meta["chunks_done"]
         snaps = []
         for i in range(-1, done):
-            with np.load(self.dir / f"snaps_{i + 1:04d}.npz") as d:
-                snaps.append(Snapshots(d["t"], d["population"], d["moved"], d["occ"], d["trail"]))
+            f = self.dir / f"snaps_{i + 1:04d}.npz"
+            try:
+                with np.load(f) as d:
+                    snaps.append(Snapshots(d["t"], d["population"], d["moved"], d["occ"], d["trail"]))
+            except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:
+                raise InputError(f, f"missing or damaged snapshots ({e.__class__.__name__}); "
+                                 "rerun with --restart to discard the checkpoint") from None
         return state, done, snaps
 
     def save_initial(self, sn):

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .io import OutputLock
 
 
 def _param_pairs(items):
@@ -35,6 +36,13 @@ def _xy(text, flag):
     except ValueError:
         raise InputError(flag, f"expected X,Y, got {text!r}") from None
     return x, y
+
+
+def _restart(out, args):
+    """``--restart``: discard the folder's checkpoint before running."""
+    if getattr(args, "restart", False):
+        import shutil
+        shutil.rmtree(Path(out) / "checkpoint", ignore_errors=True)
 
 
 def check_out(out):
@@ -97,18 +105,18 @@ def cmd_run(args):
         if not has_compiler():
             raise InputError("--engine", "the sequential engine needs numba: pip install -e '.[reference]'")
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    if args.engine == "sequential":
-        import os
-        res = run_sequential(arena, seeds, args.steps, every, overrides, progress=not args.quiet,
-                             workers=os.cpu_count() or 1)
-    else:
-        res = run_batch(model, params, seeds, args.steps, every, chunk_steps=args.chunk,
-                        progress=not args.quiet, checkpoint_dir=out / "checkpoint")
-    from .stats.metrics import ArenaOptimum
-    rows = seed_metrics(res, ArenaOptimum(arena))
-    write_pictures(out, arena, res)
-    write_metrics(out, rows)
+    with OutputLock(out):
+        _restart(out, args)
+        if args.engine == "sequential":
+            res = run_sequential(arena, seeds, args.steps, every, overrides, progress=not args.quiet,
+                                 workers=os.cpu_count() or 1)
+        else:
+            res = run_batch(model, params, seeds, args.steps, every, chunk_steps=args.chunk,
+                            progress=not args.quiet, checkpoint_dir=out / "checkpoint")
+        from .stats.metrics import ArenaOptimum
+        rows = seed_metrics(res, ArenaOptimum(arena))
+        write_pictures(out, arena, res)
+        write_metrics(out, rows)
     brief = [{k: r.get(k) for k in ("seed", "final_population", "path_found", "length_ratio", "n_loops")}
              for r in rows]
     print(json.dumps(brief))
@@ -147,14 +155,15 @@ def cmd_plan(args):
         queries, arenas = [Query(tuple(pts[0].tolist()), tuple(pts[1].tolist()))], [a]
     overrides = _param_pairs(args.param)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
-    rows, res, _ = run_plans(arenas, queries, seeds, args.max_steps, args.every, args.until == "converged",
-                             overrides, progress=not args.quiet, checkpoint_dir=out / "checkpoint")
-    summary = summarise(rows)
-    write_json(out / "plans.json", json_safe(rows))
-    write_json(out / "summary.json", json_safe(summary))
-    draw_plans(out / "plans.png", arenas, rows, res)
+    with OutputLock(out):
+        _restart(out, args)
+        rows, res, _ = run_plans(arenas, queries, seeds, args.max_steps, args.every, args.until == "converged",
+                                 overrides, progress=not args.quiet, checkpoint_dir=out / "checkpoint")
+        summary = summarise(rows)
+        write_json(out / "plans.json", json_safe(rows))
+        write_json(out / "summary.json", json_safe(summary))
+        draw_plans(out / "plans.png", arenas, rows, res)
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, summary.json, plans.png")
 
@@ -254,7 +263,8 @@ def build_parser():
     r.add_argument("--goal", help="X,Y source cell (for .map arenas)")
     r.add_argument("--source-radius", type=int, default=None,
                    help="px radius of the source discs of --start/--goal on a .map (default 3)")
-    r.add_argument("--quiet", action="store_true")
+    r.add_argument("--restart", action="store_true", help="discard the folder's checkpoint and start again")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
 
     q = sub.add_parser("plan", help="plan paths: point queries on a map (or a PNG's sources), one vmapped batch",
@@ -278,6 +288,7 @@ def build_parser():
     q.add_argument("--density", type=float, help="initial agents as a fraction of the free cells")
     q.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")
     q.add_argument("--out", required=True, help="output folder")
+    q.add_argument("--restart", action="store_true", help="discard the folder's checkpoint and start again")
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_plan)
 

@@ -65,3 +65,26 @@ def _default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
     raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+class OutputLock:
+    """An exclusive lock on an output folder (``DIR/.lock``, fcntl): a second writer into the
+    same folder is refused in one line instead of racing the first."""
+
+    def __init__(self, folder):
+        self.path = Path(folder) / ".lock"
+
+    def __enter__(self):
+        import fcntl
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.f = open(self.path, "w")
+        try:
+            fcntl.flock(self.f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.f.close()
+            raise InputError(self.path.parent, "another physarum-jax process is writing into this folder") from None
+        return self
+
+    def __exit__(self, *exc):
+        self.f.close()
+        self.path.unlink(missing_ok=True)

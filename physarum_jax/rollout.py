@@ -6,6 +6,7 @@ params, seed, steps): not on chunk size, batch size or slot, or a checkpoint/res
 from __future__ import annotations
 
 import dataclasses
+import zipfile
 import hashlib
 import json
 from pathlib import Path
@@ -90,10 +91,10 @@ def load_checkpoint(path, like_state):
         treedef = jax.tree_util.tree_structure(like_state)
         state = jax.tree_util.tree_unflatten(treedef, leaves)
         meta = json.loads(bytes(data["meta"]).decode())
-    except (OSError, KeyError, ValueError) as e:
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:
         if isinstance(e, InputError):
             raise
-        raise InputError(path, f"not a readable checkpoint ({e})") from None
+        raise InputError(path, f"damaged checkpoint ({e.__class__.__name__}); rerun with --restart to discard it") from None
     return state, meta
 
 

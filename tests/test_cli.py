@@ -113,3 +113,44 @@ def test_version_and_host_devices_after_the_subcommand(capsys, monkeypatch):
     monkeypatch.setenv("XLA_FLAGS", "")
     _host_devices(["optimum", "x.map"])    # no flag: one device per core
     assert os.environ["XLA_FLAGS"] == f"--xla_force_host_platform_device_count={os.cpu_count()}"
+
+
+def test_resume_is_keyed_by_content_and_damage_is_one_line(tiny_png, tmp_path, capsys):
+    """A moved wall in the same-named PNG is refused, naming what changed; a damaged
+    checkpoint is one line pointing at --restart, which then starts again; a second writer
+    into a locked folder is refused."""
+    import shutil
+
+    import numpy as np
+    from PIL import Image
+
+    from physarum_jax.io import OutputLock
+    d = tmp_path / "arena"
+    d.mkdir()
+    png = d / "tiny.png"
+    shutil.copy(tiny_png, png)
+    shutil.copy(tiny_png.with_suffix(".toml"), d / "tiny.toml")
+    out = tmp_path / "out"
+    cmd = ["run", str(png), "--steps", "100", "--seeds", "1", "--every", "50", "--chunk", "50", "--out", str(out),
+           "--quiet"]
+    assert main(cmd) == 0
+    g = np.asarray(Image.open(png)).copy()
+    g[8:12, 20] = 100                       # a new piece of wall, same size and name
+    Image.fromarray(g).save(png)
+    capsys.readouterr()
+    assert main(cmd) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "changed: geometry" in err[0]
+    (out / "checkpoint" / "plan.json").write_text("{trunc")
+    assert main(cmd) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "plan.json" in err[0] and "--restart" in err[0]
+    assert main(cmd + ["--restart"]) == 0
+    (out / "checkpoint" / "state.npz").write_bytes(b"PK\x03\x04 truncated")
+    capsys.readouterr()
+    assert main(cmd) == 2
+    assert "state.npz" in capsys.readouterr().err and main(cmd + ["--restart"]) == 0
+    with OutputLock(out):
+        capsys.readouterr()
+        assert main(cmd + ["--restart"]) == 2
+        assert "another physarum-jax process" in capsys.readouterr().err
