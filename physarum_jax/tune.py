@@ -86,9 +86,10 @@ def load_tune_spec(path):
 
 
 def centred_ranks(x):
-    """Ranks scaled to [-0.5, 0.5] (fitness shaping)."""
-    r = jnp.argsort(jnp.argsort(x)).astype(jnp.float32)
-    return r / (x.size - 1) - 0.5
+    """Ranks scaled to [-0.5, 0.5] (fitness shaping); tied values share their mean rank, so
+    equal objectives carry no signal (all ties: all zero, and the ES step is zero)."""
+    from jax.scipy.stats import rankdata
+    return (rankdata(x, method="average").astype(jnp.float32) - 1.0) / (x.size - 1) - 0.5
 
 
 def es_gradient(objective, eps, sigma):
@@ -145,9 +146,10 @@ class Tuner:
             dicts = [self.to_params(c) for c in cand for _ in seeds]
             f, _ = self.objective(dicts, seeds * len(cand))
             f_cand = f.reshape(len(cand), len(seeds)).mean(1)
-            grad = es_gradient(jnp.asarray(f_cand), jnp.asarray(eps), s["sigma"])
-            upd, state = opt.update(grad, state, z)
-            z = jnp.clip(optax.apply_updates(z, upd), 0.0, 1.0)
+            if np.ptp(f_cand) > 0:   # equal objectives carry no information: no step at all
+                grad = es_gradient(jnp.asarray(f_cand), jnp.asarray(eps), s["sigma"])
+                upd, state = opt.update(grad, state, z)
+                z = jnp.clip(optax.apply_updates(z, upd), 0.0, 1.0)
             row = {"generation": g, "mean_objective": float(f_cand.mean()), "best_objective": float(f_cand.min()),
                    "params": self.to_params(z)}
             history.append(row)

@@ -29,18 +29,31 @@ def test_es_gradient_points_downhill_on_a_quadratic():
     assert np.dot(g, true) / (np.linalg.norm(g) * np.linalg.norm(true)) > 0.95
 
 
-def test_centred_ranks():
+def test_centred_ranks_are_tie_aware():
     assert np.allclose(centred_ranks(jnp.array([3.0, 1.0, 2.0])), [0.5, -0.5, 0.0])
+    # Tied objectives share a rank; all equal carry no signal and give no ES gradient.
+    assert np.allclose(centred_ranks(jnp.array([2.0, 1.0, 1.0, 3.0])), [1 / 6, -1 / 3, -1 / 3, 0.5])
+    assert np.allclose(centred_ranks(jnp.ones(6)), 0.0)
+    assert np.allclose(es_gradient(jnp.ones(6), jnp.ones((3, 2)), 0.1), 0.0)
 
 
-def test_bootstrap_and_seeds_needed():
+def test_intervals_and_seeds_needed():
+    from scipy import stats
+
+    from physarum_jax.studies import t_interval
+    # n = 2: the t-interval is wide, as it must be (a percentile bootstrap gave [600, 602]).
+    m, lo, hi = t_interval([600.0, 602.0])
+    assert m == 601 and abs(lo - (601 - stats.t.ppf(0.975, 1))) < 1e-9 and lo < 589 and hi > 613
     x = np.random.default_rng(1).normal(10, 2, 400)
-    mean, lo, hi = bootstrap_ci(x)
-    assert lo < 10 < hi and abs((hi - lo) - 2 * 1.96 * 2 / 20) < 0.05
+    mean, lo, hi = t_interval(x)
+    _, blo, bhi = bootstrap_ci(x)
+    assert lo < 10 < hi and abs((hi - lo) - 2 * 1.966 * x.std(ddof=1) / 20) < 0.01
+    assert abs((bhi - blo) - (hi - lo)) < 0.05 * (hi - lo)          # BCa agrees at n = 400
     n = seeds_needed(x, 0.4)
-    assert n == int(np.ceil((2 * 1.959964 * x.std(ddof=1) / 0.4) ** 2))
+    sd = x.std(ddof=1)
+    assert 2 * stats.t.ppf(0.975, n - 1) * sd / np.sqrt(n) <= 0.4 < 2 * stats.t.ppf(0.975, n - 2) * sd / np.sqrt(n - 1)
     rows = seed_study({"seed": np.arange(400.0), "m": x}, metrics=["m"], width=0.4)
-    assert rows[0]["n"] == 400 and rows[0]["seeds_needed"] == n
+    assert rows[0]["n"] == 400 and rows[0]["seeds_needed"] == n and rows[0]["ci_lo"] == lo
 
 
 def test_field_gradient_matches_finite_differences(small_model):
@@ -84,6 +97,10 @@ sensor_offset = { init = 7.0, lo = 3.0, hi = 12.0 }
     assert len(hist) == 2 and 3.0 <= tuned["sensor_offset"] <= 12.0
     held = tuner.heldout(tuned)
     assert set(held) == {"defaults", "tuned"} and len(held["tuned"]["objective"]) == 2
+    # On a flat objective (every candidate scores the same) the parameters do not move.
+    tuner.objective = lambda dicts, seeds, frames=False: (np.ones(len(dicts)), None)
+    flat, _ = tuner.run(progress=False)
+    assert abs(flat["sensor_offset"] - 7.0) < 1e-5
 
 
 def test_tune_spec_errors(tmp_path):
