@@ -38,6 +38,13 @@ def _xy(text, flag):
     return x, y
 
 
+def _write_manifest(out, inputs, params, seeds, steps, **extra):
+    from .io import write_json
+    from .manifest import make_manifest
+    write_json(Path(out) / "manifest.json", make_manifest(" ".join(["physarum-jax", *sys.argv[1:]]), inputs,
+                                                          params, seeds, steps, **extra))
+
+
 def _restart(out, args):
     """``--restart``: discard the folder's checkpoint before running."""
     if getattr(args, "restart", False):
@@ -81,6 +88,8 @@ def load_any_arena(path, args):
 
 def cmd_run(args):
     from .batch import run_batch
+    from .manifest import arena_inputs
+    from .params import params_to_dict
     from .report import seed_metrics, write_metrics, write_pictures
     from .step import Model
 
@@ -117,6 +126,8 @@ def cmd_run(args):
         rows = seed_metrics(res, ArenaOptimum(arena))
         write_pictures(out, arena, res)
         write_metrics(out, rows)
+        _write_manifest(out, arena_inputs(arena), params_to_dict(params), seeds, args.steps,
+                        engine=args.engine, static=repr(model.static))
     brief = [{k: r.get(k) for k in ("seed", "final_population", "path_found", "length_ratio", "n_loops")}
              for r in rows]
     print(json.dumps(brief))
@@ -125,6 +136,7 @@ def cmd_run(args):
 
 def cmd_plan(args):
     from .io import write_json
+    from .params import params_to_dict
     check_out(args.out)
     from .plan import Query, draw_plans, query_arenas, read_queries, run_plans, summarise
     from .report import json_safe
@@ -164,6 +176,10 @@ def cmd_plan(args):
         write_json(out / "plans.json", json_safe(rows))
         write_json(out / "summary.json", json_safe(summary))
         draw_plans(out / "plans.png", arenas, rows, res)
+        from .params import make_params
+        _write_manifest(out, [path, args.scen], params_to_dict(make_params(arenas[0], overrides)), seeds,
+                        args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
+                        until=args.until, source_radius=r)
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, summary.json, plans.png")
 

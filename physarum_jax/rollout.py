@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import zipfile
-import hashlib
 import json
 from pathlib import Path
 
@@ -96,7 +95,3 @@ def load_checkpoint(path, like_state):
             raise
         raise InputError(path, f"damaged checkpoint ({e.__class__.__name__}); rerun with --restart to discard it") from None
     return state, meta
-
-
-def file_sha256(path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import csv
 import hashlib
-import importlib.metadata as md
 import io
 import itertools
 import json
@@ -131,15 +130,13 @@ def run_bytes(static, n_snaps) -> int:
 
 
 def manifest(spec, model, n_rows, chunk):
-    from .rollout import file_sha256
-    versions = {}
-    for pkg in ("physarum-jax", "jax", "jaxlib", "numpy", "scipy", "scikit-image", "optax"):
-        try:
-            versions[pkg] = md.version(pkg)
-        except md.PackageNotFoundError:
-            versions[pkg] = None
-    return {"spec": {k: v for k, v in spec.items() if not k.startswith("_")}, "versions": versions,
+    from .manifest import environment, file_sha256, input_digests
+    from .params import params_to_dict
+    sidecar = model.arena.sidecar
+    return {"spec": {k: v for k, v in spec.items() if not k.startswith("_")}, **environment(),
+            "inputs": input_digests([spec.get("_path"), spec["arena"], sidecar]),
             "arena_sha256": file_sha256(spec["arena"]), "base_params": spec.get("params", {}),
+            "resolved_base_params": params_to_dict(model.params(spec.get("params", {}))),
             "swept": sorted(set(spec.get("grid", {})) | set((spec.get("random") or {}).get("ranges", {}))),
             "seeds": spec["seeds"], "steps": spec["steps"], "rows": n_rows, "chunk_size": chunk,
             "backend": jax.default_backend(), "device_count": jax.device_count(),
