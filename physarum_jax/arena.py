@@ -106,18 +106,33 @@ def _xy(rc):
     return f"pixel (x={int(rc[1])}, y={int(rc[0])})"
 
 
+MAX_PIXELS = 16_000_000   # ours: the largest arena read (4000 x 4000), checked from the header
+
+
 def read_grey(path: Path) -> np.ndarray:
-    """Read a PNG as (H, W) uint8 grey levels; non-grey or transparent pixels are errors."""
+    """Read a PNG as (H, W) uint8 grey levels; non-grey or transparent pixels, other formats
+    named .png, and images over MAX_PIXELS are errors."""
+    import warnings
     try:
-        with Image.open(path) as im:
-            im.load()
-            mode = im.mode
-            if mode in ("L", "1"):
-                return np.asarray(im.convert("L"))
-            if mode in ("I;16", "I", "F"):
-                raise InputError(path, f"image mode {mode} is not 8-bit greyscale; save as 8-bit grey or RGB")
-            rgba = np.asarray(im.convert("RGBA"))
-    except (OSError, UnidentifiedImageError) as e:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(path) as im:
+                if im.format != "PNG":
+                    raise InputError(path, f"is a {im.format} image, not a PNG (grey levels must be exact)")
+                if im.width * im.height > MAX_PIXELS:
+                    raise InputError(path, f"image of {im.width}x{im.height} px exceeds the limit of "
+                                     f"{MAX_PIXELS:,} px")
+                im.load()
+                mode = im.mode
+                if mode in ("L", "1"):
+                    return np.asarray(im.convert("L"))
+                if mode in ("I;16", "I", "F"):
+                    raise InputError(path, f"image mode {mode} is not 8-bit greyscale; save as 8-bit grey or RGB")
+                rgba = np.asarray(im.convert("RGBA"))
+    except (OSError, UnidentifiedImageError, ValueError, Image.DecompressionBombWarning,
+            Image.DecompressionBombError) as e:
+        if isinstance(e, InputError):
+            raise
         raise InputError(path, f"cannot read image ({e.__class__.__name__}: {e})") from None
     alpha = rgba[..., 3]
     bad = np.argwhere(alpha != 255)
@@ -269,8 +284,10 @@ def _check_events(side, events, n_sources):
             if not isinstance(k, int) or not 1 <= k <= n_sources:
                 raise InputError(side, f"remove_sources names {k!r}; sources are 1..{n_sources}", where)
         for key in ("wall_repellent", "obstacle_repellent"):
-            if key in ev and not (math.isfinite(ev[key]) and ev[key] >= 0):
-                raise InputError(side, f"{key} factor {ev[key]} must be finite and >= 0", where)
+            if key in ev and not (math.isfinite(ev[key]) and 0 <= ev[key] <= 1e6):
+                raise InputError(side, f"{key} factor {ev[key]} must be in [0, 1e6]", where)
+        if ev["step"] > 2**31 - 2:
+            raise InputError(side, f"step {ev['step']} is beyond the int32 step counter", where)
         out.append(dict(ev))
     return tuple(sorted(out, key=lambda e: e["step"]))
 

@@ -196,6 +196,10 @@ def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_fra
         if stop():
             break
         state, sn = runner.advance(state, run_keys)
+        if not bool(jnp.all(jnp.isfinite(state.trail))):   # never yield metrics of a broken field
+            from .errors import InputError
+            raise InputError("parameters", f"the field became non-finite by step {int(state.t)}; a parameter "
+                             "or event factor is too large for float32")
         sn = jax.tree_util.tree_map(np.asarray, sn)
         snaps.append(sn)
         if store is not None:

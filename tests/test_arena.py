@@ -120,3 +120,28 @@ def test_modes_and_coverage(tmp_path):
     assert a.passable[8, 13] and a.coverable[8, 13] and not a.free_space[8, 13]
     s = load_arena(p, obstacle_mode="solid")
     assert s.coverage == "habitable" and not s.passable[8, 13] and not s.obstacle.any()
+
+
+def test_other_formats_named_png_and_huge_headers_are_refused(tmp_path):
+    import struct
+    import zlib
+
+    from PIL import Image
+
+    from physarum_jax.arena import load_arena
+    from physarum_jax.errors import InputError
+    g = np.zeros((30, 40), np.uint8)
+    g[5, 5] = g[20, 30] = 255
+    for fmt in ("JPEG", "BMP", "GIF"):
+        Image.fromarray(g).save(tmp_path / "x.png", format=fmt)
+        with pytest.raises(InputError, match=f"is a {fmt} image, not a PNG"):
+            load_arena(tmp_path / "x.png")
+
+    def chunk(t, d):
+        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
+    for w in (5000, 20000):   # over our limit; over Pillow's bomb limit
+        ihdr = struct.pack(">IIBBBBB", w, w, 8, 0, 0, 0, 0)
+        (tmp_path / "big.png").write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) +
+                                           chunk(b"IDAT", zlib.compress(b"\0" * 10)) + chunk(b"IEND", b""))
+        with pytest.raises(InputError, match="exceeds"):
+            load_arena(tmp_path / "big.png")

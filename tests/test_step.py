@@ -180,3 +180,17 @@ def test_dead_end_at_lattice_edge_retracts_like_one_at_a_wall():
     assert at_wall.mean(0)[-1] < 0.75 * at_wall.mean(0)[0]                 # it does retract
     mirrored = corridor(0, "mirror")
     assert mirrored.mean(0)[-1] > 1.3 * at_wall.mean(0)[-1]                # the old edge held it
+
+
+def test_non_finite_field_stops_the_run(small_model):
+    """A field that overflows float32 stops the run with one clear error, never metrics."""
+    import dataclasses
+
+    import jax.numpy as jnp
+    import pytest
+
+    from physarum_jax.errors import InputError
+    p = small_model.params()
+    bad = dataclasses.replace(p, wall_factor=jnp.float32(jnp.inf))
+    with pytest.raises(InputError, match="non-finite by step 50"):
+        run_batch(small_model, bad, [0], 100, 50, chunk_steps=50)
