@@ -69,7 +69,9 @@ def expect(msg, where=None):
     ("[[events]]\nstep = 5\nremove_sources = [3]\n", "remove_sources names 3"),
     ("[[events]]\nstep = -1\nwall_repellent = 1.0\n", "step -1 is negative"),
     ("[[events]]\nstep = 5\n", "event does nothing"),
-    ("[[events]]\nstep = 5\nwall_repellent = -1.0\n", "must be finite and >= 0"),
+    ("[[events]]\nstep = 5\nwall_repellent = -1.0\n", "must be in \\[0, 1e6\\]"),
+    ("[[events]]\nstep = 5\nwall_repellent = 1e300\n", "must be in \\[0, 1e6\\]"),
+    ("[[events]]\nstep = 5000000000\nwall_repellent = 1.0\n", "int32 step counter"),
     ("[arena\n", "invalid TOML"),
 ])
 def test_sidecar_errors(tmp_path, body, msg):
