@@ -167,6 +167,11 @@ def load_sidecar(path: Path) -> dict:
     if unknown:
         raise InputError(path, f"unknown section or key {sorted(unknown)[0]!r}; "
                          "allowed: [arena], [params], [[events]]")
+    for key, what in (("arena", "a table [arena]"), ("params", "a table [params]")):
+        if key in data and not isinstance(data[key], dict):
+            raise InputError(path, f"{key} must be {what}, got {type(data[key]).__name__} {data[key]!r}", key)
+    if "events" in data and not (isinstance(data["events"], list) and all(isinstance(e, dict) for e in data["events"])):
+        raise InputError(path, "events must be an array of tables [[events]]", "events")
     return data
 
 
@@ -251,7 +256,7 @@ def _number_sources(side, labels, n, points):
     out = np.zeros_like(labels)
     seen = set()
     for k, p in enumerate(points, 1):
-        ok = isinstance(p, list) and len(p) == 2 and all(isinstance(c, int) for c in p)
+        ok = isinstance(p, list) and len(p) == 2 and all(isinstance(c, int) and not isinstance(c, bool) for c in p)
         if not ok:
             raise InputError(side, f"source point {p!r} is not [x, y] integers", f"[arena].sources[{k - 1}]")
         x, y = p
@@ -280,8 +285,10 @@ def _check_events(side, events, n_sources):
             raise InputError(side, f"step {ev['step']} is negative", where)
         if len(ev) == 1:
             raise InputError(side, "event does nothing (give remove_sources, wall_repellent or obstacle_repellent)", where)
+        if "remove_sources" in ev and not ev["remove_sources"]:
+            raise InputError(side, "remove_sources is empty", where)
         for k in ev.get("remove_sources", []):
-            if not isinstance(k, int) or not 1 <= k <= n_sources:
+            if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= n_sources:
                 raise InputError(side, f"remove_sources names {k!r}; sources are 1..{n_sources}", where)
         for key in ("wall_repellent", "obstacle_repellent"):
             if key in ev and not (math.isfinite(ev[key]) and 0 <= ev[key] <= 1e6):

@@ -73,6 +73,14 @@ def expect(msg, where=None):
     ("[[events]]\nstep = 5\nwall_repellent = 1e300\n", "must be in \\[0, 1e6\\]"),
     ("[[events]]\nstep = 5000000000\nwall_repellent = 1.0\n", "int32 step counter"),
     ("[arena\n", "invalid TOML"),
+    ("arena = 5\n", "arena must be a table"),
+    ("[[arena]]\npopulation = 3\n", "arena must be a table"),
+    ("params = 3\n", "params must be a table"),
+    ("params = [1, 2]\n", "params must be a table"),
+    ("events = [1, 2]\n", "events must be an array of tables"),
+    ("[arena]\nsources = [[true, 11], [19, 11]]\n", "not \\[x, y\\] integers"),
+    ("[[events]]\nstep = 5\nremove_sources = [true]\n", "remove_sources names True"),
+    ("[[events]]\nstep = 5\nremove_sources = []\n", "remove_sources is empty"),
 ])
 def test_sidecar_errors(tmp_path, body, msg):
     p = write_png(tmp_path / "a.png", basic())
