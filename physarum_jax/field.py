@@ -17,12 +17,10 @@ def box_sum(x, k, pad_mode="zero"):
     r = k // 2
     if pad_mode == "symmetric":
         x = jnp.pad(x, r, mode="symmetric")
-        pad = ((0, 0), (0, 0))
-    else:
-        pad = ((r, r), (0, 0))
-    rows = lax.reduce_window(x, 0.0, lax.add, (k, 1), (1, 1), pad if pad_mode == "zero" else "VALID")
-    pad = ((0, 0), (r, r)) if pad_mode == "zero" else "VALID"
-    return lax.reduce_window(rows, 0.0, lax.add, (1, k), (1, 1), pad)
+        rows = lax.reduce_window(x, 0.0, lax.add, (k, 1), (1, 1), "VALID")
+        return lax.reduce_window(rows, 0.0, lax.add, (1, k), (1, 1), "VALID")
+    rows = lax.reduce_window(x, 0.0, lax.add, (k, 1), (1, 1), ((r, r), (0, 0)))
+    return lax.reduce_window(rows, 0.0, lax.add, (1, k), (1, 1), ((0, 0), (r, r)))
 
 
 def window_count(occ, k):

@@ -161,7 +161,6 @@ class Static:
     height: int
     width: int
     capacity: int                 # max agents (dead slots are masked)
-    n_sources: int = 1
     diffusion_window: int = 3     # 6.2 mean filter
     adapt_window: int = 9         # 6.3 division / removal neighbourhood
     exposure_window: int = 11     # 6.2 obstacle exposure window

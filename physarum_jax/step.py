@@ -90,7 +90,7 @@ class Model:
         # Ours: 5 % headroom for divisions (the blob only shrinks on the whole); overflow is counted.
         cap = capacity or int(arena.population * 1.05) + 64
         static_kw.setdefault("exposure_obstacles", bool(arena.obstacle.any()))
-        static = Static(h, w, cap, arena.n_sources, claim=claim, **static_kw)
+        static = Static(h, w, cap, claim=claim, **static_kw)
         return cls(arena, static, make_geometry(arena, static.wall_depth))
 
     def params(self, overrides=None, src="parameters") -> Params:

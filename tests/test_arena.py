@@ -50,10 +50,6 @@ remove_sources = [2]
     assert a.events[0]["remove_sources"] == [2]
 
 
-def expect(msg, where=None):
-    return pytest.raises(InputError, match=msg)
-
-
 @pytest.mark.parametrize("body, msg", [
     ("[arena]\nbogus = 1\n", "unknown key 'bogus' in \\[arena\\]"),
     ("[nope]\n", "unknown section or key 'nope'"),

@@ -24,6 +24,10 @@ def test_figure_smoke(name, tmp_path):
         assert set(s["phases"]) == {lab for lab, _ in fig.phases}
     if fig.network:
         assert "all_connected_fraction" in s
-    # montage: one panel per time point (two rows of panels for the field figure)
+    # montage: one panel per time point (twice as many with the field), laid out in fig.cols
+    # columns; panels of one size with 4-px gaps, so the image is an exact grid of them.
     w, h = Image.open(d / "montage.png").size
-    assert w > 0 and h > 0
+    n = len(fig.panels) * (2 if fig.field else 1)
+    rows = -(-n // fig.cols)
+    assert (w + 4) % fig.cols == 0 and (h + 4) % rows == 0, (w, h, fig.cols, rows)
+    assert (w + 4) // fig.cols > 4 + 14 and (h + 4) // rows > 4 + 14     # a frame and its label

@@ -23,7 +23,8 @@ def check_invariants(state, geom):
     occ[flat] = True
     assert np.array_equal(occ.reshape(h, w), np.asarray(state.occ)), "occupancy != positions"
     assert np.isfinite(np.asarray(state.trail)).all()
-    assert alive.sum() <= alive.size
+    # Dead slots are really dead: no occupancy of their own, and `moved` only for the living.
+    assert not np.asarray(state.moved)[~alive].any()
 
 
 def test_invariants_over_rollout(small_model, jstep):

@@ -105,6 +105,7 @@ sensor_offset = { init = 7.0, lo = 3.0, hi = 12.0 }
 
 def test_tune_spec_errors(tmp_path):
     from physarum_jax.errors import InputError
+    tiny_room(tmp_path, population=300, name="x")    # the arena exists, so the check named is reached
     (tmp_path / "s.toml").write_text("arena = 'x.png'\nsteps = 10\n[tune]\ndivision_interval = { lo = 1, hi = 2 }\n")
-    with pytest.raises(InputError, match="not found|not a continuous"):
+    with pytest.raises(InputError, match="not a continuous"):
         load_tune_spec(tmp_path / "s.toml")

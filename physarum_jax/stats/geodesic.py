@@ -407,7 +407,3 @@ class Geodesic:
         s = _scale_for([start, goal])
         length, poly = self.space(s).shortest(np.asarray(start, float) * s, np.asarray(goal, float) * s)
         return length / s, (None if poly is None else poly / s)
-
-
-def euclidean_length(free, start, goal, radius=None):
-    return Geodesic(free, radius or DEFAULT_RADIUS).shortest(start, goal)[0]
