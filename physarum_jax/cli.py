@@ -102,6 +102,8 @@ def cmd_run(args):
     if not 0 <= args.seed0 <= 2**31 - 1 - args.seeds:
         raise InputError("--seed0", f"seeds must lie in 0..2**31-1, got first seed {args.seed0}")
     arena = load_any_arena(args.arena, args)
+    if args.until == "converged" and (arena.n_sources < 2 or args.engine == "sequential"):
+        raise InputError("--until", "converged needs two sources and the parallel engine")
     every = args.every or max(1, args.steps // 50)
     if args.steps % every:
         raise InputError("--every", f"{every} does not divide --steps {args.steps}")
@@ -114,16 +116,27 @@ def cmd_run(args):
         if not has_compiler():
             raise InputError("--engine", "the sequential engine needs numba: pip install -e '.[reference]'")
     out = Path(args.out)
+    from .stats.metrics import ArenaOptimum
+    opt = ArenaOptimum(arena)
     with OutputLock(out):
         _restart(out, args)
         if args.engine == "sequential":
             res = run_sequential(arena, seeds, args.steps, every, overrides, progress=not args.quiet,
                                  workers=os.cpu_count() or 1)
         else:
+            conv = None
+            if args.until == "converged":
+                from .plan import Convergence
+                conv = Convergence([opt] * len(seeds), [(0, 1)] * len(seeds))
             res = run_batch(model, params, seeds, args.steps, every, chunk_steps=args.chunk,
-                            progress=not args.quiet, checkpoint_dir=out / "checkpoint")
-        from .stats.metrics import ArenaOptimum
-        rows = seed_metrics(res, ArenaOptimum(arena))
+                            progress=not args.quiet, checkpoint_dir=out / "checkpoint",
+                            until=None if conv is None else conv.update)
+        rows = seed_metrics(res, opt)
+        if args.until == "converged":
+            conv.update(res.t, res.occ)
+            for r, c in zip(rows, conv.converged):
+                # The stopping rule's converged_step (plan's), and where the batch stopped.
+                r.update(converged_step=None if c is None else int(res.t[c]), steps_run=int(res.t[-1]))
         write_pictures(out, arena, res)
         write_metrics(out, rows)
         _write_manifest(out, arena_inputs(arena), params_to_dict(params), seeds, args.steps,
@@ -279,6 +292,9 @@ def build_parser():
     r.add_argument("--goal", help="X,Y source cell (for .map arenas)")
     r.add_argument("--source-radius", type=int, default=None,
                    help="px radius of the source discs of --start/--goal on a .map (default 3)")
+    r.add_argument("--until", choices=["steps", "converged"], default="steps",
+                   help="run all --steps (default), or stop once every seed's path has converged "
+                        "(plan's rule; --steps is then the budget)")
     r.add_argument("--restart", action="store_true", help="discard the folder's checkpoint and start again")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)

@@ -154,3 +154,13 @@ def test_resume_is_keyed_by_content_and_damage_is_one_line(tiny_png, tmp_path, c
         capsys.readouterr()
         assert main(cmd + ["--restart"]) == 2
         assert "another physarum-jax process" in capsys.readouterr().err
+
+
+def test_run_until_converged_stops_early(tiny_png, tmp_path):
+    out = tmp_path / "c"
+    assert main(["run", str(tiny_png), "--steps", "4000", "--every", "100", "--chunk", "500", "--seeds", "2",
+                 "--until", "converged", "--out", str(out), "--quiet"]) == 0
+    rows = json.loads((out / "metrics.json").read_text())
+    for r in rows:
+        assert r["converged_step"] is not None and r["converged_step"] <= r["steps_run"] < 4000
+        assert r["steps_run"] - 500 < max(x["converged_step"] for x in rows) <= r["steps_run"]
