@@ -9,8 +9,12 @@ claim kernel also returns the (H*W,) bool grid of claimed cells, which are exact
 entered by this step's movers (one each): the deposit is read from it, no scatter needed.
 Positions and headings are (2, C): row 0 x, row 1 y.
 """
+import functools
+
 import jax.numpy as jnp
 from jax import lax
+
+from .rng import agent_bits, priorities, random_directions
 
 
 def claim_sort(cells, prio, contend, n_cells):
@@ -60,13 +64,31 @@ def propose(pos, heading, step_size, shape):
     return new, cells, inside
 
 
+def motor_stage(*, pos, heading, alive, occ, passable, step_size, draws, claim, rounds, own=None):
+    """The step's motor stage: propose, claim in ``rounds`` (the claim priorities from
+    ``draws.claim`` are the random order), move; agents that could not move take a random
+    heading from ``draws.turn``.  Returns (pos, heading, moved, occ, entered).
+
+    ``own(f, *args)`` computes ``f(*args)`` into a buffer of its own (the step's fusion
+    boundary, see step.py); the proposals and the random-heading bits go through it."""
+    own = own or (lambda f, *a: f(*a))
+    h, w = passable.shape
+    cap = alive.shape[0]
+    proposal = own(functools.partial(propose, shape=(h, w)), pos, heading, step_size)
+    turn_bits = own(functools.partial(agent_bits, n=cap), draws.turn)
+    pos, heading, moved, cells, entered = motor(pos, heading, proposal, alive, occ, passable,
+                                                priorities(draws.claim, cap), random_directions(turn_bits),
+                                                claim, rounds=rounds)
+    return pos, heading, moved, occupancy(cells, alive, (h, w)), entered
+
+
 def motor(pos, heading, proposal, alive, occ, passable, prio, random_heading, claim, *, rounds=1):
-    """One motor stage.  Returns (pos, heading, moved, new_cells, entered): ``entered`` is the
+    """The motor rule.  Returns (pos, heading, moved, new_cells, entered): ``entered`` is the
     (H, W) bool grid of cells a mover stands in now.
 
-    ``proposal``: :func:`propose` of ``pos`` and ``heading`` (the step computes it apart, see
-    step.py); ``prio``: (C,) distinct uint32 from rng.priorities; ``random_heading``: (2, C)
-    unit vectors, the new heading of agents that could not move.
+    ``proposal``: :func:`propose` of ``pos`` and ``heading``; ``prio``: (C,) distinct uint32
+    from rng.priorities; ``random_heading``: (2, C) unit vectors, the new heading of agents
+    that could not move.
 
     ``rounds`` (static) > 1 lets agents follow into cells vacated during this stage, as in
     Jones's one-at-a-time update, with ``prio`` as that update's random order: in each further

@@ -173,6 +173,8 @@ class Static:
     edge: str = "wall"            # ours: the lattice edge as wall ("wall": trail beyond it is 0) or
                                   # mirrored ("mirror": zero flux, sensors read the edge cell)
     exposure_obstacles: bool = True  # the arena has exposure-mode obstacles (False skips their test)
+    fusion_boundaries: bool = True   # CPU tactic: gather indices in buffers of their own (step.py);
+                                     # Model.build turns it on only on the CPU backend
 
     def __post_init__(self):
         if self.claim not in ("scatter", "sort"):

@@ -51,22 +51,41 @@ def pick_empty_neighbour(cells, occ, passable, u):
     return cells + off[k], n > 0
 
 
-def divide(pos, heading, alive, moved, occ, passable, params, seeds, window, claim):
-    """Division test.  Returns (pos, heading, alive, moved, occ, n_lost)."""
+def adapt_stage(*, step, pos, heading, alive, moved, occ, passable, params, draws, window, claim, removal):
+    """The step's population adaptation: division every ``division_interval`` steps, then
+    removal every ``removal_interval`` (in the sequential order with ``removal="sequential"``,
+    from ``draws.removal``).  Returns (pos, heading, alive, moved, occ, n_lost); an agent
+    removed on the step it moved no longer counts as a mover."""
+    def div(a):
+        out = divide(pos=a[0], heading=a[1], alive=a[2], moved=a[3], occ=a[4], passable=passable,
+                     params=params, draws=draws, window=window, claim=claim)
+        return out[:5], out[5]
+
+    (pos, heading, alive, moved, occ), lost = lax.cond(
+        step % params.division_interval == 0, div, lambda a: (a, jnp.int32(0)), (pos, heading, alive, moved, occ))
+    order = (lambda: priorities(draws.removal, alive.shape[0])) if removal == "sequential" else (lambda: None)
+    alive, occ = lax.cond(step % params.removal_interval == 0,
+                          lambda a: remove(pos, a[0], a[1], params, window, order()), lambda a: a, (alive, occ))
+    return pos, heading, alive, moved & alive, occ, lost
+
+
+def divide(*, pos, heading, alive, moved, occ, passable, params, draws, window, claim):
+    """Division test (random numbers from ``draws.div_*``).  Returns (pos, heading, alive,
+    moved, occ, n_lost)."""
     h, w = occ.shape
     cap = alive.shape[0]
     cells = cell_of(pos, w)
     n = counts_at(occ, cells, window)
     want = alive & moved & (n >= params.division_min) & (n <= params.division_max)
-    target, found = pick_empty_neighbour(cells, occ, passable, to_uniform(agent_bits(seeds[0], cap)))
+    target, found = pick_empty_neighbour(cells, occ, passable, to_uniform(agent_bits(draws.div_pick, cap)))
     contend = want & found
-    won, _ = CLAIMS[claim](target, priorities(seeds[1], cap), contend, h * w)
+    won, _ = CLAIMS[claim](target, priorities(draws.div_claim, cap), contend, h * w)
     rank = jnp.cumsum(won) - 1
     free = jnp.nonzero(~alive, size=cap, fill_value=cap)[0]
     n_free = jnp.sum(~alive)
     placed = won & (rank < n_free)
     slot = jnp.where(placed, free[jnp.clip(rank, 0, cap - 1)], cap)
-    bits = hash_bits(seeds[2], jnp.arange(3 * cap, dtype=jnp.uint32)).reshape(3, cap)
+    bits = hash_bits(draws.div_child, jnp.arange(3 * cap, dtype=jnp.uint32)).reshape(3, cap)
     u = to_uniform(bits[:2])
     child = jnp.stack([(target % w) + u[0], (target // w) + u[1]]).astype(jnp.float32)
     pos = pos.at[:, slot].set(child, mode="drop")

@@ -7,6 +7,7 @@ impossible, which the claim kernels rely on.  (This is what keeps RNG off the ho
 threefry for every agent and every stream cost more than the rest of a step on CPU.)
 """
 import functools
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -27,6 +28,23 @@ def lowbias32(x):
 def seeds(key, n):
     """(n,) uint32 seeds from a JAX key: one threefry call."""
     return jax.random.bits(key, (n,), jnp.uint32)
+
+
+class Draws(NamedTuple):
+    """The step's random streams, one uint32 seed each (per-agent numbers are hashes of them)."""
+
+    claim: jax.Array       # claim priorities: the motor stage's random order
+    turn: jax.Array        # new headings of agents that could not move
+    rule: jax.Array        # sensory stage: random side or not (random_side)
+    side: jax.Array        # sensory stage: which side
+    div_pick: jax.Array    # division: which empty neighbour
+    div_claim: jax.Array   # division: parents' claim priorities
+    div_child: jax.Array   # division: children's offsets and headings
+    removal: jax.Array     # removal: the order agents are judged in
+
+
+def draws(key) -> Draws:
+    return Draws(*seeds(key, len(Draws._fields)))
 
 
 def hash_bits(seed, idx):

@@ -7,7 +7,11 @@ per-agent trigonometry is needed.  A sensor beyond the lattice reads 0, the trai
 that the lattice edge stands for (``Static.edge = "wall"``), or the nearest edge cell
 (``"mirror"``).
 """
+import functools
+
 import jax.numpy as jnp
+
+from .rng import agent_bits, to_uniform
 
 
 def rotate(v, cos_a, sin_a):
@@ -59,9 +63,21 @@ def turn(fl, f, fr, u_rule, u_side, params):
     return jnp.where((f > fl) & (f > fr), 0, jnp.where((f < fl) & (f < fr), weakest, other))
 
 
+def sensory_stage(*, trail, pos, heading, params, draws, edge, own=None):
+    """The step's sensory stage: new headings (2, C) from the three sensors, with the rule's
+    random numbers from ``draws.rule`` and ``draws.side``.  The sensor cells and the uniforms
+    go through ``own`` (the step's fusion boundary, see step.py)."""
+    own = own or (lambda f, *a: f(*a))
+    cap = heading.shape[1]
+    cells = own(functools.partial(sensor_cells, shape=trail.shape, edge=edge), pos, heading, params)
+    u_rule, u_side = own(lambda a, b: (to_uniform(agent_bits(a, cap)), to_uniform(agent_bits(b, cap))),
+                         draws.rule, draws.side)
+    return sense(trail, cells, heading, u_rule, u_side, params)
+
+
 def sense(trail, cells, heading, u_rule, u_side, params):
     """New headings (2, C) float32 unit vectors after the sensory stage; ``cells`` from
-    :func:`sensor_cells` (the step computes them apart, see step.py)."""
+    :func:`sensor_cells`."""
     fl, f, fr = read_sensors(trail, cells)
     d = turn(fl, f, fr, u_rule, u_side, params).astype(jnp.float32)
     ra = jnp.deg2rad(params.rotation_angle)

@@ -4,73 +4,49 @@ from __future__ import annotations
 import dataclasses
 import functools
 
-import jax.numpy as jnp
+import jax
 from jax import lax
 
 from . import field, motion, population, sensing
 from .params import Params, Static, make_params
-from .rng import agent_bits, priorities, random_directions, seeds, to_uniform
+from .rng import draws
 from .state import Geometry, State, init_state, make_geometry
 
 
-def _own_buffer(step, f, *args):
-    """``f(*args)``, computed into a buffer of its own.  XLA:CPU otherwise fuses an elementwise
-    producer into each gather that reads it: the field (projection, deposit) is recomputed per
-    sensor read, and a gather whose indices are computed in its own loop runs several times
-    slower than one reading them from memory (measured: README, Performance).  A ``cond`` on
-    the step counter, which is never batched, is a fusion boundary that survives vmap
-    (``optimization_barrier`` is removed before fusion on CPU)."""
-    return lax.cond(step >= 0, lambda a: f(*a), lambda a: f(*a), args)
+def fusion_boundary(step, on):
+    """``own(f, *args)``: ``f(*args)`` computed into a buffer of its own when ``on``, else
+    plainly.  XLA:CPU otherwise fuses an elementwise producer into each gather that reads it:
+    the field (projection, deposit) is recomputed per sensor read, and a gather whose indices
+    are computed in its own loop runs several times slower than one reading them from memory
+    (docs/performance.md).  A ``cond`` on the step counter, which is never batched, is a fusion
+    boundary that survives vmap (``optimization_barrier`` is removed before fusion on CPU)."""
+    if not on:
+        return lambda f, *args: f(*args)
+    return lambda f, *args: lax.cond(step >= 0, lambda a: f(*a), lambda a: f(*a), args)
 
 
 def make_step(static: Static, geom: Geometry):
     """Return the pure ``step(state, key) -> state`` for one arena."""
 
     def step(state: State, key) -> State:
-        p = state.params
-        s = state.t + 1  # the step being executed, 1-based
-        cap, shape = static.capacity, (static.height, static.width)
-        sd = seeds(key, 8)
-        own = functools.partial(_own_buffer, s)
+        p, s = state.params, state.t + 1   # s: the step being executed, 1-based
+        d = draws(key)
+        own = fusion_boundary(s, static.fusion_boundaries)
 
-        trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window,
-                              static.exposure_obstacles)
-
-        proposal = own(functools.partial(motion.propose, shape=shape), state.pos, state.heading, p.step_size)
-        turn_bits = own(functools.partial(agent_bits, n=cap), sd[1])
-        pos, heading, moved, cells, entered = motion.motor(
-            state.pos, state.heading, proposal, state.alive, state.occ, geom.passable,
-            priorities(sd[0], cap), random_directions(turn_bits), static.claim, rounds=static.claim_rounds)
-        occ = motion.occupancy(cells, state.alive, shape)
+        trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window, static.exposure_obstacles)
+        pos, heading, moved, occ, entered = motion.motor_stage(
+            pos=state.pos, heading=state.heading, alive=state.alive, occ=state.occ, passable=geom.passable,
+            step_size=p.step_size, draws=d, claim=static.claim, rounds=static.claim_rounds, own=own)
         trail = own(field.deposit, trail, entered, p.deposit)
-
-        sensors = own(functools.partial(sensing.sensor_cells, shape=shape, edge=static.edge), pos, heading, p)
-        u_rule, u_side = own(lambda a, b: (to_uniform(agent_bits(a, cap)), to_uniform(agent_bits(b, cap))),
-                             sd[2], sd[3])
-        heading = sensing.sense(trail, sensors, heading, u_rule, u_side, p)
-
+        heading = sensing.sensory_stage(trail=trail, pos=pos, heading=heading, params=p, draws=d, edge=static.edge,
+                                        own=own)
         trail = field.diffuse(trail, p.damping, static.diffusion_window, static.edge)
+        pos, heading, alive, moved, occ, lost = population.adapt_stage(
+            step=s, pos=pos, heading=heading, alive=state.alive, moved=moved, occ=occ, passable=geom.passable,
+            params=p, draws=d, window=static.adapt_window, claim=static.claim, removal=static.removal)
 
-        alive, overflow = state.alive, state.overflow
-
-        def div(args):
-            pos, heading, alive, moved, occ = args
-            out = population.divide(pos, heading, alive, moved, occ, geom.passable, p, sd[4:7],
-                                    static.adapt_window, static.claim)
-            return out[:5], out[5]
-
-        (pos, heading, alive, moved, occ), lost = lax.cond(
-            s % p.division_interval == 0, div, lambda a: (a, jnp.int32(0)), (pos, heading, alive, moved, occ))
-
-        alive, occ = lax.cond(
-            s % p.removal_interval == 0,
-            lambda a: population.remove(pos, a[0], a[1], p, static.adapt_window,
-                                        priorities(sd[7], cap) if static.removal == "sequential" else None),
-            lambda a: a, (alive, occ))
-
-        # An agent removed on the step it moved no longer counts as a mover.
-        return State(pos=pos, heading=heading, alive=alive, moved=moved & alive, occ=occ, trail=trail,
-                     t=s, overflow=overflow + lost, params=p)
+        return State(pos=pos, heading=heading, alive=alive, moved=moved, occ=occ, trail=trail,
+                     t=s, overflow=state.overflow + lost, params=p)
 
     return step
 
@@ -90,6 +66,8 @@ class Model:
         # Ours: 5 % headroom for divisions (the blob only shrinks on the whole); overflow is counted.
         cap = capacity or int(arena.population * 1.05) + 64
         static_kw.setdefault("exposure_obstacles", bool(arena.obstacle.any()))
+        # The fusion boundaries were measured on XLA:CPU only; elsewhere they stay off.
+        static_kw.setdefault("fusion_boundaries", jax.default_backend() == "cpu")
         static = Static(h, w, cap, claim=claim, **static_kw)
         return cls(arena, static, make_geometry(arena, static.wall_depth))
 

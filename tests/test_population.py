@@ -37,6 +37,13 @@ def test_removal_window():
     assert not np.asarray(occ)[10, 10] and np.asarray(occ).sum() == 80
 
 
+def _divide(pos, heading, alive, moved, occ, passable, seeds, claim):
+    from physarum_jax.rng import Draws
+    d = Draws(*([jnp.uint32(0)] * 4), *seeds, jnp.uint32(0))
+    return divide(pos=pos, heading=heading, alive=alive, moved=moved, occ=occ, passable=passable, params=P, draws=d,
+                  window=9, claim=claim)
+
+
 def test_division_window_and_placement():
     shape = (30, 30)
     lone = [(5, 5)]                                       # 1 in its window: divides
@@ -47,14 +54,14 @@ def test_division_window_and_placement():
     moved = jnp.asarray(np.arange(cap) < len(cells))
     passable = jnp.ones(shape, bool)
     seeds = jnp.array([1, 2, 3], jnp.uint32)
-    p2, h2, a2, m2, occ2, lost = divide(pos, jnp.zeros((2, cap)), alive, moved, _occ(cells, shape), passable, P, seeds, 9, "scatter")
+    p2, h2, a2, m2, occ2, lost = _divide(pos, jnp.zeros((2, cap)), alive, moved, _occ(cells, shape), passable, seeds, "scatter")
     a2 = np.asarray(a2)
     assert a2.sum() == len(cells) + 1 and int(lost) == 0
     child = np.asarray(p2)[:, len(cells)]
     assert max(abs(np.floor(child[0]) - 5), abs(np.floor(child[1]) - 5)) == 1   # in the 3x3 ring
     assert np.asarray(occ2).sum() == len(cells) + 1 and not np.asarray(m2)[len(cells)]
     # An agent that did not move this step never divides.
-    _, _, a3, *_ = divide(pos, jnp.zeros((2, cap)), alive, jnp.zeros(cap, bool), _occ(cells, shape), passable, P, seeds, 9, "scatter")
+    _, _, a3, *_ = _divide(pos, jnp.zeros((2, cap)), alive, jnp.zeros(cap, bool), _occ(cells, shape), passable, seeds, "scatter")
     assert np.asarray(a3).sum() == len(cells)
 
 
@@ -63,8 +70,8 @@ def test_division_overflow_counted():
     cells = [(3, 3), (10, 10), (20, 20)]
     pos, alive = _agents(cells, 30, 4)                    # one free slot for three children
     moved = jnp.asarray(np.arange(4) < 3)
-    out = divide(pos, jnp.zeros((2, 4)), alive, moved, _occ(cells, shape), jnp.ones(shape, bool), P,
-                 jnp.array([4, 5, 6], jnp.uint32), 9, "sort")
+    out = _divide(pos, jnp.zeros((2, 4)), alive, moved, _occ(cells, shape), jnp.ones(shape, bool),
+                  jnp.array([4, 5, 6], jnp.uint32), "sort")
     assert np.asarray(out[2]).sum() == 4 and int(out[5]) == 2
 
 
@@ -73,8 +80,8 @@ def test_division_needs_an_empty_passable_neighbour():
     passable = np.zeros(shape, bool)
     passable[5, 5] = True                                 # walled in on all sides
     pos, alive = _agents([(5, 5)], 10, 4)
-    out = divide(pos, jnp.zeros((2, 4)), alive, jnp.asarray([True, False, False, False]), _occ([(5, 5)], shape),
-                 jnp.asarray(passable), P, jnp.array([1, 2, 3], jnp.uint32), 9, "scatter")
+    out = _divide(pos, jnp.zeros((2, 4)), alive, jnp.asarray([True, False, False, False]), _occ([(5, 5)], shape),
+                  jnp.asarray(passable), jnp.array([1, 2, 3], jnp.uint32), "scatter")
     assert np.asarray(out[2]).sum() == 1 and int(out[5]) == 0
 
 

@@ -195,3 +195,24 @@ def test_non_finite_field_stops_the_run(small_model):
     bad = dataclasses.replace(p, wall_factor=jnp.float32(jnp.inf))
     with pytest.raises(InputError, match="non-finite by step 50"):
         run_batch(small_model, bad, [0], 100, 50, chunk_steps=50)
+
+
+def test_fusion_boundaries_change_no_decision(small_arena):
+    """The CPU fusion boundaries are a performance tactic only.  Over 200 steps every
+    discrete state (occupancy frames, alive, moved, overflow) is identical with them on and
+    off; positions and headings agree to float32 rounding (XLA fuses the heading arithmetic
+    differently, which moves last bits; measured: 188 positions, 484 heading components)."""
+    runs = []
+    for on in (True, False):
+        m = Model.build(small_arena, fusion_boundaries=on)
+        runs.append(run_batch(m, m.params(), [5], 200, 100, chunk_steps=200))
+    a, b = runs
+    assert np.array_equal(a.occ, b.occ) and np.array_equal(a.population, b.population)
+    for f in ("alive", "moved", "occ", "overflow"):
+        assert np.array_equal(np.asarray(getattr(a.state, f)), np.asarray(getattr(b.state, f)))
+    alive = np.asarray(a.state.alive)[0]
+    for f in ("pos", "heading", "trail"):
+        x, y = np.asarray(getattr(a.state, f))[0], np.asarray(getattr(b.state, f))[0]
+        if f != "trail":
+            x, y = x[:, alive], y[:, alive]
+        assert np.allclose(x, y, rtol=0, atol=1e-4), f
