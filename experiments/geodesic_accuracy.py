@@ -5,6 +5,7 @@
 Octile: every scenario of every Moving AI map.  Euclidean: every Anya/Polyanya query
 (Polyanya's length is the reference; the README explains why)."""
 import argparse
+import ast
 import json
 import time
 from pathlib import Path
@@ -45,12 +46,11 @@ def main():
         anya = [ln.split(";") for ln in (B / "anyangle" / f"anya_{name}_result.csv").read_text().splitlines()[1:]]
         poly = [ln.split(";") for ln in (B / "anyangle" / f"polyanya_{name}_result.csv").read_text().splitlines()[1:]]
         t0 = time.perf_counter()
-        fs.shortest((0, 0), (0, 0))
-        fs._build()
+        fs.build()
         build = time.perf_counter() - t0
         rel, t = [], time.perf_counter()
         for a, p in zip(anya, poly):
-            got = fs.shortest(eval(a[7]), eval(a[8]))[0]
+            got = fs.shortest(ast.literal_eval(a[7]), ast.literal_eval(a[8]))[0]
             ref = float(p[7])
             rel.append((got - ref) / ref)
         rel = np.array(rel)

@@ -159,6 +159,11 @@ def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_fra
     pad = (-len(seeds)) % ndev
     pseeds, pplist = seeds + seeds[-1:] * pad, list(plist) + list(plist[-1:]) * pad
     pbatch, axes = stack_params(pplist)
+    batched = [f for f in ("division_interval", "removal_interval") if getattr(axes, f) == 0]
+    if batched:   # the step tests them with lax.cond, which vmap turns into running both branches
+        import warnings
+        warnings.warn(f"{', '.join(batched)} differ across the batch: every run then pays for division and removal "
+                      "on every step; batch runs with equal intervals together for speed", stacklevel=3)
     n_total = steps // every
     n_chunk = divisor_at_most(n_total, max(1, chunk_steps // every))
     key = (repr(axes), len(pseeds), n_chunk)

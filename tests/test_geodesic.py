@@ -1,4 +1,5 @@
 """Geodesic optima: analytic cases and agreement with independent benchmark optima."""
+import ast
 import csv
 import math
 from pathlib import Path
@@ -113,7 +114,7 @@ def _anyangle_rows(name):
     B = SHARED / "anyangle"
     anya = [ln.split(";") for ln in (B / f"anya_{name}_result.csv").read_text().splitlines()[1:]]
     poly = [ln.split(";") for ln in (B / f"polyanya_{name}_result.csv").read_text().splitlines()[1:]]
-    return [(eval(a[7]), eval(a[8]), float(p[7])) for a, p in zip(anya, poly)]
+    return [(ast.literal_eval(a[7]), ast.literal_eval(a[8]), float(p[7])) for a, p in zip(anya, poly)]
 
 
 @needs_shared

@@ -216,3 +216,35 @@ def test_fusion_boundaries_change_no_decision(small_arena):
         if f != "trail":
             x, y = x[:, alive], y[:, alive]
         assert np.allclose(x, y, rtol=0, atol=1e-4), f
+
+
+def test_advance_compiles_once_across_groups_and_chunks(small_model):
+    """One compiled program serves every group and every chunk of a batch."""
+    from physarum_jax import batch as B
+    made = []
+    real = B.Batch
+
+    class Counting(real):
+        def __post_init__(self):
+            super().__post_init__()
+            made.append(self)
+
+    B.Batch = Counting
+    try:
+        run_batch(small_model, small_model.params(), [0, 1, 2, 3], 200, 50, chunk_steps=50, group_size=2)
+    finally:
+        B.Batch = real
+    assert len(made) == 1 and made[0].advance._cache_size() == 1
+
+
+def test_batched_intervals_warn(small_model):
+    import dataclasses
+    import warnings
+
+    import jax.numpy as jnp
+    p = small_model.params()
+    q = dataclasses.replace(p, division_interval=jnp.int32(5))
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        run_batch(small_model, [p, q], [0, 1], 20, 10, chunk_steps=20)
+    assert any("division_interval differ" in str(x.message) for x in w)

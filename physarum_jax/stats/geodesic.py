@@ -299,6 +299,12 @@ class FreeSpace:
             nid = int(np.flatnonzero(self._alt == nid)[0])
         return (nid % (self.w + 1), nid // (self.w + 1))
 
+    def build(self):
+        """Build the visibility graph now (it is otherwise built on the first query that needs it)."""
+        if self._graph is None:
+            self._build()
+        return self
+
     def shortest(self, start, goal):
         """(length, polyline (n, 2) of (x, y)) of the any-angle shortest path; (inf, None) if none."""
         start, goal = (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1]))
@@ -308,8 +314,7 @@ class FreeSpace:
                        for p in (start, goal))
         if not on_pinch and self.segment_free(start, goal):
             return math.hypot(goal[0] - start[0], goal[1] - start[1]), np.array([start, goal])
-        if self._graph is None:
-            self._build()
+        self.build()
         s_ids, s_cost = self._anchor(start)
         g_ids, g_cost = self._anchor(goal)
         if not s_ids or not g_ids:
