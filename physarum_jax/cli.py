@@ -245,8 +245,24 @@ class _UsageError(Exception):
     pass
 
 
+class _Help(argparse.HelpFormatter):
+    """Help that shows a flag's default where it has a real one (not None or False)."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        d = action.default
+        if not (d is None or d is False or d is argparse.SUPPRESS) and "%(default)" not in h and \
+                "default" not in h and action.option_strings:
+            h += " (default: %(default)s)"
+        return h
+
+
 class _Parser(argparse.ArgumentParser):
-    """Usage errors as one line with a hint, not argparse's usage block."""
+    """Usage errors as one line with a hint, not argparse's usage block; help shows defaults."""
+
+    def __init__(self, *args, **kw):
+        kw.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kw)
 
     def error(self, message):
         raise _UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
@@ -269,29 +285,30 @@ def build_parser():
                    help="split the CPU into N XLA devices (accepted anywhere; default: one per core)")
     sub = p.add_subparsers(dest="cmd", required=True)
 
-    r = sub.add_parser("run", help="run K seeds of one arena as a vmapped batch")
+    r = sub.add_parser("run", help="run K seeds of one arena as a vmapped batch",
+                       epilog="example: physarum-jax run arenas/fig1.png --steps 5000 --seeds 4 --out runs/fig1")
     r.add_argument("arena", help="arena PNG (with optional <stem>.toml sidecar) or Moving AI .map")
-    r.add_argument("--steps", type=int, default=5000)
+    r.add_argument("--steps", type=int, default=5000, help="steps per run")
     r.add_argument("--seeds", type=int, default=4, help="number of seeds (run as one batch)")
     r.add_argument("--seed0", type=int, default=0, help="first seed")
-    r.add_argument("--out", required=True)
+    r.add_argument("--out", required=True, help="output folder")
     r.add_argument("--every", type=int, default=0, help="snapshot interval (default steps/50)")
     r.add_argument("--chunk", type=int, default=1000, help="steps per compiled chunk (progress, checkpoints)")
     r.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")
-    r.add_argument("--population", type=int)
-    r.add_argument("--density", type=float)
-    r.add_argument("--obstacle-mode", choices=["exposure", "solid"])
-    r.add_argument("--coverage", choices=["habitable", "all"])
-    r.add_argument("--sidecar")
+    r.add_argument("--population", type=int, help="initial agents (overrides the sidecar)")
+    r.add_argument("--density", type=float, help="initial agents as a fraction of the coverable cells")
+    r.add_argument("--obstacle-mode", choices=["exposure", "solid"], help="obstacles repel once uncovered, or are walls")
+    r.add_argument("--coverage", choices=["habitable", "all"], help="initial blob on habitable cells or obstacles too")
+    r.add_argument("--sidecar", help="sidecar TOML (default: the PNG's <stem>.toml)")
     r.add_argument("--claim", choices=["scatter", "sort"], default="scatter",
-                   help="claim kernel of the parallel engine (identical winners; default %(default)s)")
+                   help="claim kernel of the parallel engine (identical winners)")
     r.add_argument("--engine", choices=["parallel", "sequential"], default="parallel",
                    help="parallel: the JAX model (vmapped seeds); sequential: Jones's one-agent-at-a-time "
                         "update (reference.py, compiled by numba; seeds in parallel processes, no checkpoints)")
     r.add_argument("--start", help="X,Y source cell (for .map arenas)")
     r.add_argument("--goal", help="X,Y source cell (for .map arenas)")
     r.add_argument("--source-radius", type=int, default=None,
-                   help="px radius of the source discs of --start/--goal on a .map (default 3)")
+                   help="px radius of the source discs of --start/--goal on a .map ")
     r.add_argument("--until", choices=["steps", "converged"], default="steps",
                    help="run all --steps (default), or stop once every seed's path has converged "
                         "(plan's rule; --steps is then the budget)")
@@ -307,16 +324,16 @@ def build_parser():
     q.add_argument("--goal", help="X,Y goal cell (.map)")
     q.add_argument("--scen", help="Moving AI .scen file: one query per row")
     q.add_argument("--sample", type=int, default=0, help="run K scenario rows chosen at random (default all)")
-    q.add_argument("--sample-seed", type=int, default=0, help="seed of --sample (default %(default)s)")
+    q.add_argument("--sample-seed", type=int, default=0, help="seed of --sample")
     q.add_argument("--min-length", type=float, default=0.0, help="only scenarios with optimum >= this (default 0)")
-    q.add_argument("--seeds", type=int, default=1, help="seeds per query (default %(default)s)")
-    q.add_argument("--seed0", type=int, default=0, help="first seed (default %(default)s)")
-    q.add_argument("--max-steps", type=int, default=12000, help="step budget per run (default %(default)s)")
-    q.add_argument("--every", type=int, default=100, help="snapshot interval (default %(default)s)")
+    q.add_argument("--seeds", type=int, default=1, help="seeds per query")
+    q.add_argument("--seed0", type=int, default=0, help="first seed")
+    q.add_argument("--max-steps", type=int, default=12000, help="step budget per run")
+    q.add_argument("--every", type=int, default=100, help="snapshot interval")
     q.add_argument("--until", choices=["converged", "max-steps"], default="converged",
                    help="stop when every run's path has converged (default) or run to --max-steps")
-    q.add_argument("--source-radius", type=int, default=3, help="px radius of the query source discs (default 3)")
-    q.add_argument("--population", type=int, help="initial agents (default: density 0.8 of the free cells)")
+    q.add_argument("--source-radius", type=int, default=3, help="px radius of the query source discs ")
+    q.add_argument("--population", type=int, help="initial agents (unset: density 0.8 of the free cells)")
     q.add_argument("--density", type=float, help="initial agents as a fraction of the free cells")
     q.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")
     q.add_argument("--out", required=True, help="output folder")
@@ -324,10 +341,11 @@ def build_parser():
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_plan)
 
-    o = sub.add_parser("optimum", help="octile and Euclidean optima between points")
+    o = sub.add_parser("optimum", help="octile and Euclidean optima between points",
+                       epilog="example: physarum-jax optimum MAP.map --scen MAP.map.scen")
     o.add_argument("arena", help="arena PNG or Moving AI .map")
-    o.add_argument("--start")
-    o.add_argument("--goal")
+    o.add_argument("--start", help="X,Y start (a .map cell, or a point on a PNG arena)")
+    o.add_argument("--goal", help="X,Y goal")
     o.add_argument("--scen", help="Moving AI .scen file: one query per row")
     o.set_defaults(func=cmd_optimum)
 
