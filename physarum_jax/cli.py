@@ -76,12 +76,17 @@ def load_any_arena(path, args):
         g = getattr(args, "goal", None)
         if not (s and g):
             raise InputError(path, "a .map arena needs --start X,Y and --goal X,Y cells for its two sources")
+        if getattr(args, "sidecar", None):
+            raise InputError("--sidecar", "is for PNG arenas; a .map takes --population/--density and --param")
         s, g = (tuple(int(v) for v in _xy(p, f)) for p, f in ((s, "--start"), (g, "--goal")))
         kw = {k: v for k, v in kw.items() if v is not None}
         r = getattr(args, "source_radius", None)
         if r is not None and not (0 <= r <= 32):
             raise InputError("--source-radius", f"must be in 0..32 px, got {r}")
         return map_arena(path, s, g, **({} if r is None else {"source_radius": r}), **kw)
+    for flag in ("start", "goal", "source_radius"):
+        if getattr(args, flag, None) is not None:
+            raise InputError(f"--{flag.replace('_', '-')}", "is for .map arenas; a PNG arena's sources are its white pixels")
     from .arena import load_arena
     return load_arena(path, getattr(args, "sidecar", None), **kw)
 
