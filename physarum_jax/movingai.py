@@ -32,6 +32,9 @@ def read_map(path) -> np.ndarray:
         h, w = int(head["height"]), int(head["width"])
     except (KeyError, ValueError):
         raise InputError(path, "header lacks 'height N' / 'width N' before the 'map' line") from None
+    from .arena import MAX_PIXELS
+    if h < 1 or w < 1 or h * w > MAX_PIXELS:
+        raise InputError(path, f"header size {w}x{h} is not between 1x1 and {MAX_PIXELS:,} cells")
     rows = [ln.rstrip("\r\n") for ln in lines[i + 1:i + 1 + h]]
     if len(rows) != h:
         raise InputError(path, f"header says height {h} but {len(rows)} grid rows follow")
