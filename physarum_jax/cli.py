@@ -394,25 +394,38 @@ def _host_devices(argv):
     return out
 
 
+def _interrupted(console):
+    """One line and exit status 130 at any moment.  From the console command, leave at once
+    (``os._exit``): tearing the interpreter down under JAX's running threads can crash it, and
+    every output is written atomically, so nothing is left half-written."""
+    print("physarum-jax: interrupted; rerun the same command to resume", file=sys.stderr)
+    if console:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    return 130
+
+
 def main(argv=None):
+    console = argv is None
     try:
-        argv = _host_devices(argv)
-    except InputError as e:
-        print(f"physarum-jax: error: {e}", file=sys.stderr)
-        return 2
-    try:
-        args = build_parser().parse_args(argv)
-    except _UsageError as e:
-        print(e, file=sys.stderr)
-        return 2
-    try:
-        args.func(args)
-    except InputError as e:
-        print(f"physarum-jax: error: {e}", file=sys.stderr)
-        return 2
+        try:
+            argv = _host_devices(argv)
+        except InputError as e:
+            print(f"physarum-jax: error: {e}", file=sys.stderr)
+            return 2
+        try:
+            args = build_parser().parse_args(argv)
+        except _UsageError as e:
+            print(e, file=sys.stderr)
+            return 2
+        try:
+            args.func(args)
+        except InputError as e:
+            print(f"physarum-jax: error: {e}", file=sys.stderr)
+            return 2
     except KeyboardInterrupt:
-        print("physarum-jax: interrupted; rerun the same command to resume", file=sys.stderr)
-        return 130
+        return _interrupted(console)
     return 0
 
 
