@@ -1,7 +1,7 @@
 """Generated bad input (hypothesis), in-process: sidecars, .map files and command lines.
 Every case is either accepted or refused with one InputError line: never another
 exception, a traceback, or a file left behind."""
-import tomllib
+from physarum_jax.io import tomllib  # tomli on Python 3.10
 from pathlib import Path
 
 import pytest
