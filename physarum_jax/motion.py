@@ -14,7 +14,7 @@ import functools
 import jax.numpy as jnp
 from jax import lax
 
-from .rng import agent_bits, priorities, random_directions
+from .rng import NO_PRIORITY, agent_bits, priorities, random_directions
 
 
 def claim_sort(cells, prio, contend, n_cells):
@@ -32,7 +32,7 @@ def claim_sort(cells, prio, contend, n_cells):
 def claim_scatter(cells, prio, contend, n_cells):
     """The same rule by scatter-min: each cell keeps the least priority proposed to it; a cell
     is claimed iff that is not the fill value, which no priority equals (rng.priorities)."""
-    none = jnp.uint32(jnp.iinfo(jnp.uint32).max)
+    none = NO_PRIORITY
     target = jnp.where(contend, cells, n_cells)
     best = jnp.full(n_cells + 1, none, jnp.uint32).at[target].min(prio)
     won = contend & (best[target] == prio)
@@ -64,14 +64,13 @@ def propose(pos, heading, step_size, shape):
     return new, cells, inside
 
 
-def motor_stage(*, pos, heading, alive, occ, passable, step_size, draws, claim, rounds, own=None):
+def motor_stage(*, pos, heading, alive, occ, passable, step_size, draws, claim, rounds, own):
     """The step's motor stage: propose, claim in ``rounds`` (the claim priorities from
     ``draws.claim`` are the random order), move; agents that could not move take a random
     heading from ``draws.turn``.  Returns (pos, heading, moved, occ, entered).
 
     ``own(f, *args)`` computes ``f(*args)`` into a buffer of its own (the step's fusion
     boundary, see step.py); the proposals and the random-heading bits go through it."""
-    own = own or (lambda f, *a: f(*a))
     h, w = passable.shape
     cap = alive.shape[0]
     proposal = own(functools.partial(propose, shape=(h, w)), pos, heading, step_size)
@@ -98,7 +97,7 @@ def motor(pos, heading, proposal, alive, occ, passable, prio, random_heading, cl
     """
     h, w = passable.shape
     n = h * w
-    top = jnp.uint32(jnp.iinfo(jnp.uint32).max)
+    top = NO_PRIORITY
     own = cell_of(pos, w)
     new, cells, inside = proposal
     # One gather against "passable and empty at the start of the step"; the own cell is

@@ -13,7 +13,7 @@ from jax import lax
 
 from .field import window_count
 from .motion import CLAIMS, cell_of
-from .rng import agent_bits, hash_bits, priorities, random_directions, to_uniform
+from .rng import NO_PRIORITY, agent_bits, hash_bits, priorities, random_directions, to_uniform
 
 # The 8 neighbours (dx, dy) of the 3x3 neighbourhood, bit k of a neighbour mask is NEIGHBOURS[k].
 NEIGHBOURS = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dx, dy) != (0, 0)], np.int32)
@@ -99,7 +99,7 @@ def divide(*, pos, heading, alive, moved, occ, passable, params, draws, window, 
 def window_min(grid, k):
     """(H, W) uint32: least value in the k x k window around each cell (off-lattice: max)."""
     r = k // 2
-    top = jnp.uint32(jnp.iinfo(jnp.uint32).max)
+    top = NO_PRIORITY
     rows = lax.reduce_window(grid, top, lax.min, (k, 1), (1, 1), ((r, r), (0, 0)))   # separable
     return lax.reduce_window(rows, top, lax.min, (1, k), (1, 1), ((0, 0), (r, r)))
 
@@ -124,7 +124,7 @@ def remove(pos, alive, occ, params, window, prio=None):
         n = window_count(occ, window)
         keep = ~out(n)
         return alive & keep.reshape(-1)[cells], occ & keep
-    top = jnp.uint32(jnp.iinfo(jnp.uint32).max)
+    top = NO_PRIORITY
 
     def pending(occ, alive, waiting):
         return waiting & alive & out(window_count(occ, window).reshape(-1)[cells])

@@ -58,13 +58,16 @@ def agent_bits(seed, n):
     return hash_bits(seed, jnp.arange(n, dtype=jnp.uint32))
 
 
+# The top uint32: the claims' "no proposal" fill value, which no priority equals.
+NO_PRIORITY = np.uint32(np.iinfo(np.uint32).max)
+
+
 def priorities(seed, n):
     """(n,) distinct uint32 claim priorities, none equal to 2**32 - 1 (the claim's "no
     proposal" fill value): the one slot that would hash to it takes the hash of index ``n``
     instead, which no other slot has."""
     bits = agent_bits(seed, n)
-    top = jnp.uint32(jnp.iinfo(jnp.uint32).max)
-    return jnp.where(bits == top, hash_bits(seed, jnp.uint32(n)), bits)
+    return jnp.where(bits == NO_PRIORITY, hash_bits(seed, jnp.uint32(n)), bits)
 
 
 def to_uniform(bits):
