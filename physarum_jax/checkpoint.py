@@ -14,17 +14,9 @@ import jax
 import numpy as np
 
 from .errors import InputError
+from .manifest import array_sha256
 from .params import array_digests, params_to_dict
 from .rollout import Snapshots, load_checkpoint, save_checkpoint
-
-
-def _digest(*arrays):
-    import hashlib
-    h = hashlib.sha256()
-    for a in arrays:
-        a = np.ascontiguousarray(a)
-        h.update(a.tobytes() + str((a.dtype, a.shape)).encode())
-    return h.hexdigest()
 
 
 class ChunkStore:
@@ -37,7 +29,7 @@ class ChunkStore:
             "chunk_snapshots": n_chunk,
             "params": [jax.tree_util.tree_map(lambda x: np.asarray(x).tolist(), params_to_dict(p)) for p in plist],
             "arrays": [array_digests(p) for p in plist],
-            "geometry": _digest(model.arena.kind, model.arena.sources),
+            "geometry": array_sha256(model.arena.kind, model.arena.sources),
         }
 
     def resume(self, fresh_state):

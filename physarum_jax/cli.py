@@ -12,6 +12,7 @@ import numpy as np
 
 from .errors import InputError
 from .io import OutputLock
+from .movingai import parse_xy
 
 
 def _param_pairs(items):
@@ -28,14 +29,6 @@ def _param_pairs(items):
             raise InputError("--param", f"value of {k!r} must be finite, got {v!r}")
     from .params import INT_PARAMS
     return {k: int(v) if k in INT_PARAMS and v == int(v) else v for k, v in out.items()}
-
-
-def _xy(text, flag):
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise InputError(flag, f"expected X,Y, got {text!r}") from None
-    return x, y
 
 
 def _write_manifest(out, inputs, params, seeds, steps, **extra):
@@ -78,7 +71,7 @@ def load_any_arena(path, args):
             raise InputError(path, "a .map arena needs --start X,Y and --goal X,Y cells for its two sources")
         if getattr(args, "sidecar", None):
             raise InputError("--sidecar", "is for PNG arenas; a .map takes --population/--density and --param")
-        s, g = (tuple(int(v) for v in _xy(p, f)) for p, f in ((s, "--start"), (g, "--goal")))
+        s, g = (tuple(int(v) for v in parse_xy(p, f)) for p, f in ((s, "--start"), (g, "--goal")))
         kw = {k: v for k, v in kw.items() if v is not None}
         r = getattr(args, "source_radius", None)
         if r is not None and not (0 <= r <= 32):
@@ -222,7 +215,7 @@ def cmd_optimum(args):
     elif args.start or args.goal:
         if not (args.start and args.goal):
             raise InputError("--start/--goal", "give both --start X,Y and --goal X,Y")
-        queries = [(_xy(args.start, "--start"), _xy(args.goal, "--goal"))]
+        queries = [(parse_xy(args.start, "--start"), parse_xy(args.goal, "--goal"))]
     elif not str(path).endswith(".map"):
         pts = arena.source_points()
         queries = [((pts[0][0] - 0.5, pts[0][1] - 0.5), (pts[1][0] - 0.5, pts[1][1] - 0.5))] if len(pts) >= 2 else []

@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 PACKAGES = ("physarum-jax", "jax", "jaxlib", "numpy", "scipy", "scikit-image", "optax", "numba")
 
 
@@ -17,6 +19,15 @@ def file_sha256(path) -> str:
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
+    return h.hexdigest()
+
+
+def array_sha256(*arrays) -> str:
+    """sha256 of arrays' bytes, dtypes and shapes (one digest for all of them)."""
+    h = hashlib.sha256()
+    for a in arrays:
+        a = np.ascontiguousarray(np.asarray(a))
+        h.update(a.tobytes() + str((a.dtype, a.shape)).encode())
     return h.hexdigest()
 
 

@@ -14,6 +14,15 @@ PASSABLE = set(".GS")
 BLOCKED = set("@OTW")
 
 
+def parse_xy(text, flag):
+    """``"X,Y"`` as two floats; anything else is one InputError naming ``flag``."""
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(flag, f"expected X,Y, got {text!r}") from None
+    return x, y
+
+
 def read_map(path) -> np.ndarray:
     """(H, W) bool free mask of a Moving AI ``.map`` (``.``, ``G``, ``S`` free; ``@ O T W`` blocked)."""
     path = Path(path)

@@ -145,13 +145,8 @@ def params_to_dict(p: Params) -> dict:
 
 def array_digests(p: Params) -> dict:
     """sha256 of every non-scalar field (sources, event schedules): keys a resume by content."""
-    import hashlib
-    out = {}
-    for f in dataclasses.fields(p):
-        if f.name not in PAPER_DEFAULTS:
-            a = np.ascontiguousarray(np.asarray(getattr(p, f.name)))
-            out[f.name] = hashlib.sha256(a.tobytes() + str((a.dtype, a.shape)).encode()).hexdigest()
-    return out
+    from .manifest import array_sha256
+    return {f.name: array_sha256(getattr(p, f.name)) for f in dataclasses.fields(p) if f.name not in PAPER_DEFAULTS}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -55,7 +55,7 @@ class Convergence:
 
 def read_queries(args, free):
     """The queries of a ``plan`` command line (a .map's --start/--goal or --scen rows)."""
-    from .cli import _xy
+    from .movingai import parse_xy
     if args.scen:
         from .movingai import read_scen
         rows = read_scen(args.scen)
@@ -69,7 +69,7 @@ def read_queries(args, free):
     if args.start or args.goal:
         if not (args.start and args.goal):
             raise InputError("--start/--goal", "give both --start X,Y and --goal X,Y")
-        s, g = (tuple(int(v) for v in _xy(p, f)) for p, f in ((args.start, "--start"), (args.goal, "--goal")))
+        s, g = (tuple(int(v) for v in parse_xy(p, f)) for p, f in ((args.start, "--start"), (args.goal, "--goal")))
         return [Query(s, g)]
     raise InputError(args.arena, "a .map needs --start X,Y --goal X,Y or --scen FILE")
 

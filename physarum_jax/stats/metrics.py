@@ -43,7 +43,7 @@ class ArenaOptimum:
         self.arena = arena
         self.points = arena.source_points()
         self.geo = Geodesic(arena.free_space)
-        self.free_area = float(blob_mask(np.ones(arena.shape, bool), arena, 1).sum())   # what a blob can cover
+        self.free_area = float((arena.free_space | (arena.sources > 0)).sum())   # what a blob can cover
         self._pairs = {}
         # Distance (px) from each cell centre to the nearest non-free cell or the lattice edge.
         self.clearance = ndimage.distance_transform_edt(np.pad(arena.free_space, 1))[1:-1, 1:-1]
