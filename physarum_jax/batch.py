@@ -10,6 +10,7 @@ one run per device (:func:`group_size_for`).
 from __future__ import annotations
 
 import dataclasses
+import time
 from pathlib import Path
 
 import jax
@@ -41,7 +42,8 @@ def stack_params(plist) -> tuple[Params, Params]:
 
 
 def state_axes(param_axes: Params) -> State:
-    return State(pos=0, heading=0, alive=0, moved=0, occ=0, trail=0, t=None, overflow=0, params=param_axes)
+    return State(pos=0, heading=0, ids=0, alive=0, moved=0, occ=0, trail=0, t=None, overflow=0, next_id=0,
+                 params=param_axes)
 
 
 def snapshot_axes() -> Snapshots:
@@ -63,7 +65,11 @@ def shard_batch(tree, axes, mesh):
 
 @dataclasses.dataclass
 class Batch:
-    """Compiled vmapped init and advance for a model, a batch of params and a snapshot plan."""
+    """Compiled vmapped init and advance for a model, a batch of params and a snapshot plan.
+
+    ``run_init`` and ``run`` compile ahead of time on first use (from JAX's persistent cache
+    when it holds the program, see compile_cache.py) and add the seconds spent compiling and
+    running to ``timing`` (``compile_s``, ``run_s``)."""
 
     model: object
     param_axes: Params
@@ -71,6 +77,7 @@ class Batch:
     n_snaps: int
     frames: bool = True
     field_frames: bool = False
+    timing: dict = None
 
     def __post_init__(self):
         m = self.model
@@ -79,6 +86,28 @@ class Batch:
         adv = make_advance(m.step, self.every, self.n_snaps, self.frames, self.field_frames)
         self.advance = jax.jit(jax.vmap(adv, in_axes=(sax, 0), out_axes=(sax, snapshot_axes())))
         self.state_axes = sax
+        self.timing = {} if self.timing is None else self.timing
+        self._exe = {}
+
+    def _call(self, name, fn, *args):
+        sig = (name, jax.tree_util.tree_structure(args),
+               tuple((x.shape, getattr(x, "sharding", None)) for x in jax.tree_util.tree_leaves(args)))
+        t0 = time.perf_counter()
+        if sig not in self._exe:
+            self._exe[sig] = fn.lower(*args).compile()
+            t1 = time.perf_counter()
+            self.timing["compile_s"] = self.timing.get("compile_s", 0.0) + t1 - t0
+            t0 = t1
+        out = self._exe[sig](*args)
+        jax.block_until_ready(out)
+        self.timing["run_s"] = self.timing.get("run_s", 0.0) + time.perf_counter() - t0
+        return out
+
+    def run_init(self, init_keys, params):
+        return self._call("init", self.init, init_keys, params)
+
+    def run(self, state, run_keys):
+        return self._call("advance", self.advance, state, run_keys)
 
     def keys(self, seeds):
         ks = [seed_keys(int(s)) for s in seeds]
@@ -97,6 +126,7 @@ class BatchResult:
     occ: np.ndarray              # (B, n, H, W) bool (empty when frames are off)
     trail: np.ndarray            # (B, n, H, W) float32 (empty unless field frames are on)
     state_axes: State = None     # which state leaves carry the batch axis (0) and which not (None)
+    timing: dict = dataclasses.field(default_factory=dict)   # compile_s, run_s (wall seconds)
 
 
 def divisor_at_most(n, k):
@@ -115,17 +145,23 @@ def group_size_for(n_runs, n_devices, platform):
 
 def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=True, field_frames=False,
               progress=False, checkpoint_dir=None, n_devices=None, desc="simulate", group_size=None,
-              until=None) -> BatchResult:
+              until=None, compaction=True) -> BatchResult:
     """Run ``len(seeds)`` simulations as vmapped (and, on several devices, sharded) batches.
 
     ``params``: one Params for all, or a list (one per seed).  ``steps`` must be a multiple of
     ``every``.  Work is done in chunks of about ``chunk_steps``; with ``checkpoint_dir`` each
     finished chunk is saved and a rerun with the same arguments resumes after the last one.
     Runs are made ``group_size`` at a time (default :func:`group_size_for`); results do not
-    depend on it.  ``until(t, occ) -> bool``, called after each chunk with the snapshot steps
-    (n,) and frames (B, n, H, W) so far, stops a group early when it returns True (the result
-    then ends at that chunk; a resumed run stops at the same chunk).
+    depend on it.  ``until(t, occ, first) -> bool``, called before each chunk with the snapshot
+    steps (n,) and the frames (B, n, H, W) that it has not seen yet of the group's runs
+    ``first .. first + B - 1`` (and once at the end), stops a group
+    early when it returns True (the result then ends at that chunk; a resumed run stops at the
+    same chunk).  ``compaction``: re-pack into capacity buckets between chunks (see
+    :func:`_run_group`); results do not depend on it.  ``BatchResult.timing`` has the seconds
+    spent compiling and running.
     """
+    from .compile_cache import ensure_cache
+    ensure_cache()
     from .errors import InputError
 
     seeds = [int(s) for s in seeds]
@@ -136,22 +172,73 @@ def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=Tr
         raise ValueError("one parameter set per seed")
     ndev = n_devices or len(jax.devices())
     size = group_size or group_size_for(len(seeds), ndev, jax.devices()[0].platform)
+    timing = {}
     if size >= len(seeds):
         return _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_frames, progress,
-                          checkpoint_dir, ndev, desc, {}, until)
+                          checkpoint_dir, ndev, desc, {}, until, compaction, timing)
     runners, parts = {}, []
     starts = range(0, len(seeds), size)
     for k, lo in enumerate(starts):
         ck = None if checkpoint_dir is None else Path(checkpoint_dir) / f"group_{k:04d}"
         parts.append(_run_group(model, plist[lo:lo + size], seeds[lo:lo + size], steps, every, chunk_steps,
                                 frames, field_frames, progress, ck, ndev, f"{desc} {k + 1}/{len(starts)}", runners,
-                                until))
-    return _concat(parts)
+                                until, compaction, timing, lo))
+    out = _concat(parts)
+    out.timing = dict(timing)
+    return out
+
+
+AGENT_FIELDS = ("pos", "heading", "ids", "alive", "moved")   # the State fields with an agent axis (last)
+
+
+def repack(state: State, capacity: int) -> State:
+    """Host-side (numpy): every run's live agents in id order in the first slots of
+    ``capacity`` slots, dead slots zero.  Results do not depend on the slot order (rng.py),
+    so this changes nothing but the cost of the steps that follow."""
+    alive = np.asarray(state.alive)
+    ids = np.asarray(state.ids)
+    n_live = int(alive.sum(-1).max()) if alive.size else 0
+    if n_live > capacity:
+        raise ValueError(f"{n_live} live agents do not fit {capacity} slots")
+    # Live first, by id; the key is 64-bit so that dead slots (key 2**32 + slot) sort last.
+    key = np.where(alive, ids.astype(np.int64), (1 << 32) + np.arange(alive.shape[-1]))
+    order = np.argsort(key, axis=-1, kind="stable")[..., :capacity]
+    out = {}
+    for f in AGENT_FIELDS:
+        x = np.take_along_axis(np.asarray(getattr(state, f)), order[..., None, :] if f in ("pos", "heading")
+                               else order, axis=-1)
+        live = np.take_along_axis(alive, order, axis=-1)
+        # Dead slots as init_state leaves them: zero, heading +x (a unit vector).
+        empty = np.zeros(x.shape[:-1] + (capacity,), x.dtype)
+        if f == "heading":
+            empty[..., 0, :] = 1
+        x = np.where(live[..., None, :] if f in ("pos", "heading") else live, x, empty[..., :x.shape[-1]])
+        out[f] = np.concatenate([x, empty[..., x.shape[-1]:]], -1)
+    return state.replace(**out)
+
+
+COMPACT_STEPS = 250   # ours: steps between compaction decisions (a segment of a chunk)
+
+
+def capacity_for(n_live, full):
+    """The bucket for ``n_live`` agents: ``full`` halved while the half still holds them with
+    Model.build's headroom for divisions (5 % + 64)."""
+    need = int(n_live * 1.05) + 64
+    cap = full
+    while cap // 2 >= need:
+        cap //= 2
+    return cap
 
 
 def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_frames, progress, checkpoint_dir,
-               ndev, desc, runners, until=None) -> BatchResult:
-    """One compiled batch of runs; ``runners`` caches compiled programs across groups."""
+               ndev, desc, runners, until=None, compaction=True, timing=None, first=0) -> BatchResult:
+    """One compiled batch of runs; ``runners`` caches compiled programs across groups.
+
+    With ``compaction`` the batch is re-packed between chunks into the capacity bucket of its
+    largest live population (:func:`capacity_for`), each bucket's program compiled once.  A
+    chunk that loses children for want of a slot at a reduced capacity is run again from its
+    start at the next larger bucket, so overflow happens only where it would at full capacity
+    and the results equal those without compaction."""
     from .checkpoint import ChunkStore
 
     if len(seeds) < ndev:
@@ -166,64 +253,96 @@ def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_fra
                       "on every step; batch runs with equal intervals together for speed", stacklevel=3)
     n_total = steps // every
     n_chunk = divisor_at_most(n_total, max(1, chunk_steps // every))
-    key = (repr(axes), len(pseeds), n_chunk)
-    if key not in runners:
-        runners[key] = Batch(model, axes, every, n_chunk, frames, field_frames)
-    runner = runners[key]
+    # With compaction a chunk runs in segments of about COMPACT_STEPS, the bucket chosen anew
+    # before each: the blob shrinks fastest early, when a chunk would hold its first bucket too long.
+    n_seg = divisor_at_most(n_chunk, max(1, COMPACT_STEPS // every)) if compaction else n_chunk
+    full = model.static.capacity
+    timing = timing if timing is not None else {}
+
+    def runner_for(cap):
+        key = (repr(axes), len(pseeds), n_seg, cap)
+        if key not in runners:
+            runners[key] = Batch(model.with_capacity(cap), axes, every, n_seg, frames, field_frames, timing)
+        return runners[key]
+
+    runner = runner_for(full)
     init_keys, run_keys = runner.keys(pseeds)
     store = ChunkStore(checkpoint_dir, model, pseeds, pplist, steps, every, n_chunk) if checkpoint_dir else None
 
     mesh = mesh_for(ndev) if ndev > 1 else None
+    place = (lambda tree, ax: shard_batch(tree, ax, mesh)) if mesh is not None else (lambda tree, ax: tree)
     state, done, snaps = None, 0, []
     if store is not None:
-        state, done, snaps = store.resume(lambda: runner.init(init_keys, pbatch))
+        state, done, snaps = store.resume(lambda cap: repack(runner.run_init(init_keys, pbatch), cap))
     if state is None:
-        state = runner.init(init_keys, pbatch)
+        state = runner.run_init(init_keys, pbatch)
         snaps = [_host_snap(state, frames, field_frames)]
         done = 0
         if store is not None:
             store.save_initial(snaps[0])
-    if mesh is not None:
-        state = shard_batch(state, runner.state_axes, mesh)
-        run_keys = shard_batch(run_keys, 0, mesh)
+    run_keys = place(run_keys, 0)
 
     n_chunks = n_total // n_chunk
     bar = _progress(progress, n_chunks, done, desc)
     b = len(seeds)
+    fed = 0
 
     def stop():
+        nonlocal fed
         if until is None:
             return False
-        t = np.concatenate([np.atleast_1d(s.t) for s in snaps])
-        return bool(until(t, np.concatenate([_bt(s.occ, len(pseeds)) for s in snaps], 1)[:b]))
+        new, fed = snaps[fed:], len(snaps)
+        t = np.concatenate([np.atleast_1d(s.t) for s in new])
+        return bool(until(t, np.concatenate([_bt(s.occ, len(pseeds)) for s in new], 1)[:b], first))
 
     for i in range(done, n_chunks):
         if stop():
             break
-        state, sn = runner.advance(state, run_keys)
+        parts = []
+        for _ in range(n_chunk // n_seg):
+            state, sn, cap = _segment(state, full, compaction, runner_for, place, run_keys)
+            parts.append(sn)
+        sn = jax.tree_util.tree_map(lambda *x: np.concatenate([np.asarray(v) for v in x]), *parts)
         if not bool(jnp.all(jnp.isfinite(state.trail))):   # never yield metrics of a broken field
             from .errors import InputError
             raise InputError("parameters", f"the field became non-finite by step {int(state.t)}; a parameter "
                              "or event factor is too large for float32")
-        sn = jax.tree_util.tree_map(np.asarray, sn)
         snaps.append(sn)
         if store is not None:
             store.save(i, state, sn)
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(t=int(state.t), alive=int(np.asarray(state.population).mean()))
+            bar.set_postfix(t=int(state.t), alive=int(np.asarray(state.population).mean()), slots=cap)
     if bar is not None:
         bar.close()
+    if fed < len(snaps):
+        stop()   # the hook sees every snapshot
 
     host = jax.tree_util.tree_map(lambda x, ax: np.asarray(x)[:b] if ax == 0 else np.asarray(x),
-                                  state, runner.state_axes, is_leaf=lambda x: x is None)
+                                  repack(state, full), runner.state_axes, is_leaf=lambda x: x is None)
     t = np.concatenate([np.atleast_1d(s.t) for s in snaps])
     pop = np.concatenate([np.asarray(s.population).reshape(-1, len(pseeds)) for s in snaps])[:, :b].T
     mv = np.concatenate([np.asarray(s.moved).reshape(-1, len(pseeds)) for s in snaps])[:, :b].T
     occ = np.concatenate([_bt(s.occ, len(pseeds)) for s in snaps], 1)[:b] if frames else np.zeros((b, 0, 0, 0), bool)
     tr = (np.concatenate([_bt(s.trail, len(pseeds)) for s in snaps], 1)[:b] if field_frames
           else np.zeros((b, 0, 0, 0), np.float32))
-    return BatchResult(seeds, host, t, pop, mv, occ, tr, runner.state_axes)
+    return BatchResult(seeds, host, t, pop, mv, occ, tr, runner.state_axes, dict(timing))
+
+
+def _segment(state, full, compaction, runner_for, place, run_keys):
+    """Advance one segment in the capacity bucket of the live population (compaction) or at
+    the state's own; a segment that loses children at a reduced capacity runs again from its
+    start one bucket up.  Returns (state, snapshots, capacity)."""
+    cap = np.shape(state.alive)[-1]
+    if compaction:
+        cap = capacity_for(int(np.asarray(state.alive).sum(-1).max()), full)
+    start = place(repack(state, cap) if cap != np.shape(state.alive)[-1] else state, runner_for(cap).state_axes)
+    while True:
+        state, sn = runner_for(cap).run(start, run_keys)
+        if cap >= full or int(np.max(np.asarray(state.overflow) - np.asarray(start.overflow))) == 0:
+            return state, sn, cap
+        cap = min(full, 2 * cap)   # children lost for want of a slot: redo one bucket up
+        start = place(repack(start, cap), runner_for(cap).state_axes)
 
 
 def _concat(parts) -> BatchResult:

@@ -9,6 +9,12 @@ every case once, in turn, and a case's figure is its median.  Each repeat starts
 ``steps`` steps (projection, claim, sensing, diffusion, division every 10 and removal every 2
 steps, the blob shrinking); agent-steps count the agents alive at each step.  Compile time
 is measured separately.  The sequential engine (reference.py, numba) is timed on case (b)'s arena.
+
+Case ``run`` times whole runs as a user makes them (``run_batch`` with frames, 1,000-step
+chunks): Fig. 1 (4 seeds, 5,000 steps) and Fig. 7 (4 seeds, 17,000 steps), with compaction on
+and off, interleaved in one process after one warm-up run of each (so the compilation cache is
+warm, as for a user repeating a command).  Agent-steps are counted over live agents, from the
+populations at the snapshots.
 """
 from __future__ import annotations
 
@@ -103,10 +109,46 @@ def time_reference(arena, steps):
     return n / (time.perf_counter() - t)
 
 
+RUN_CASES = (("fig1", 4, 5000), ("fig7", 4, 17000))
+
+
+def time_runs(repeats, quick=False):
+    """Rows of the whole-run case: per figure and compaction setting, the median over
+    ``repeats`` interleaved runs of wall, compile and run seconds and live agent-steps/s."""
+    from .arena import load_arena
+    from .batch import run_batch
+    from .reproduce import arena_path
+    rows = []
+    for name, n_seeds, steps in RUN_CASES:
+        if quick:
+            steps = steps // 5
+        model = Model.build(load_arena(arena_path(name)))
+        params, seeds, every = model.params(), list(range(n_seeds)), steps // 50
+        timed = {"on": [], "off": []}
+        for k in range(repeats + 1):          # the first round warms the compilation cache
+            for mode in (("on", "off") if k % 2 == 0 else ("off", "on")):
+                t = time.perf_counter()
+                res = run_batch(model, params, seeds, steps, every, chunk_steps=1000, compaction=mode == "on")
+                wall = time.perf_counter() - t
+                live = float(res.population[:, 1:].sum() * every)   # agents alive after each step, sampled
+                if k:
+                    timed[mode].append({"wall_s": wall, **res.timing, "agent_steps": live})
+        for mode, reps in timed.items():
+            med = {f: statistics.median(r.get(f, 0.0) for r in reps) for f in ("wall_s", "compile_s", "run_s")}
+            rows.append({"case": "run", "figure": name, "seeds": n_seeds, "steps": steps, "compaction": mode,
+                         "agents": model.arena.population, "capacity": model.static.capacity,
+                         "repeats": repeats, **med,
+                         "live_agent_steps_per_s": reps[0]["agent_steps"] / med["run_s"],
+                         "final_population": res.population[:, -1].tolist()})
+        on, off = rows[-2], rows[-1]
+        on["wall_vs_off"] = on["wall_s"] / off["wall_s"]
+    return rows
+
+
 def add_arguments(ap):
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats, batch 8 only")
     ap.add_argument("--json", help="write results to this file")
-    ap.add_argument("--cases", default="a,b,c", help="comma list of a, b, c, gpu")
+    ap.add_argument("--cases", default="a,b,c", help="comma list of a, b, c, gpu, run")
     ap.add_argument("--claims", default="scatter,sort", help="comma list of scatter, sort")
 
 
@@ -116,7 +158,7 @@ def run(args):
     steps, repeats = (50, 3) if args.quick else (100, 5)
     cases = {"a": [("a", 416, 70000, 1)], "b": [("b", 200, 24000, 1)],
              "c": [("c", 200, 24000, 8)] + ([] if args.quick else [("c", 200, 24000, 32)]),
-             "gpu": [("gpu", 416, 70000, 64)]}
+             "gpu": [("gpu", 416, 70000, 64)], "run": []}
     for opt, given, known in (("--cases", args.cases, cases), ("--claims", args.claims, ("scatter", "sort"))):
         bad = [k for k in given.split(",") if k not in known]
         if bad:
@@ -130,6 +172,11 @@ def run(args):
         for claim in args.claims.split(","):
             plan.append(((name, size, agents, batch, claim), (arena, batch, claim, steps)))
     results = []
+    if "run" in args.cases.split(","):
+        for row in time_runs(1, args.quick):
+            row.update(machine=machine, backend=jax.default_backend(), host_devices=jax.device_count())
+            results.append(row)
+            print(json.dumps(row), flush=True)
     for ((name, size, agents, batch, claim), _), r in zip(plan, time_cases([p[1] for p in plan], repeats)):
         row = {"case": name, "lattice": f"{size}x{size}", "agents": agents, "batch": batch, "claim": claim,
                "steps": steps, "repeats": repeats, "machine": machine, "backend": jax.default_backend(),
@@ -143,7 +190,8 @@ def run(args):
                     "agent_steps_per_s": ref, "compile_s": 0.0, "machine": machine})
     print(json.dumps(results[-1]), flush=True)
     for r in results[:-1]:
-        r["speedup_vs_sequential"] = r["agent_steps_per_s"] / ref
+        if "agent_steps_per_s" in r:
+            r["speedup_vs_sequential"] = r["agent_steps_per_s"] / ref
     if args.json:
         from .io import write_json
         write_json(args.json, results)

@@ -33,6 +33,8 @@ class ChunkStore:
         }
 
     def resume(self, fresh_state):
+        """(state, chunks done, snapshots) of the saved run, or (None, 0, []).  ``fresh_state(cap)``
+        gives a state of ``cap`` agent slots, whose structure the saved one must have."""
         plan_file = self.dir / "plan.json"
         if not plan_file.exists():
             plan_file.write_text(json.dumps(self.plan, indent=1))
@@ -49,8 +51,7 @@ class ChunkStore:
         ck = self.dir / "state.npz"
         if not ck.exists():
             return None, 0, []
-        like = fresh_state()
-        state, meta = load_checkpoint(ck, like)
+        state, meta = load_checkpoint(ck, lambda meta: fresh_state(int(meta["capacity"])))
         done = meta["chunks_done"]
         snaps = []
         for i in range(-1, done):
@@ -73,4 +74,5 @@ class ChunkStore:
 
     def save(self, i, state, sn):
         self._save_snaps(i + 1, sn)
-        save_checkpoint(self.dir / "state.npz", state, {"chunks_done": i + 1})
+        save_checkpoint(self.dir / "state.npz", state, {"chunks_done": i + 1,
+                                                       "capacity": int(np.shape(state.alive)[-1])})

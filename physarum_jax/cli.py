@@ -38,6 +38,11 @@ def _write_manifest(out, inputs, params, seeds, steps, **extra):
                                                           params, seeds, steps, **extra))
 
 
+def _timing(res):
+    """Wall seconds compiling and running (compiling is near 0 from a warm compilation cache)."""
+    return {k: round(float(v), 3) for k, v in getattr(res, "timing", {}).items()}
+
+
 def _restart(out, args):
     """``--restart``: discard the folder's checkpoint before running."""
     if getattr(args, "restart", False):
@@ -128,20 +133,21 @@ def cmd_run(args):
                 conv = Convergence([opt] * len(seeds), [(0, 1)] * len(seeds))
             res = run_batch(model, params, seeds, args.steps, every, chunk_steps=args.chunk,
                             progress=not args.quiet, checkpoint_dir=out / "checkpoint",
-                            until=None if conv is None else conv.update)
+                            until=None if conv is None else conv.update, compaction=args.compaction == "on")
         rows = seed_metrics(res, opt)
         if args.until == "converged":
-            conv.update(res.t, res.occ)
             for r, c in zip(rows, conv.converged):
                 # The stopping rule's converged_step (plan's), and where the batch stopped.
                 r.update(converged_step=None if c is None else int(res.t[c]), steps_run=int(res.t[-1]))
         write_pictures(out, arena, res)
         write_metrics(out, rows)
         _write_manifest(out, arena_inputs(arena), params_to_dict(params), seeds, args.steps,
-                        engine=args.engine, static=repr(model.static))
+                        engine=args.engine, static=repr(model.static), timing=_timing(res))
     brief = [{k: r.get(k) for k in ("seed", "final_population", "path_found", "length_ratio", "n_loops")}
              for r in rows]
     print(json.dumps(brief))
+    if _timing(res):
+        print("compile {compile_s:.1f} s, run {run_s:.1f} s".format(**{"compile_s": 0.0, "run_s": 0.0, **_timing(res)}))
     print(f"wrote {out}/metrics.json, final.png, montage.png, run.gif")
 
 
@@ -307,6 +313,9 @@ def build_parser():
     r.add_argument("--goal", help="X,Y source cell (for .map arenas)")
     r.add_argument("--source-radius", type=int, default=None,
                    help="px radius of the source discs of --start/--goal on a .map ")
+    r.add_argument("--compaction", choices=["on", "off"], default="on",
+                   help="re-pack the batch into smaller capacity buckets as the blob shrinks (results do not "
+                        "depend on it)")
     r.add_argument("--until", choices=["steps", "converged"], default="steps",
                    help="run all --steps (default), or stop once every seed's path has converged "
                         "(plan's rule; --steps is then the budget)")

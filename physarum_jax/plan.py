@@ -40,17 +40,21 @@ class Convergence:
         self.rows = [[] for _ in opts]
         self.converged = [None] * len(opts)    # snapshot index
 
-    def update(self, t, occ):
-        for b, (opt, rows) in enumerate(zip(self.opts, self.rows)):
-            while len(rows) < occ.shape[1]:
-                rows.append(frame_summary(occ[b, len(rows)], opt, self.pairs[b]))
+    def update(self, t, occ, first=0):
+        """Read the snapshots (B, n, H, W) of runs ``first .. first + B - 1`` that follow those
+        already read; True once those runs have all converged."""
+        runs = range(first, first + occ.shape[0])
+        for j, b in enumerate(runs):
+            opt, rows = self.opts[b], self.rows[b]
+            for f in range(occ.shape[1]):
+                rows.append(frame_summary(occ[j, f], opt, self.pairs[b]))
                 k = len(rows) - 1
                 if self.converged[b] is None and k + 1 >= self.window:
                     w = rows[k + 1 - self.window:k + 1]
                     r = rows[k]["octile_ratio"]
                     if all(x["path_found"] for x in w) and all(abs(x["octile_ratio"] - r) < CONVERGED_TOL * r for x in w):
                         self.converged[b] = k
-        return all(c is not None for c in self.converged)
+        return all(self.converged[b] is not None for b in runs)
 
 
 def read_queries(args, free):
@@ -110,7 +114,8 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
     res = run_batch(model, plist, run_seeds, max_steps, every, chunk_steps=chunk_steps or max(every, 500),
                     progress=progress, checkpoint_dir=checkpoint_dir, desc="plan",
                     until=conv.update if until_converged else None)
-    conv.update(res.t, res.occ)
+    if not until_converged:
+        conv.update(res.t, res.occ)
     rows = []
     for b, (s, k) in enumerate(zip(run_seeds, qi)):
         q, opt = queries[k], opts[b]

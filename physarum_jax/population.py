@@ -3,8 +3,10 @@
 Window counts include the agent's own cell.  Division: an agent that moved this step and
 has ``division_min..division_max`` agents in its 9x9 window puts a child in a uniformly
 chosen empty passable cell of its 3x3 neighbourhood, with a random heading; parents that
-choose the same cell are resolved by the step's claim rule.  Children fill free slots in
-slot order; a child with no free slot is not made and increments ``overflow``.
+choose the same cell are resolved by the step's claim rule.  Children are ranked by their
+cell's lattice order, which no re-packing of slots changes: the k-th child takes id
+``next_id + k`` and the k-th free slot; a child with no free slot left is not made and
+increments ``overflow``.  All random numbers are keyed by agent ids (rng.py).
 Removal: an agent survives iff its 9x9 count is in ``removal_min..removal_max``.
 """
 import jax.numpy as jnp
@@ -13,7 +15,7 @@ from jax import lax
 
 from .field import window_count
 from .motion import CLAIMS, cell_of
-from .rng import NO_PRIORITY, agent_bits, hash_bits, priorities, random_directions, to_uniform
+from .rng import ID_LIMIT, NO_PRIORITY, agent_bits, priorities, random_directions, streams, to_uniform
 
 # The 8 neighbours (dx, dy) of the 3x3 neighbourhood, bit k of a neighbour mask is NEIGHBOURS[k].
 NEIGHBOURS = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dx, dy) != (0, 0)], np.int32)
@@ -51,49 +53,57 @@ def pick_empty_neighbour(cells, occ, passable, u):
     return cells + off[k], n > 0
 
 
-def adapt_stage(*, step, pos, heading, alive, moved, occ, passable, params, draws, window, claim, removal):
+def adapt_stage(*, step, pos, heading, ids, next_id, alive, moved, occ, passable, params, draws, window, claim,
+                removal):
     """The step's population adaptation: division every ``division_interval`` steps, then
     removal every ``removal_interval`` (in the sequential order with ``removal="sequential"``,
-    from ``draws.removal``).  Returns (pos, heading, alive, moved, occ, n_lost); an agent
-    removed on the step it moved no longer counts as a mover."""
+    from ``draws.removal``).  Returns (pos, heading, ids, next_id, alive, moved, occ, n_lost);
+    an agent removed on the step it moved no longer counts as a mover."""
     def div(a):
-        out = divide(pos=a[0], heading=a[1], alive=a[2], moved=a[3], occ=a[4], passable=passable,
-                     params=params, draws=draws, window=window, claim=claim)
-        return out[:5], out[5]
+        out = divide(pos=a[0], heading=a[1], ids=a[2], next_id=a[3], alive=a[4], moved=a[5], occ=a[6],
+                     passable=passable, params=params, draws=draws, window=window, claim=claim)
+        return out[:7], out[7]
 
-    (pos, heading, alive, moved, occ), lost = lax.cond(
-        step % params.division_interval == 0, div, lambda a: (a, jnp.int32(0)), (pos, heading, alive, moved, occ))
-    order = (lambda: priorities(draws.removal, alive.shape[0])) if removal == "sequential" else (lambda: None)
+    (pos, heading, ids, next_id, alive, moved, occ), lost = lax.cond(
+        step % params.division_interval == 0, div, lambda a: (a, jnp.int32(0)),
+        (pos, heading, ids, next_id, alive, moved, occ))
+    order = (lambda: priorities(draws.removal, ids)) if removal == "sequential" else (lambda: None)
     alive, occ = lax.cond(step % params.removal_interval == 0,
                           lambda a: remove(pos, a[0], a[1], params, window, order()), lambda a: a, (alive, occ))
-    return pos, heading, alive, moved & alive, occ, lost
+    return pos, heading, ids, next_id, alive, moved & alive, occ, lost
 
 
-def divide(*, pos, heading, alive, moved, occ, passable, params, draws, window, claim):
-    """Division test (random numbers from ``draws.div_*``).  Returns (pos, heading, alive,
-    moved, occ, n_lost)."""
+def divide(*, pos, heading, ids, next_id, alive, moved, occ, passable, params, draws, window, claim):
+    """Division test (random numbers from ``draws.div_*`` keyed by the parents' ids).  Returns
+    (pos, heading, ids, next_id, alive, moved, occ, n_lost)."""
     h, w = occ.shape
     cap = alive.shape[0]
     cells = cell_of(pos, w)
     n = counts_at(occ, cells, window)
     want = alive & moved & (n >= params.division_min) & (n <= params.division_max)
-    target, found = pick_empty_neighbour(cells, occ, passable, to_uniform(agent_bits(draws.div_pick, cap)))
+    target, found = pick_empty_neighbour(cells, occ, passable, to_uniform(agent_bits(draws.div_pick, ids)))
     contend = want & found
-    won, _ = CLAIMS[claim](target, priorities(draws.div_claim, cap), contend, h * w)
-    rank = jnp.cumsum(won) - 1
+    won, claimed = CLAIMS[claim](target, priorities(draws.div_claim, ids), contend, h * w)
+    # ``claimed`` is exactly the children's cells, so its running count ranks them in lattice order.
+    rank = (jnp.cumsum(claimed, dtype=jnp.int32) - 1)[target]
     free = jnp.nonzero(~alive, size=cap, fill_value=cap)[0]
-    n_free = jnp.sum(~alive)
+    n_free = jnp.sum(~alive, dtype=jnp.int32)
     placed = won & (rank < n_free)
+    n_won = jnp.sum(won, dtype=jnp.int32)
+    n_made = jnp.minimum(n_won, n_free)
     slot = jnp.where(placed, free[jnp.clip(rank, 0, cap - 1)], cap)
-    bits = hash_bits(draws.div_child, jnp.arange(3 * cap, dtype=jnp.uint32)).reshape(3, cap)
+    bits = streams(draws.div_child, ids, 3)
     u = to_uniform(bits[:2])
     child = jnp.stack([(target % w) + u[0], (target // w) + u[1]]).astype(jnp.float32)
+    child_id = (next_id + rank.astype(jnp.uint32)) % ID_LIMIT
     pos = pos.at[:, slot].set(child, mode="drop")
     heading = heading.at[:, slot].set(random_directions(bits[2]), mode="drop")
+    ids = ids.at[slot].set(child_id, mode="drop")
     alive = alive.at[slot].set(True, mode="drop")
     moved = moved.at[slot].set(False, mode="drop")
     occ = occ.reshape(-1).at[jnp.where(placed, target, h * w)].set(True, mode="drop").reshape(h, w)
-    return pos, heading, alive, moved, occ, jnp.sum(won & ~placed).astype(jnp.int32)
+    next_id = (next_id + n_made.astype(jnp.uint32)) % ID_LIMIT
+    return pos, heading, ids, next_id, alive, moved, occ, n_won - n_made
 
 
 def window_min(grid, k):

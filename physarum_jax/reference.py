@@ -367,9 +367,11 @@ def run_sequential(arena, seeds, steps, every, params: dict | None = None, *, pr
         head[k, :, :n] = np.cos(m.heading), np.sin(m.heading)
         alive[k, :n] = True
     pb = _stack(make_params(arena, params), b)
-    state = State(pos=pos, heading=head, alive=alive, moved=np.zeros((b, cap), bool),
+    state = State(pos=pos, heading=head, ids=np.broadcast_to(np.arange(cap, dtype=np.uint32), (b, cap)).copy(),
+                  alive=alive, moved=np.zeros((b, cap), bool),
                   occ=np.stack([m.occ for m in models]), trail=np.stack([m.trail.astype(np.float32) for m in models]),
-                  t=np.int32(steps), overflow=np.zeros(b, np.int32), params=pb)
+                  t=np.int32(steps), overflow=np.zeros(b, np.int32),
+                  next_id=np.array([m.population for m in models], np.uint32), params=pb)
     t = np.arange(0, steps + 1, every)
     occ = np.array(occs, bool) if frames else np.zeros((b, 0, 0, 0), bool)
     return BatchResult([int(s) for s in seeds], state, t, np.array(pops, np.int32), np.array(moved, np.float32), occ,

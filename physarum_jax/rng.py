@@ -1,9 +1,11 @@
 """Counter-based per-agent random numbers.
 
 One threefry call per step draws a few 32-bit seeds from the step key; every per-agent
-number is then a keyed hash of the agent's slot index.  The hash is a bijection of the
-index for a fixed seed, so per-agent priorities drawn this way are distinct: ties are
-impossible, which the claim kernels rely on.  (This is what keeps RNG off the hot path:
+number is then a keyed hash of the agent's persistent id (State.ids), never of its slot, so
+the slot order carries no meaning and a batch may be re-packed into fewer slots between
+chunks (batch.py) without changing any result.  The hash is a bijection of the id for a
+fixed seed, and live ids are distinct (below 2**31, see population.divide), so per-agent
+priorities drawn this way are distinct: ties are impossible, which the claim kernels rely on.  (This is what keeps RNG off the hot path:
 threefry for every agent and every stream cost more than the rest of a step on CPU.)
 """
 import functools
@@ -53,21 +55,31 @@ def hash_bits(seed, idx):
     return lowbias32(lowbias32(x) + seed)
 
 
-def agent_bits(seed, n):
-    """(n,) distinct uint32 values, one per agent slot."""
-    return hash_bits(seed, jnp.arange(n, dtype=jnp.uint32))
+# Agent ids live below this; ``priorities`` uses the ids above it as spares.
+ID_LIMIT = np.uint32(1 << 31)
+
+
+def agent_bits(seed, ids):
+    """(C,) uint32 values, one per agent, from its id: distinct for distinct ids."""
+    return hash_bits(seed, ids)
 
 
 # The top uint32: the claims' "no proposal" fill value, which no priority equals.
 NO_PRIORITY = np.uint32(np.iinfo(np.uint32).max)
 
 
-def priorities(seed, n):
-    """(n,) distinct uint32 claim priorities, none equal to 2**32 - 1 (the claim's "no
-    proposal" fill value): the one slot that would hash to it takes the hash of index ``n``
-    instead, which no other slot has."""
-    bits = agent_bits(seed, n)
-    return jnp.where(bits == NO_PRIORITY, hash_bits(seed, jnp.uint32(n)), bits)
+def priorities(seed, ids):
+    """(C,) claim priorities, distinct for distinct ids (all below ID_LIMIT), none equal to
+    2**32 - 1 (the claim's "no proposal" fill value): the one id that would hash to it takes
+    the hash of ``id + ID_LIMIT`` instead, which no agent's id is."""
+    bits = agent_bits(seed, ids)
+    return jnp.where(bits == NO_PRIORITY, hash_bits(seed, ids | ID_LIMIT), bits)
+
+
+def streams(seed, ids, k):
+    """(k, C) uint32: ``k`` independent per-agent values from one seed (sub-seeds hashed from it)."""
+    subs = hash_bits(seed, jnp.arange(k, dtype=jnp.uint32) | ID_LIMIT)
+    return jnp.stack([hash_bits(subs[j], ids) for j in range(k)])
 
 
 def to_uniform(bits):

@@ -74,12 +74,16 @@ def save_checkpoint(path, state, extra: dict | None = None):
 
 
 def load_checkpoint(path, like_state):
-    """Read a checkpoint written by :func:`save_checkpoint`; ``like_state`` gives the tree structure.
+    """Read a checkpoint written by :func:`save_checkpoint`; ``like_state`` gives the tree
+    structure, or is a function of the checkpoint's JSON ``extra`` that returns it.
 
     Run keys are not stored: they are derived from the seeds (see :func:`seed_keys`)."""
     path = Path(path)
     try:
         data = np.load(path)
+        meta = json.loads(bytes(data["meta"]).decode())
+        if callable(like_state):
+            like_state = like_state(meta)
         names = _named_leaves(like_state)
         leaves = []
         for k, ref in names.items():
@@ -89,7 +93,6 @@ def load_checkpoint(path, like_state):
             leaves.append(jnp.asarray(v))
         treedef = jax.tree_util.tree_structure(like_state)
         state = jax.tree_util.tree_unflatten(treedef, leaves)
-        meta = json.loads(bytes(data["meta"]).decode())
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:
         if isinstance(e, InputError):
             raise

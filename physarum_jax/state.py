@@ -47,12 +47,15 @@ class State:
 
     pos: jax.Array       # (2, C) float32 lattice px: row 0 x (column), row 1 y (row); cell = floor
     heading: jax.Array   # (2, C) float32 unit vectors (dx, dy); dead slots hold junk in both
+    ids: jax.Array       # (C,) uint32 persistent agent id (< rng.ID_LIMIT), the key of all its
+                         # random numbers; distinct among live agents; dead slots hold junk
     alive: jax.Array     # (C,) bool
     moved: jax.Array     # (C,) bool: moved in the last motor stage
     occ: jax.Array       # (H, W) bool occupancy (one agent per cell at most)
     trail: jax.Array     # (H, W) float32 chemoattractant, units
     t: jax.Array         # () int32 steps completed
     overflow: jax.Array  # () int32 children lost for want of a free slot
+    next_id: jax.Array   # () uint32 id of the next child (ids are given in birth order)
     params: Params
 
     def replace(self, **kw) -> "State":
@@ -61,6 +64,11 @@ class State:
     @property
     def population(self):
         return jnp.sum(self.alive, axis=-1)
+
+
+def DEAD_HEADING(n):
+    """(2, n) float32 heading of empty slots: a unit vector, so that their junk stays finite."""
+    return jnp.zeros((2, n), jnp.float32).at[0].set(1.0)
 
 
 def init_state(key, geom: Geometry, static, params: Params, population: int) -> State:
@@ -75,9 +83,11 @@ def init_state(key, geom: Geometry, static, params: Params, population: int) -> 
     xy = jnp.stack([cells % w, cells // w]).astype(jnp.float32)
     xy = xy + jax.random.uniform(k_off, xy.shape, maxval=0.999)
     pos = jnp.zeros((2, cap), jnp.float32).at[:, :population].set(xy)
-    angle = jax.random.uniform(k_head, (cap,), maxval=2 * jnp.pi)
-    heading = jnp.stack([jnp.cos(angle), jnp.sin(angle)])
+    angle = jax.random.uniform(k_head, (population,), maxval=2 * jnp.pi)
+    # Padded with dead slots heading +x: nothing about the initial blob depends on the capacity.
+    heading = DEAD_HEADING(cap).at[:, :population].set(jnp.stack([jnp.cos(angle), jnp.sin(angle)]))
     alive = jnp.arange(cap) < population
     occ = jnp.zeros(h * w, bool).at[cells].set(True).reshape(h, w)
-    return State(pos=pos, heading=heading, alive=alive, moved=jnp.zeros(cap, bool), occ=occ,
-                 trail=jnp.zeros((h, w), jnp.float32), t=jnp.int32(0), overflow=jnp.int32(0), params=params)
+    return State(pos=pos, heading=heading, ids=jnp.arange(cap, dtype=jnp.uint32), alive=alive,
+                 moved=jnp.zeros(cap, bool), occ=occ, trail=jnp.zeros((h, w), jnp.float32), t=jnp.int32(0),
+                 overflow=jnp.int32(0), next_id=jnp.uint32(population), params=params)

@@ -35,18 +35,20 @@ def make_step(static: Static, geom: Geometry):
 
         trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window, static.exposure_obstacles)
         pos, heading, moved, occ, entered = motion.motor_stage(
-            pos=state.pos, heading=state.heading, alive=state.alive, occ=state.occ, passable=geom.passable,
-            step_size=p.step_size, draws=d, claim=static.claim, rounds=static.claim_rounds, own=own)
+            pos=state.pos, heading=state.heading, ids=state.ids, alive=state.alive, occ=state.occ,
+            passable=geom.passable, step_size=p.step_size, draws=d, claim=static.claim, rounds=static.claim_rounds,
+            own=own)
         trail = own(field.deposit, trail, entered, p.deposit)
-        heading = sensing.sensory_stage(trail=trail, pos=pos, heading=heading, params=p, draws=d, edge=static.edge,
-                                        own=own)
+        heading = sensing.sensory_stage(trail=trail, pos=pos, heading=heading, ids=state.ids, params=p, draws=d,
+                                        edge=static.edge, own=own)
         trail = field.diffuse(trail, p.damping, static.diffusion_window, static.edge)
-        pos, heading, alive, moved, occ, lost = population.adapt_stage(
-            step=s, pos=pos, heading=heading, alive=state.alive, moved=moved, occ=occ, passable=geom.passable,
-            params=p, draws=d, window=static.adapt_window, claim=static.claim, removal=static.removal)
+        pos, heading, ids, next_id, alive, moved, occ, lost = population.adapt_stage(
+            step=s, pos=pos, heading=heading, ids=state.ids, next_id=state.next_id, alive=state.alive, moved=moved,
+            occ=occ, passable=geom.passable, params=p, draws=d, window=static.adapt_window, claim=static.claim,
+            removal=static.removal)
 
-        return State(pos=pos, heading=heading, alive=alive, moved=moved, occ=occ, trail=trail,
-                     t=s, overflow=state.overflow + lost, params=p)
+        return State(pos=pos, heading=heading, ids=ids, alive=alive, moved=moved, occ=occ, trail=trail,
+                     t=s, overflow=state.overflow + lost, next_id=next_id, params=p)
 
     return step
 
@@ -70,6 +72,12 @@ class Model:
         static_kw.setdefault("fusion_boundaries", jax.default_backend() == "cpu")
         static = Static(h, w, cap, claim=claim, **static_kw)
         return cls(arena, static, make_geometry(arena, static.wall_depth))
+
+    def with_capacity(self, capacity: int) -> "Model":
+        """The same model with ``capacity`` agent slots (a re-packed batch's program)."""
+        if capacity == self.static.capacity:
+            return self
+        return Model(self.arena, dataclasses.replace(self.static, capacity=capacity), self.geom)
 
     def params(self, overrides=None, src="parameters") -> Params:
         return make_params(self.arena, overrides, src)

@@ -3,6 +3,7 @@
 CI runs the small configuration; ``PHYSARUM_FULL=1`` runs the larger matrix where tests offer one.
 """
 import os
+import tempfile
 
 import jax
 import pytest
@@ -13,6 +14,8 @@ from physarum_jax.step import Model
 from physarum_jax.testing import small_kind
 
 FULL = os.environ.get("PHYSARUM_FULL") == "1"
+# The suite's compiled programs go to a cache of its own, not the user's (compile_cache.py).
+os.environ.setdefault("PHYSARUM_JAX_CACHE", tempfile.mkdtemp(prefix="physarum-jax-test-cache-"))
 
 
 @pytest.fixture(scope="session")

@@ -32,9 +32,21 @@ def test_main_writes_json(tmp_path, monkeypatch):
         assert r["speedup_vs_sequential"] == r["agent_steps_per_s"] / 1000.0
 
 
+def test_whole_run_case_reports_both_settings(monkeypatch):
+    """The run case on a short Fig. 1: one row per compaction setting, live agent-steps/s from
+    the populations, and the ratio of wall times (the numbers themselves go to the README)."""
+    monkeypatch.setattr(benchmark, "RUN_CASES", (("fig1", 2, 500),))
+    on, off = benchmark.time_runs(1)
+    assert (on["compaction"], off["compaction"]) == ("on", "off") and on["figure"] == "fig1"
+    assert on["final_population"] == off["final_population"]            # the same runs
+    for r in (on, off):
+        assert r["wall_s"] >= r["run_s"] > 0 and r["live_agent_steps_per_s"] > 0
+    assert on["wall_vs_off"] == on["wall_s"] / off["wall_s"]
+
+
 def test_unknown_case_or_claim_is_one_message(capsys):
     from physarum_jax.cli import main
     assert main(["bench", "--cases", "a,x"]) == 2
-    assert "--cases: unknown 'x'; choose from a, b, c, gpu" in capsys.readouterr().err
+    assert "--cases: unknown 'x'; choose from a, b, c, gpu, run" in capsys.readouterr().err
     assert main(["bench", "--claims", "fast"]) == 2
     assert "--claims: unknown 'fast'; choose from scatter, sort" in capsys.readouterr().err

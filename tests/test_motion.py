@@ -13,7 +13,7 @@ def test_claims_identical_on_heavy_contention():
         n, cells = 5000, 40          # ~125 agents per cell
         target = jnp.asarray(rng.integers(0, cells, n), jnp.int32)
         contend = jnp.asarray(rng.random(n) < 0.8)
-        prio = agent_bits(jnp.uint32(trial), n)
+        prio = agent_bits(jnp.uint32(trial), jnp.arange(n, dtype=jnp.uint32))
         a, claimed_a = map(np.asarray, claim_sort(target, prio, contend, cells))
         b, claimed_b = map(np.asarray, claim_scatter(target, prio, contend, cells))
         assert np.array_equal(a, b) and np.array_equal(claimed_a, claimed_b)
@@ -29,7 +29,7 @@ def test_claims_identical_on_heavy_contention():
 
 
 def test_priorities_distinct_and_uniform():
-    p = np.asarray(agent_bits(jnp.uint32(12345), 100000))
+    p = np.asarray(agent_bits(jnp.uint32(12345), jnp.arange(100000, dtype=jnp.uint32)))
     assert np.unique(p).size == p.size
     assert abs(p.astype(np.float64).mean() / 2**32 - 0.5) < 0.01
 
@@ -47,16 +47,17 @@ def test_priorities_never_the_fill_value():
     from physarum_jax.rng import lowbias32
     r = np.random.default_rng(0).integers(0, 2**32, 1000, dtype=np.uint64).astype(np.uint32)
     assert np.array_equal(_inv_lowbias32(np.asarray(lowbias32(jnp.asarray(r)))), r)
-    # For each seed, the one slot index that hashes to 2**32 - 1; take a seed where it is small.
+    # For each seed, the one agent id that hashes to 2**32 - 1; take a seed where it is small.
     with np.errstate(over="ignore"):
         seeds = np.arange(1_000_000, dtype=np.uint32)
         x = _inv_lowbias32(_inv_lowbias32(np.full_like(seeds, 2**32 - 1)) - seeds) ^ seeds
         idx = x * np.uint32(pow(0x9E3779B9, -1, 2**32))
     seed = int(seeds[np.argmin(idx)])
     n = int(idx.min()) + 10
-    bits = np.asarray(agent_bits(jnp.uint32(seed), n))
+    ids = jnp.arange(n, dtype=jnp.uint32)
+    bits = np.asarray(agent_bits(jnp.uint32(seed), ids))
     assert bits[int(idx.min())] == 2**32 - 1
-    p = np.asarray(priorities(jnp.uint32(seed), n))
+    p = np.asarray(priorities(jnp.uint32(seed), ids))
     assert (p != 2**32 - 1).all() and np.unique(p).size == n
     assert np.array_equal(p[bits != 2**32 - 1], bits[bits != 2**32 - 1])
 
@@ -65,7 +66,7 @@ def test_tie_break_is_random_not_by_index():
     # Two agents always proposing the same cell: each should win about half of the steps.
     wins = 0
     for s in range(400):
-        prio = agent_bits(jax.random.bits(jax.random.key(s), (), jnp.uint32), 2)
+        prio = agent_bits(jax.random.bits(jax.random.key(s), (), jnp.uint32), jnp.arange(2, dtype=jnp.uint32))
         w = np.asarray(claim_scatter(jnp.array([3, 3]), prio, jnp.array([True, True]), 10)[0])
         assert w.sum() == 1
         wins += w[0]

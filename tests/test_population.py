@@ -37,11 +37,15 @@ def test_removal_window():
     assert not np.asarray(occ)[10, 10] and np.asarray(occ).sum() == 80
 
 
-def _divide(pos, heading, alive, moved, occ, passable, seeds, claim):
+def _divide(pos, heading, alive, moved, occ, passable, seeds, claim, ids=None, full=False):
+    """(pos, heading, alive, moved, occ, lost), or with ``full`` also ids and next_id."""
     from physarum_jax.rng import Draws
     d = Draws(*([jnp.uint32(0)] * 4), *seeds, jnp.uint32(0))
-    return divide(pos=pos, heading=heading, alive=alive, moved=moved, occ=occ, passable=passable, params=P, draws=d,
-                  window=9, claim=claim)
+    cap = alive.shape[0]
+    ids = jnp.arange(cap, dtype=jnp.uint32) if ids is None else ids
+    out = divide(pos=pos, heading=heading, ids=ids, next_id=jnp.uint32(100), alive=alive, moved=moved, occ=occ,
+                 passable=passable, params=P, draws=d, window=9, claim=claim)
+    return out if full else (out[0], out[1], out[4], out[5], out[6], out[7])
 
 
 def test_division_window_and_placement():
@@ -75,6 +79,28 @@ def test_division_overflow_counted():
     assert np.asarray(out[2]).sum() == 4 and int(out[5]) == 2
 
 
+def test_division_independent_of_slot_order():
+    """Children are ranked by their cell, so which children are made (one free slot for three
+    here), their ids and the next id do not depend on the slots the parents hold."""
+    shape = (30, 30)
+    cells = [(3, 3), (10, 10), (20, 20)]
+    seeds = jnp.array([4, 5, 6], jnp.uint32)
+    outs = []
+    for order in ([0, 1, 2], [2, 0, 1]):
+        pos, alive = _agents([cells[i] for i in order], 30, 4)
+        ids = jnp.asarray(np.array(order + [99], np.uint32))      # each agent keeps its id
+        moved = jnp.asarray(np.arange(4) < 3)
+        p, _, i, nid, a, _, occ, lost = _divide(pos, jnp.zeros((2, 4)), alive, moved, _occ([cells[k] for k in order],
+                                                shape), jnp.ones(shape, bool), seeds, "scatter", ids=ids, full=True)
+        a = np.asarray(a)
+        outs.append((np.asarray(occ), int(lost), int(nid), sorted(zip(np.asarray(i)[a].tolist(),
+                                                                        np.floor(np.asarray(p)[:, a].T).tolist()))))
+    assert outs[0][0].tolist() == outs[1][0].tolist() and outs[0][1:] == outs[1][1:]
+    assert outs[0][1] == 2 and outs[0][2] == 101                  # one child made, id 100
+    child = [c for c in outs[0][3] if c[0] == 100][0][1]
+    assert max(abs(child[0] - 3), abs(child[1] - 3)) == 1          # the first in lattice order
+
+
 def test_division_needs_an_empty_passable_neighbour():
     shape = (10, 10)
     passable = np.zeros(shape, bool)
@@ -95,7 +121,7 @@ def test_sequential_order_removal_equals_one_at_a_time():
     ys, xs = np.nonzero(occ)
     n = len(xs)
     pos, alive = _agents(list(zip(xs, ys)), 30, n + 5)
-    prio = np.asarray(priorities(jnp.uint32(7), n + 5))
+    prio = np.asarray(priorities(jnp.uint32(7), jnp.arange(n + 5, dtype=jnp.uint32)))
     a, o = remove(pos, alive, jnp.asarray(occ), P, 9, jnp.asarray(prio))
     oc, keep = occ.copy(), np.asarray(alive).copy()
     for i in np.argsort(prio[:n]):

@@ -231,10 +231,11 @@ def test_advance_compiles_once_across_groups_and_chunks(small_model):
 
     B.Batch = Counting
     try:
-        run_batch(small_model, small_model.params(), [0, 1, 2, 3], 200, 50, chunk_steps=50, group_size=2)
+        run_batch(small_model, small_model.params(), [0, 1, 2, 3], 200, 50, chunk_steps=50, group_size=2,
+                  compaction=False)
     finally:
         B.Batch = real
-    assert len(made) == 1 and made[0].advance._cache_size() == 1
+    assert len(made) == 1 and sum(k[0] == "advance" for k in made[0]._exe) == 1
 
 
 def test_batched_intervals_warn(small_model):
@@ -248,3 +249,72 @@ def test_batched_intervals_warn(small_model):
         warnings.simplefilter("always")
         run_batch(small_model, [p, q], [0, 1], 20, 10, chunk_steps=20)
     assert any("division_interval differ" in str(x.message) for x in w)
+
+
+def _equal_runs(a, b):
+    assert np.array_equal(a.t, b.t) and np.array_equal(a.population, b.population)
+    assert np.array_equal(a.occ, b.occ) and np.array_equal(a.moved, b.moved)
+    for f in ("pos", "heading", "ids", "alive", "moved", "occ", "trail", "overflow", "next_id"):
+        assert np.array_equal(np.asarray(getattr(a.state, f)), np.asarray(getattr(b.state, f))), f
+
+
+def _capacities(fn):
+    """The agent capacities of the programs that ``fn()`` compiled, and its result."""
+    from physarum_jax import batch as B
+    caps, real = [], B.Batch
+
+    class Counting(real):
+        def __post_init__(self):
+            super().__post_init__()
+            caps.append(self.model.static.capacity)
+
+    B.Batch = Counting
+    try:
+        return caps, fn()
+    finally:
+        B.Batch = real
+
+
+def test_compaction_changes_no_result(small_arena, tmp_path):
+    """Re-packed into smaller buckets between chunks, a batch gives bit-identical results,
+    whatever the chunking, the batch composition and a resume."""
+    m = Model.build(small_arena, capacity=4 * small_arena.population)
+    p = m.params()
+    caps, on = _capacities(lambda: run_batch(m, p, [3, 4], 300, 50, chunk_steps=100))
+    assert caps[0] == m.static.capacity and min(caps) <= m.static.capacity // 4     # it did compact
+    off = run_batch(m, p, [3, 4], 300, 50, chunk_steps=300, compaction=False)
+    _equal_runs(on, off)
+    one = run_batch(m, p, [4], 300, 50, chunk_steps=50)
+    assert np.array_equal(one.occ[0], on.occ[1]) and np.array_equal(one.state.pos[0], on.state.pos[1])
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(m, p, [3, 4], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path,
+                  until=lambda t, occ, first: (_ for _ in ()).throw(KeyboardInterrupt) if t[-1] >= 200 else False)
+    _equal_runs(run_batch(m, p, [3, 4], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path), on)
+
+
+def test_compaction_redoes_a_chunk_that_outgrows_its_bucket():
+    """A blob that grows past its bucket within a chunk: the chunk is run again at a larger
+    one, so children are lost only where they would be at full capacity."""
+    from physarum_jax.arena import arena_from_masks
+    from physarum_jax.batch import capacity_for
+    from physarum_jax.testing import small_kind
+    arena = arena_from_masks(small_kind(), "sparse", population=300)     # 1,700 free cells
+    m = Model.build(arena, capacity=8 * 300)
+    grow = m.params({"division_max": 81.0, "removal_max": 81.0})   # division, no removal
+    caps, on = _capacities(lambda: run_batch(m, grow, [1], 400, 50, chunk_steps=200))
+    off = run_batch(m, grow, [1], 400, 50, chunk_steps=400, compaction=False)
+    _equal_runs(on, off)
+    first = capacity_for(300, m.static.capacity)
+    assert on.population[0, -1] > first and first in caps and len(set(caps)) >= 3   # outgrew it, redone
+    assert capacity_for(100, 1000) == 250 and capacity_for(0, 1000) == 125 and capacity_for(900, 1000) == 1000
+
+
+def test_compile_cache_folder(monkeypatch, tmp_path):
+    from physarum_jax.compile_cache import default_dir
+    monkeypatch.setenv("PHYSARUM_JAX_CACHE", str(tmp_path / "c"))
+    assert default_dir() == tmp_path / "c"
+    monkeypatch.setenv("PHYSARUM_JAX_CACHE", "off")
+    assert default_dir() is None
+    monkeypatch.delenv("PHYSARUM_JAX_CACHE")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert default_dir() == tmp_path / "physarum-jax" / "xla"
