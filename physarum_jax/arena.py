@@ -44,6 +44,8 @@ class Arena:
     events: tuple = ()          # validated event dicts, sorted by step
     sidecar: str | None = None
     query: tuple | None = None  # ((x, y) cell per source): point queries, measured from these cells
+    scale: int = 1              # lattice px per map cell (a .map drawn at k x k px per cell); the
+                                # query cells are map cells, lengths on the lattice are scale x map
 
     @property
     def shape(self):
@@ -84,7 +86,8 @@ class Arena:
         """(S, 2) float64 (x, y) continuous points, one per source: the centre of the query
         cell for point queries, else of the source pixel nearest the component's centroid."""
         if self.query is not None:
-            return np.array([(x + 0.5, y + 0.5) for x, y in self.query], float)
+            k = self.scale
+            return np.array([((x + 0.5) * k, (y + 0.5) * k) for x, y in self.query], float)
         pts = []
         for k in range(1, self.n_sources + 1):
             ys, xs = np.nonzero(self.sources == k)

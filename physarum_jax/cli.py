@@ -169,6 +169,12 @@ def cmd_plan(args):
         raise InputError("--source-radius", f"must be in 0..32 px, got {r}")
     path = Path(args.arena)
     kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
+    if not 1 <= args.scale <= 8:
+        raise InputError("--scale", f"must be in 1..8 lattice px per map cell, got {args.scale}")
+    if args.scale > 1:
+        if not str(path).endswith(".map"):
+            raise InputError("--scale", "is for .map arenas; draw a PNG arena at the size you want")
+        kw["scale"] = args.scale
     if str(path).endswith(".map"):
         from .movingai import read_map
         queries = read_queries(args, read_map(path))
@@ -196,7 +202,7 @@ def cmd_plan(args):
         from .params import make_params
         _write_manifest(out, [path, args.scen], params_to_dict(make_params(arenas[0], overrides)), seeds,
                         args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
-                        until=args.until, source_radius=r)
+                        until=args.until, source_radius=r, scale=args.scale)
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, summary.json, plans.png")
 
@@ -340,6 +346,8 @@ def build_parser():
     q.add_argument("--until", choices=["converged", "max-steps"], default="converged",
                    help="stop when every run's path has converged (default) or run to --max-steps")
     q.add_argument("--source-radius", type=int, default=3, help="px radius of the query source discs ")
+    q.add_argument("--scale", type=int, default=1,
+                   help="lattice px per map cell: a .map drawn k x k px per cell (lengths still in map cells)")
     q.add_argument("--population", type=int, help="initial agents (unset: density 0.8 of the free cells)")
     q.add_argument("--density", type=float, help="initial agents as a fraction of the free cells")
     q.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")

@@ -24,8 +24,13 @@ def box_sum(x, k, pad_mode="zero"):
 
 
 def window_count(occ, k):
-    """(H, W) float32: number of agents in the k x k window around each cell (the cell itself included)."""
-    return box_sum(occ.astype(jnp.float32), k)
+    """(H, W) float32: number of agents in the k x k window around each cell (the cell itself included).
+
+    Summed in int32 (exact either way): XLA:CPU's float reduce_window ran 2x slower at k = 11."""
+    r = k // 2
+    x = occ.astype(jnp.int32)
+    rows = lax.reduce_window(x, 0, lax.add, (k, 1), (1, 1), ((r, r), (0, 0)))
+    return lax.reduce_window(rows, 0, lax.add, (1, k), (1, 1), ((0, 0), (r, r))).astype(jnp.float32)
 
 
 def diffuse(trail, damping, k=3, edge="wall"):

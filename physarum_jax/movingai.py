@@ -99,12 +99,17 @@ def query_disc(free, cell, radius):
     return lab == lab[y, x]
 
 
-def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=None, **kw):
+def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=None, scale=1, **kw):
     """An arena from a ``.map``: blocked cells become wall; the ``start``/``goal`` cells become
-    source discs of radius ``source_radius`` (:func:`query_disc`), and the path is measured
-    from the query cells themselves (``Arena.query``)."""
+    source discs of radius ``source_radius`` lattice px (:func:`query_disc`), and the path is
+    measured from the query cells themselves (``Arena.query``).  ``scale`` k draws each map
+    cell as k x k lattice px (the query disc centred on the middle px of its cell), so that a
+    map with corridors a few cells wide gives the model's 9x9 windows room to act."""
     free = read_map(path) if free is None else free
-    kind = np.where(free, HABITABLE, WALL).astype(np.uint8)
+    if not (isinstance(scale, int) and 1 <= scale <= 8):
+        raise InputError(path, f"lattice scale must be an integer in 1..8, got {scale!r}")
+    fine = np.kron(free, np.ones((scale, scale), bool)) if scale > 1 else free
+    kind = np.where(fine, HABITABLE, WALL).astype(np.uint8)
     discs = []
     for name, p in (("start", start), ("goal", goal)):
         if p is None:
@@ -114,8 +119,8 @@ def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=Non
             raise InputError(path, f"{name} (x={x}, y={y}) is off the map ({free.shape[1]}x{free.shape[0]})")
         if not free[y, x]:
             raise InputError(path, f"{name} (x={x}, y={y}) is a blocked cell")
-        d = query_disc(free, (x, y), source_radius)
-        if not ndimage.binary_dilation(d, np.ones((3, 3), bool))[free & ~d].any():
+        d = query_disc(fine, (x * scale + scale // 2, y * scale + scale // 2), source_radius)
+        if not ndimage.binary_dilation(d, np.ones((3, 3), bool))[fine & ~d].any():
             raise InputError(path, f"{name} (x={x}, y={y}) has no free cell around its source")
         discs.append(d)
     if len(discs) == 2 and (ndimage.binary_dilation(discs[0], np.ones((3, 3), bool)) & discs[1]).any():
@@ -124,4 +129,4 @@ def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=Non
     for d in discs:
         kind[d] = SOURCE
     query = (tuple(start), tuple(goal)) if len(discs) == 2 else None
-    return dataclasses.replace(arena_from_masks(kind, str(path), **kw), query=query)
+    return dataclasses.replace(arena_from_masks(kind, str(path), **kw), query=query, scale=scale)

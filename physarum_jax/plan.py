@@ -122,15 +122,18 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
         c = conv.converged[b]
         found = [r["path_found"] for r in conv.rows[b]]
         ro = c if c is not None else (max(i for i, f in enumerate(found) if f) if any(found) else None)
+        unit = arenas[k].scale   # lengths and points in map cells, the lattice's px / scale
         row = {"query": k, "seed": int(s), "start": list(q.start), "goal": list(q.goal), "bucket": q.bucket,
-               "octile_optimum": opt.octile(0, 1), "optimal_length": opt.pair(0, 1)[0],
+               "scale": unit, "octile_optimum": opt.octile(0, 1) / unit, "optimal_length": opt.pair(0, 1)[0] / unit,
                "converged_step": None if c is None else int(res.t[c]), "steps_run": int(res.t[-1]),
                "readout_step": None if ro is None else int(res.t[ro]),
                "path_found": False, "path_length": None, "length_ratio": None, "path": None}
         if ro is not None:
             m = path_metrics(res.occ[b, ro], opt, with_path=True)
-            row.update(path_found=bool(m["path_found"]), path_length=m["path_length"],
-                       length_ratio=m["length_ratio"], path=m["path"])
+            row.update(path_found=bool(m["path_found"]),
+                       path_length=None if m["path_length"] is None else m["path_length"] / unit,
+                       length_ratio=m["length_ratio"],
+                       path=None if m["path"] is None else (np.asarray(m["path"], float) / unit).tolist())
         rows.append(row)
     return rows, res, conv
 
@@ -173,7 +176,8 @@ def draw_plans(path, arenas, rows, result, max_panels=16):
         im = Image.fromarray(rgb).resize((a.shape[1] * scale, a.shape[0] * scale), Image.NEAREST)
         d = ImageDraw.Draw(im)
         opt_poly = ArenaOptimum(a).pair(0, 1)[1]
-        for poly, colour in ((opt_poly, (80, 140, 255)), (r["path"], (255, 60, 60))):
+        path = None if r["path"] is None else np.asarray(r["path"], float) * a.scale   # map cells -> lattice px
+        for poly, colour in ((opt_poly, (80, 140, 255)), (path, (255, 60, 60))):
             if poly is not None and len(poly) > 1:
                 d.line([(float(x) * scale, float(y) * scale) for x, y in poly], fill=colour, width=max(1, scale))
         ratio = "no path" if not r["path_found"] else f"ratio {r['length_ratio']:.3f}"

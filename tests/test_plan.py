@@ -69,3 +69,20 @@ def test_plan_cli_bad_input_is_one_line(tmp_path, capsys):
     assert len(err) == 1 and "too close" in err[0] and not out.exists()
     assert main(["plan", str(MAP), "--start", "1,11", "--out", str(out)]) == 2
     assert "--goal" in capsys.readouterr().err and not out.exists()
+
+
+def test_lattice_scale_measures_in_map_cells():
+    """A map drawn at k x k px per cell: the same optimum in map cells (the any-angle geometry
+    scales exactly; the octile optimum is taken on the map itself), the query point in the
+    middle of its cell's block, and the source disc inside free space."""
+    from physarum_jax.stats.metrics import ArenaOptimum
+    free = read_map(MAP)
+    one, three = map_arena(MAP, (1, 11), (44, 25)), map_arena(MAP, (1, 11), (44, 25), scale=3)
+    assert three.shape == (3 * free.shape[0], 3 * free.shape[1]) and three.scale == 3
+    assert np.array_equal(three.source_points(), 3 * one.source_points())
+    o1, o3 = ArenaOptimum(one), ArenaOptimum(three)
+    assert o3.pair(0, 1)[0] / 3 == pytest.approx(o1.pair(0, 1)[0], rel=1e-9)
+    assert o3.octile(0, 1) / 3 == pytest.approx(o1.octile(0, 1), rel=1e-12)
+    assert np.kron(free, np.ones((3, 3), bool))[three.sources > 0].all()
+    with pytest.raises(InputError, match="lattice scale"):
+        map_arena(MAP, (1, 11), (44, 25), scale=0)

@@ -55,12 +55,15 @@ class ArenaOptimum:
         return self._pairs[(i, j)]
 
     def octile(self, i=0, j=1):
-        """Octile optimum between the cells holding sources i and j."""
+        """Octile optimum between the cells holding sources i and j, in lattice px; a map drawn
+        at a lattice scale k is measured on the map itself (its cells), times k."""
         key = ("octile", i, j)
         if key not in self._pairs:
             from .geodesic import octile_length
-            a, b = (tuple(int(v) for v in np.floor(self.points[k])) for k in (i, j))
-            self._pairs[key] = octile_length(self.arena.free_space, a, b)
+            k = self.arena.scale
+            a, b = (tuple(int(v) for v in np.floor(self.points[m] / k)) for m in (i, j))
+            free = self.arena.free_space[k // 2::k, k // 2::k] if k > 1 else self.arena.free_space
+            self._pairs[key] = k * octile_length(free, a, b)
         return self._pairs[key]
 
     def mst_length(self, which=None):
