@@ -2,14 +2,17 @@
 
     python experiments/planner.py --arenas gen:rooms:0,gen:pillars:1,map:arena2:16:0
         [--max-steps 8000] [--every 100] [--seeds 1] [--scale 1] [--param k=v ...]
-        [--until converged|max-steps] [--out results/planner/NAME.json]
+        [--until converged|max-steps] [--out results/planner/NAME.json] [--pictures DIR]
 
 Arena specs:
 
 - ``gen:KIND:SEED``: a generated arena (physarum_jax.generate), its own two sources;
 - ``fig:NAME``: a figure arena of the paper (its first two sources);
 - ``map:NAME:K:SEED``: K scenarios of ../shared/benchmarks/movingai/NAME.map.scen with
-  optimal length >= 100, sampled with numpy's default_rng(SEED), all K in one vmapped batch.
+  optimal length >= 100, sampled with numpy's default_rng(SEED), all K in one vmapped batch;
+- ``genmap:KIND:SEED:D``: a generated arena reduced D-fold into a Moving AI map (a cell is
+  free iff most of its D x D block is free; obstacles become blocked cells), its sources'
+  centres as the query: narrow-corridor maps for a training set that no benchmark map is in.
 
 For every (arena, query, seed): ``path_found`` and ``length_ratio`` at the readout (plan.py's
 rule), ``converged_step``, the population at the start and the end (a blob that never shrank
@@ -42,6 +45,10 @@ def arena_batches(spec, scale, source_radius):
         from physarum_jax.arena import load_arena
         from physarum_jax.reproduce import FIGURES, arena_path
         arenas = [load_arena(arena_path(FIGURES[rest].arena))]
+    elif kind == "genmap":
+        g, seed, d = rest.split(":")
+        path, query = _generated_map(g, int(seed), int(d))
+        return [(spec, query_arenas(path, [query], source_radius, scale=scale), [query])]
     elif kind == "map":
         from physarum_jax.movingai import read_scen
         name, k, seed = rest.split(":")
@@ -55,6 +62,32 @@ def arena_batches(spec, scale, source_radius):
     return [(spec, arenas, [Query(tuple(p[0].tolist()), tuple(p[1].tolist())) for p in pts])]
 
 
+def _generated_map(kind, seed, d, folder=ROOT / "results" / "planner" / "maps"):
+    """Write ``genmap`` KIND:SEED:D as a .map file; returns (path, Query)."""
+    from scipy import ndimage
+    from physarum_jax.arena import HABITABLE, SOURCE
+    from physarum_jax.generate import generate
+    from physarum_jax.plan import Query
+    k = generate(kind, seed)
+    h, w = k.shape[0] // d, k.shape[1] // d
+    free = np.isin(k, (HABITABLE, SOURCE))[:h * d, :w * d].reshape(h, d, w, d).mean((1, 3)) > 0.5
+    lab, _ = ndimage.label(free)
+    pts = []
+    src, _ = ndimage.label(k == SOURCE, np.ones((3, 3), bool))
+    for c in ndimage.center_of_mass(k == SOURCE, src, [1, 2]):
+        y, x = int(c[0] // d), int(c[1] // d)
+        ys, xs = np.nonzero(free)
+        i = np.argmin((ys - y) ** 2 + (xs - x) ** 2)       # the nearest free cell
+        pts.append((int(xs[i]), int(ys[i])))
+    big = lab == lab[pts[0][1], pts[0][0]]
+    free &= big                                             # the sources' own component only
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{kind}_{seed}_d{d}.map"
+    rows = ["".join("." if f else "@" for f in row) for row in free]
+    path.write_text(f"type octile\nheight {h}\nwidth {w}\nmap\n" + "\n".join(rows) + "\n")
+    return path, Query(pts[0], pts[1])
+
+
 def evaluate(spec, args, params):
     from physarum_jax.plan import run_plans
     out = []
@@ -63,6 +96,8 @@ def evaluate(spec, args, params):
         rows, res, conv = run_plans(arenas, queries, list(range(args.seeds)), args.max_steps, args.every,
                                     args.until == "converged", params, progress=not args.quiet)
         wall = time.perf_counter() - t0
+        if args.pictures:
+            _pictures(Path(args.pictures), label, arenas, rows, res)
         for b, r in enumerate(rows):
             c = conv.converged[b]
             twice = None
@@ -74,6 +109,28 @@ def evaluate(spec, args, params):
             r.pop("path", None)
             out.append(r)
     return out
+
+
+def _pictures(folder, label, arenas, rows, res, n_panels=8):
+    """One montage per run: the blob at n_panels evenly spaced snapshots, titled with the
+    step, population and reading (path found / ratio), to look at before believing a ratio."""
+    from physarum_jax.io import save_image
+    from physarum_jax.viz import frame_rgb, label as title, montage, upscale
+    from physarum_jax.stats.metrics import ArenaOptimum, frame_summary
+    folder.mkdir(parents=True, exist_ok=True)
+    for b, r in enumerate(rows):
+        a = arenas[r["query"]]
+        opt = ArenaOptimum(a)
+        idx = np.linspace(0, len(res.t) - 1, n_panels).round().astype(int)
+        panels = []
+        for i in idx:
+            f = frame_summary(res.occ[b, i], opt, (0, 1))
+            read = (f"r {f['octile_ratio']:.3f}" if f["path_found"] else
+                    f"no path (conn {int(f['connected'])} w {f['width']:.0f} sp {f['spread']:.0f})")
+            img = upscale(frame_rgb(a.kind, res.occ[b, i]), max(1, 240 // max(a.shape)))
+            panels.append(title(img, f"t={int(res.t[i])} n={int(res.population[b, i])} {read}"))
+        name = f"{label.replace(':', '_')}_q{r['query']}_s{r['seed']}.png"
+        save_image(folder / name, montage(panels, 4))
 
 
 def summary(rows):
@@ -102,6 +159,7 @@ def main(argv=None):
     ap.add_argument("--until", choices=["converged", "max-steps"], default="max-steps")
     ap.add_argument("--out")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--pictures", help="folder for one montage per run")
     args = ap.parse_args(argv)
     params = {k: float(v) for k, v in (p.split("=", 1) for p in args.param)}
     rows, table = [], {}

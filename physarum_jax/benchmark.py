@@ -145,13 +145,6 @@ def time_runs(repeats, quick=False):
     return rows
 
 
-def add_arguments(ap):
-    ap.add_argument("--quick", action="store_true", help="fewer steps and repeats, batch 8 only")
-    ap.add_argument("--json", help="write results to this file")
-    ap.add_argument("--cases", default="a,b,c", help="comma list of a, b, c, gpu, run")
-    ap.add_argument("--claims", default="scatter,sort", help="comma list of scatter, sort")
-
-
 def run(args):
     """Time the requested cases and the sequential reference; returns the JSON rows."""
     from .errors import InputError
@@ -199,15 +192,12 @@ def run(args):
 
 
 def main(argv=None):
+    from .cli import bench_arguments
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    add_arguments(ap)
+    bench_arguments(ap)
     return run(ap.parse_args(argv))
 
 
-def register(sub):
-    p = sub.add_parser("bench", help="throughput benchmark (agent-steps/s)")
-    add_arguments(p)
-    p.set_defaults(func=run)
 
 
 if __name__ == "__main__":

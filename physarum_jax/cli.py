@@ -12,7 +12,6 @@ import numpy as np
 
 from .errors import InputError
 from .io import OutputLock
-from .movingai import parse_xy
 
 
 def _param_pairs(items):
@@ -76,6 +75,7 @@ def load_any_arena(path, args):
             raise InputError(path, "a .map arena needs --start X,Y and --goal X,Y cells for its two sources")
         if getattr(args, "sidecar", None):
             raise InputError("--sidecar", "is for PNG arenas; a .map takes --population/--density and --param")
+        from .movingai import parse_xy
         s, g = (tuple(int(v) for v in parse_xy(p, f)) for p, f in ((s, "--start"), (g, "--goal")))
         kw = {k: v for k, v in kw.items() if v is not None}
         r = getattr(args, "source_radius", None)
@@ -227,6 +227,7 @@ def cmd_optimum(args):
     elif args.start or args.goal:
         if not (args.start and args.goal):
             raise InputError("--start/--goal", "give both --start X,Y and --goal X,Y")
+        from .movingai import parse_xy
         queries = [(parse_xy(args.start, "--start"), parse_xy(args.goal, "--goal"))]
     elif not str(path).endswith(".map"):
         pts = arena.source_points()
@@ -364,14 +365,59 @@ def build_parser():
     o.add_argument("--scen", help="Moving AI .scen file: one query per row")
     o.set_defaults(func=cmd_optimum)
 
-    from . import benchmark, reproduce
-    from . import studies, sweep, tune
-    reproduce.register(sub)
-    benchmark.register(sub)
-    sweep.register(sub)
-    studies.register(sub)
-    tune.register(sub)
+    # The commands below live in modules that import JAX: they are imported only when run,
+    # so that --help and bad arguments answer at once.
+    r = sub.add_parser("reproduce", help="reproduce a figure of the paper (fig1..fig8, or all)")
+    r.add_argument("figure", help="fig1 .. fig8, or all")
+    r.add_argument("--seeds", type=int, default=None, help="seeds per figure (default 16; 2 with --quick)")
+    r.add_argument("--out", help="output folder (default results/repro, results/repro-quick with --quick)")
+    r.add_argument("--quick", action="store_true", help="fewer seeds, for a quick check of every figure")
+    r.add_argument("--smoke", action="store_true", help="100 steps per figure: checks the pipeline only")
+    r.add_argument("--quiet", action="store_true")
+    r.set_defaults(func=_lazy("reproduce", "_cmd"))
+
+    b = sub.add_parser("bench", help="throughput benchmark (agent-steps/s)")
+    bench_arguments(b)
+    b.set_defaults(func=_lazy("benchmark", "run"))
+
+    w = sub.add_parser("sweep", help="run a parameter sweep from a TOML spec")
+    w.add_argument("spec")
+    w.add_argument("--out", required=True)
+    w.add_argument("--chunk", type=int, help="runs per compiled batch (default: from memory_gb)")
+    w.add_argument("--quiet", action="store_true")
+    w.set_defaults(func=_lazy("sweep", "_cmd"))
+
+    t = sub.add_parser("study", help="seed-to-seed variability of a sweep's metrics (t and BCa intervals)",
+                       epilog="example: physarum-jax study results/sweep_fig1/results.csv --width 0.01")
+    t.add_argument("results", help="results.csv of a sweep, or a sweep spec (.toml) to run first")
+    t.add_argument("--out", help="output folder (needed when running a spec)")
+    t.add_argument("--width", type=float, help="target CI width (default 10 %% of each mean)")
+    t.add_argument("--level", type=float, default=0.95)
+    t.add_argument("--metric", action="append", help="metric column(s); default all")
+    t.set_defaults(func=_lazy("studies", "_cmd"))
+
+    u = sub.add_parser("tune", help="evolution-strategies tuning of parameters (optax)")
+    u.add_argument("spec")
+    u.add_argument("--out", required=True)
+    u.add_argument("--quiet", action="store_true")
+    u.set_defaults(func=_lazy("tune", "_cmd"))
     return p
+
+
+def _lazy(module, name):
+    """A command function that imports ``physarum_jax.<module>`` when it runs."""
+    def run(args):
+        import importlib
+        return getattr(importlib.import_module(f".{module}", __package__), name)(args)
+    return run
+
+
+def bench_arguments(ap):
+    """The benchmark's options (``physarum-jax bench`` and ``python -m physarum_jax.benchmark``)."""
+    ap.add_argument("--quick", action="store_true", help="fewer steps and repeats, batch 8 only")
+    ap.add_argument("--json", help="write results to this file")
+    ap.add_argument("--cases", default="a,b,c", help="comma list of a, b, c, gpu, run")
+    ap.add_argument("--claims", default="scatter,sort", help="comma list of scatter, sort")
 
 
 def _host_devices(argv):

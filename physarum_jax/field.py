@@ -33,11 +33,18 @@ def window_count(occ, k):
     return lax.reduce_window(rows, 0, lax.add, (1, k), (1, 1), ((0, 0), (r, r))).astype(jnp.float32)
 
 
-def diffuse(trail, damping, k=3, edge="wall"):
+def diffuse(trail, damping, k=3, edge="wall", wall=None, absorption=0.0):
     """6.2: k x k mean filter at every site, then multiply by ``damping``.  ``edge="wall"``:
     beyond the lattice lies wall whose trail has decayed to 0, so trail diffusing off the edge
-    is lost, as into a deep wall.  ``"mirror"``: zero flux, the total conserved at damping 1."""
-    return box_sum(trail, k, "symmetric" if edge == "mirror" else "zero") * (damping / (k * k))
+    is lost, as into a deep wall.  ``"mirror"``: zero flux, the total conserved at damping 1.
+
+    ``wall`` ((H, W) bool) and ``absorption`` (Params.wall_absorption): that fraction of the
+    trail on wall px is then removed, so that at 1 a wall is a sink the field does not diffuse
+    through, however thin (Jones: 0, diffusion crosses walls)."""
+    out = box_sum(trail, k, "symmetric" if edge == "mirror" else "zero") * (damping / (k * k))
+    if wall is None:
+        return out
+    return out * jnp.where(wall, 1.0 - absorption, 1.0)
 
 
 def exposed_obstacles(geom, occ, params, k):

@@ -38,7 +38,8 @@ def replay_field(params, model, trail0, t0, occ, entered):
         i, o, e = x
         trail = field.project(trail, geom, o, params, t0 + i + 1, st.exposure_window, st.exposure_obstacles)
         trail = field.deposit(trail, e, params.deposit)
-        return field.diffuse(trail, params.damping, st.diffusion_window, st.edge), None
+        return field.diffuse(trail, params.damping, st.diffusion_window, st.edge, ~geom.passable,
+                             params.wall_absorption), None
 
     k = occ.shape[0]
     trail, _ = lax.scan(body, trail0, (jnp.arange(k), occ, entered))

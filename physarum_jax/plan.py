@@ -176,8 +176,8 @@ def draw_plans(path, arenas, rows, result, max_panels=16):
         im = Image.fromarray(rgb).resize((a.shape[1] * scale, a.shape[0] * scale), Image.NEAREST)
         d = ImageDraw.Draw(im)
         opt_poly = ArenaOptimum(a).pair(0, 1)[1]
-        path = None if r["path"] is None else np.asarray(r["path"], float) * a.scale   # map cells -> lattice px
-        for poly, colour in ((opt_poly, (80, 140, 255)), (path, (255, 60, 60))):
+        blob_poly = None if r["path"] is None else np.asarray(r["path"], float) * a.scale   # map cells -> px
+        for poly, colour in ((opt_poly, (80, 140, 255)), (blob_poly, (255, 60, 60))):
             if poly is not None and len(poly) > 1:
                 d.line([(float(x) * scale, float(y) * scale) for x, y in poly], fill=colour, width=max(1, scale))
         ratio = "no path" if not r["path_found"] else f"ratio {r['length_ratio']:.3f}"

@@ -273,6 +273,7 @@ class SequentialModel:
         k = self.k_diff
         pad = np.pad(self.trail, k // 2, mode="symmetric" if self.edge == "mirror" else "constant")
         self.trail = ndimage.uniform_filter(pad, k, mode="constant")[k // 2:-(k // 2), k // 2:-(k // 2)] * p["damping"]
+        self.trail[~self.passable] *= 1.0 - p["wall_absorption"]
         if s % p["division_interval"] == 0:
             self._divide()
         if s % p["removal_interval"] == 0:

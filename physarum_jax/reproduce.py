@@ -175,15 +175,6 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
     return summary
 
 
-def register(sub):
-    p = sub.add_parser("reproduce", help="reproduce a figure of the paper (fig1..fig8, or all)")
-    p.add_argument("figure", choices=sorted(FIGURES) + ["all"])
-    p.add_argument("--seeds", type=int, default=None, help="seeds per figure (default 16; 2 with --quick)")
-    p.add_argument("--out", help="output folder (default results/repro, results/repro-quick with --quick)")
-    p.add_argument("--quick", action="store_true", help="fewer seeds, for a quick check of every figure")
-    p.add_argument("--smoke", action="store_true", help="100 steps per figure: checks the pipeline only")
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=_cmd)
 
 
 def _cmd(args):
@@ -191,6 +182,8 @@ def _cmd(args):
     seeds = args.seeds if args.seeds is not None else (2 if args.quick else 16)
     if seeds < 1:
         raise InputError("--seeds", f"must be >= 1, got {seeds}")
+    if args.figure != "all" and args.figure not in FIGURES:
+        raise InputError("figure", f"unknown figure {args.figure!r}; choose from {', '.join(sorted(FIGURES))}, all")
     names = sorted(FIGURES) if args.figure == "all" else [args.figure]
     out = args.out or ("results/repro-quick" if args.quick else ("results/repro-smoke" if args.smoke else "results/repro"))
     t0 = time.perf_counter()

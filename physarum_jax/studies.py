@@ -83,15 +83,6 @@ def seed_study(cols: dict, group_by=(), metrics=None, width=None, level=0.95) ->
     return out
 
 
-def register(sub):
-    p = sub.add_parser("study", help="seed-to-seed variability of a sweep's metrics (t and BCa intervals)",
-                       epilog="example: physarum-jax study results/sweep_fig1/results.csv --width 0.01")
-    p.add_argument("results", help="results.csv of a sweep, or a sweep spec (.toml) to run first")
-    p.add_argument("--out", help="output folder (needed when running a spec)")
-    p.add_argument("--width", type=float, help="target CI width (default 10 %% of each mean)")
-    p.add_argument("--level", type=float, default=0.95)
-    p.add_argument("--metric", action="append", help="metric column(s); default all")
-    p.set_defaults(func=_cmd)
 
 
 def _cmd(args):

@@ -246,10 +246,5 @@ def read_results(path):
     return cols
 
 
-def register(sub):
-    p = sub.add_parser("sweep", help="run a parameter sweep from a TOML spec")
-    p.add_argument("spec")
-    p.add_argument("--out", required=True)
-    p.add_argument("--chunk", type=int, help="runs per compiled batch (default: from memory_gb)")
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=lambda a: print(run_sweep(a.spec, a.out, not a.quiet, chunk=a.chunk)))
+def _cmd(args):
+    print(run_sweep(args.spec, args.out, not args.quiet, chunk=args.chunk))

@@ -176,12 +176,6 @@ class Tuner:
         return out
 
 
-def register(sub):
-    p = sub.add_parser("tune", help="evolution-strategies tuning of parameters (optax)")
-    p.add_argument("spec")
-    p.add_argument("--out", required=True)
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=_cmd)
 
 
 def _cmd(args):

@@ -164,3 +164,13 @@ def test_run_until_converged_stops_early(tiny_png, tmp_path):
     for r in rows:
         assert r["converged_step"] is not None and r["converged_step"] <= r["steps_run"] < 4000
         assert r["steps_run"] - 500 < max(x["converged_step"] for x in rows) <= r["steps_run"]
+
+
+def test_parser_does_not_import_jax():
+    """--help and argument errors answer before JAX loads: building the parser (every
+    subcommand's options) imports neither jax nor scipy."""
+    import subprocess
+    import sys
+    code = ("import sys; from physarum_jax.cli import build_parser; build_parser(); "
+            "bad = [m for m in ('jax', 'scipy') if m in sys.modules]; assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True)
