@@ -191,27 +191,3 @@ def test_native_metrics_vmap(small_arena, small_run):
     f = jax.jit(jax.vmap(native.make_headline(small_arena)))
     out = f(small_run.occ[:, -1])
     assert out["path_length"].shape == (small_run.occ.shape[0],)
-
-
-def test_band_filling_a_corridor_is_a_path_and_a_filled_map_is_not():
-    """Cover is read away from the blob's own shortest paths: a band that fills a narrow
-    corridor (all the free space between the sources) is a path; the same blob still filling
-    the corridor's dead-end branch is not, on the host and in the native metrics alike."""
-    k = np.full((40, 80), WALL, np.uint8)
-    k[16:24, 4:76] = HABITABLE                    # the corridor, 8 px wide
-    k[24:38, 40:48] = HABITABLE                   # a dead-end branch
-    k[18:22, 5:8] = SOURCE
-    k[18:22, 72:75] = SOURCE
-    a = arena_from_masks(k, "corridor", population=100)
-    opt = ArenaOptimum(a)
-    band = np.isin(k, (HABITABLE, SOURCE))
-    band[24:, :] = False
-    filled = np.isin(k, (HABITABLE, SOURCE))
-    f = jax.jit(native.make_headline(a))
-    for occ, found in ((band, True), (filled, False)):
-        s = frame_summary(occ, opt)
-        h = f(occ)
-        assert s["connected"] and s["width"] <= 16 and s["spread"] <= 40
-        assert s["path_found"] == found == bool(h["path_found"]), (s, found)
-        assert abs(float(h["cover"]) - s["cover"]) <= 1e-6
-    assert frame_summary(band, opt)["cover"] == 0.0 and frame_summary(filled, opt)["cover"] > 0.5

@@ -15,7 +15,7 @@ from scipy.sparse.csgraph import minimum_spanning_tree
 from scipy.spatial.distance import directed_hausdorff
 
 from .blob import band_width, blob_mask, components, loops, skeleton_length, source_components
-from .geodesic import Geodesic, octile_distances, octile_path
+from .geodesic import Geodesic, octile_path
 
 # Ours: a blob "holds a single path" when 95 % of its connecting component lies within this
 # many px of that component's own shortest path (no filled arena, no pseudopodia) and it has
@@ -28,12 +28,10 @@ CONVERGED_TOL = 0.005   # converged: ratio changes by < 0.5 % for the rest of th
 # component (blob.band_width: from each cell's distance to the outside, so loops and branches
 # a band wide pass, as in Fig. 6) is at most this many px.  A filled or barely shrunk blob
 # scores about the arena's breadth.  The component also holds at most MAX_SPREAD px of area
-# per px of the optimal path, and at most MAX_COVER of the free space farther than
-# THIN_WIDTH / 2 px (Chebyshev) from its own shortest paths (cover_off_path), which a blob filling an obstacle field
-# or a small map (thin between the obstacles) fails and a band filling a narrow corridor
-# passes.  Chosen on the training arenas (README, Statistics).
+# per px of the optimal path and at most MAX_COVER of the free space, which a blob filling
+# an obstacle field or a small map (thin between the obstacles) fails.  Chosen on the
+# training arenas (README, Model notes).
 THIN_WIDTH = 16.0
-PATH_TOL = 1e-4   # relative (and absolute, px) slack of "on a shortest path" (float32 in-jit)
 MAX_SPREAD = 40.0
 MAX_COVER = 0.3
 
@@ -45,8 +43,7 @@ class ArenaOptimum:
         self.arena = arena
         self.points = arena.source_points()
         self.geo = Geodesic(arena.free_space)
-        self.free = arena.free_space | (arena.sources > 0)     # what a blob can cover
-        self.free_area = float(self.free.sum())
+        self.free_area = float((arena.free_space | (arena.sources > 0)).sum())   # what a blob can cover
         self._pairs = {}
         # Distance (px) from each cell centre to the nearest non-free cell or the lattice edge.
         self.clearance = ndimage.distance_transform_edt(np.pad(arena.free_space, 1))[1:-1, 1:-1]
@@ -107,37 +104,15 @@ def cropped_shortest(mask, p, q):
     return length, (None if poly is None else poly + off)
 
 
-def distance_to_path(shape, poly):
-    """(H, W) float64: distance (px) from each cell to the nearest cell the polyline crosses."""
-    pts = _densify(np.asarray(poly, float))
-    on = np.zeros(shape, bool)
-    cx = np.clip(np.floor(pts[:, 0]).astype(int), 0, shape[1] - 1)
-    cy = np.clip(np.floor(pts[:, 1]).astype(int), 0, shape[0] - 1)
-    on[cy, cx] = True
-    return ndimage.distance_transform_edt(~on)
-
-
 def spread_from_path(comp_mask, poly):
     """95th percentile distance (px) from the component's cells to the path polyline."""
-    return float(np.percentile(distance_to_path(comp_mask.shape, poly)[comp_mask], 95))
-
-
-def on_shortest_paths(mask, a, b):
-    """(H, W) bool: the cells of ``mask`` on some octile shortest path between cells ``a`` and
-    ``b`` ((col, row)), where d_a + d_b is within PATH_TOL of the a-b distance."""
-    da, db = octile_distances(mask, a), octile_distances(mask, b)
-    length = da[b[1], b[0]]
-    return mask & (da + db <= length * (1 + PATH_TOL) + PATH_TOL)
-
-
-def cover_off_path(comp_mask, free, on_path, zone):
-    """The component's share of the free space farther than ``zone`` px (Chebyshev) from its
-    own shortest paths ``on_path`` (0 where no free space lies that far): near 1 for a blob
-    still filling the arena, near 0 for a band, also for a band filling a corridor that is
-    all the free space there is."""
-    far = ~ndimage.binary_dilation(on_path, np.ones((3, 3), bool), iterations=int(zone))
-    n_free = int((free & far).sum())
-    return float((comp_mask & far).sum()) / n_free if n_free else 0.0
+    pts = _densify(np.asarray(poly, float))
+    on = np.zeros(comp_mask.shape, bool)
+    cx = np.clip(np.floor(pts[:, 0]).astype(int), 0, comp_mask.shape[1] - 1)
+    cy = np.clip(np.floor(pts[:, 1]).astype(int), 0, comp_mask.shape[0] - 1)
+    on[cy, cx] = True
+    d = ndimage.distance_transform_edt(~on)
+    return float(np.percentile(d[comp_mask], 95))
 
 
 def _read(occ, opt, pair, closing):
@@ -180,12 +155,8 @@ def _summary(occ, opt, pair, closing, thin_width=THIN_WIDTH, max_spread=MAX_SPRE
     length, poly = octile_path(cm[y0:y1, x0:x1], a, b)
     out["width"] = band_width(cm)
     out["spread"] = float(cm.sum()) / opt.octile(i, j)
-    if not (out["width"] <= thin_width and out["spread"] <= max_spread):
-        return out, None
-    on_path = np.zeros_like(cm)
-    on_path[y0:y1, x0:x1] = on_shortest_paths(cm[y0:y1, x0:x1], a, b)
-    out["cover"] = cover_off_path(cm, opt.free, on_path, int(THIN_WIDTH) // 2)
-    if not out["cover"] <= max_cover:
+    out["cover"] = float(cm.sum()) / opt.free_area
+    if not (out["width"] <= thin_width and out["spread"] <= max_spread and out["cover"] <= max_cover):
         return out, None
     out["path_found"] = True
     out["octile_ratio"] = length / opt.octile(i, j)

@@ -91,35 +91,22 @@ def band_width(inner, component):
     return jnp.where(n > 0, 4.0 * jnp.sum(jnp.where(component, inner, 0.0)) / jnp.maximum(n, 1) - 2.0, INF)
 
 
-def cover_off_path(component, free, on_path, zone):
-    """As metrics.cover_off_path: the component's share of the free space farther than
-    ``zone`` (static int) px, Chebyshev, from ``on_path``; 0 where none lies that far."""
-    near = _window(on_path.astype(jnp.float32), 2 * zone + 1, lax.max, 0.0) > 0.5
-    n_free = jnp.sum(free & ~near)
-    return jnp.where(n_free > 0, jnp.sum(component & ~near) / jnp.maximum(n_free, 1), 0.0)
-
-
 def headline(occ, free_space, sources, a, b, optimal_octile, thin_width, max_spread, max_cover):
     """Dict of jnp scalars for the path between cells ``a`` and ``b`` (flat indices):
     population, area (blob mask), connected, width (the connecting component's mean band
     width, :func:`band_width`), spread (its area per px of the optimal path), cover (its
-    share of the free space away from its own shortest paths, :func:`cover_off_path`), path_found (connected and thin: width <= ``thin_width``,
+    share of the free space), path_found (connected and thin: width <= ``thin_width``,
     spread <= ``max_spread``, cover <= ``max_cover``),
     path_length (octile) and octile_ratio (inf unless a path is found).  The same reading as
     the host's :func:`~physarum_jax.stats.metrics.frame_summary`."""
-    from .metrics import PATH_TOL, THIN_WIDTH
-    zone = int(THIN_WIDTH) // 2   # static: the band half-width of the host's reading
     mask = blob_mask(occ, free_space, sources)
     d = octile_field(mask, jnp.zeros(mask.size, bool).at[a].set(True).reshape(mask.shape))
-    db = octile_field(mask, jnp.zeros(mask.size, bool).at[b].set(True).reshape(mask.shape))
     length = d.reshape(-1)[b]
     connected = jnp.isfinite(length)
-    component = jnp.isfinite(d)
-    width = jnp.where(connected, band_width(inner_distance(mask), component), INF)
-    comp = jnp.sum(component)
+    width = jnp.where(connected, band_width(inner_distance(mask), jnp.isfinite(d)), INF)
+    comp = jnp.sum(jnp.isfinite(d))
     spread = comp / optimal_octile
-    cover = cover_off_path(component, free_space | (sources > 0), component & (d + db <= length * (1 + PATH_TOL)
-                                                                                  + PATH_TOL), zone)
+    cover = comp / jnp.sum(free_space | (sources > 0))
     found = connected & (width <= thin_width) & (spread <= max_spread) & (cover <= max_cover)
     return {"population": jnp.sum(occ), "area": jnp.sum(mask), "connected": connected, "width": width,
             "spread": spread, "cover": cover,
