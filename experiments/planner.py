@@ -48,18 +48,24 @@ def arena_batches(spec, scale, source_radius):
     elif kind == "genmap":
         g, seed, d = rest.split(":")
         path, query = _generated_map(g, int(seed), int(d))
-        return [(spec, query_arenas(path, [query], source_radius, scale=scale), [query])]
+        return [(spec, query_arenas(path, [query], source_radius, scale=_scale(scale, path)), [query])]
     elif kind == "map":
         from physarum_jax.movingai import read_scen
         name, k, seed = rest.split(":")
         rows = [r for r in read_scen(BENCH / f"{name}.map.scen") if r.optimal >= 100]
         pick = sorted(np.random.default_rng(int(seed)).choice(len(rows), min(int(k), len(rows)), replace=False))
         queries = [Query(rows[i].start, rows[i].goal, rows[i].bucket, rows[i].optimal) for i in pick]
-        return [(spec, query_arenas(BENCH / f"{name}.map", queries, source_radius, scale=scale), queries)]
+        path = BENCH / f"{name}.map"
+        return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path)), queries)]
     else:
         raise SystemExit(f"planner: unknown arena spec {spec!r}")
     pts = [np.floor(a.source_points()[:2]).astype(int) for a in arenas]
     return [(spec, arenas, [Query(tuple(p[0].tolist()), tuple(p[1].tolist())) for p in pts])]
+
+
+def _scale(scale, path):
+    from physarum_jax.movingai import auto_scale, read_map
+    return auto_scale(read_map(path)) if scale == "auto" else int(scale)
 
 
 def _generated_map(kind, seed, d, folder=ROOT / "results" / "planner" / "maps"):
@@ -153,7 +159,7 @@ def main(argv=None):
     ap.add_argument("--max-steps", type=int, default=8000)
     ap.add_argument("--every", type=int, default=100)
     ap.add_argument("--seeds", type=int, default=1)
-    ap.add_argument("--scale", type=int, default=1)
+    ap.add_argument("--scale", default="1", help="lattice px per map cell, or auto (movingai.auto_scale)")
     ap.add_argument("--source-radius", type=int, default=3)
     ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--until", choices=["converged", "max-steps"], default="max-steps")

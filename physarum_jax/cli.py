@@ -169,14 +169,18 @@ def cmd_plan(args):
         raise InputError("--source-radius", f"must be in 0..32 px, got {r}")
     path = Path(args.arena)
     kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
-    if not 1 <= args.scale <= 8:
-        raise InputError("--scale", f"must be in 1..8 lattice px per map cell, got {args.scale}")
-    if args.scale > 1:
-        if not str(path).endswith(".map"):
+    from .plan import PRESETS
+    preset = PRESETS[args.preset]
+    scale = args.scale if args.scale is not None else str(preset["scale"])
+    if scale != "auto" and not (scale.isdigit() and 1 <= int(scale) <= 8):
+        raise InputError("--scale", f"must be auto or 1..8 lattice px per map cell, got {scale!r}")
+    if scale != "1" and not str(path).endswith(".map"):
+        if args.scale is not None:
             raise InputError("--scale", "is for .map arenas; draw a PNG arena at the size you want")
-        kw["scale"] = args.scale
+        scale = "1"
     if str(path).endswith(".map"):
-        from .movingai import read_map
+        from .movingai import auto_scale, read_map
+        kw["scale"] = auto_scale(read_map(path)) if scale == "auto" else int(scale)
         queries = read_queries(args, read_map(path))
         arenas = query_arenas(path, queries, r, **kw)
     else:
@@ -188,7 +192,7 @@ def cmd_plan(args):
             raise InputError(path, f"plan needs two sources, the arena has {a.n_sources}")
         pts = np.floor(a.source_points()).astype(int)
         queries, arenas = [Query(tuple(pts[0].tolist()), tuple(pts[1].tolist()))], [a]
-    overrides = _param_pairs(args.param)
+    overrides = {**preset["params"], **_param_pairs(args.param)}
     out = Path(args.out)
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
     with OutputLock(out):
@@ -202,7 +206,7 @@ def cmd_plan(args):
         from .params import make_params
         _write_manifest(out, [path, args.scen], params_to_dict(make_params(arenas[0], overrides)), seeds,
                         args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
-                        until=args.until, source_radius=r, scale=args.scale)
+                        until=args.until, source_radius=r, preset=args.preset, scale=kw.get("scale", 1))
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, summary.json, plans.png")
 
@@ -347,8 +351,12 @@ def build_parser():
     q.add_argument("--until", choices=["converged", "max-steps"], default="converged",
                    help="stop when every run's path has converged (default) or run to --max-steps")
     q.add_argument("--source-radius", type=int, default=3, help="px radius of the query source discs ")
-    q.add_argument("--scale", type=int, default=1,
-                   help="lattice px per map cell: a .map drawn k x k px per cell (lengths still in map cells)")
+    q.add_argument("--scale", default=None,
+                   help="lattice px per map cell: a .map drawn k x k px per cell (lengths still in map "
+                        "cells), or auto (from the map's corridor width); default: the preset's (paper: 1)")
+    q.add_argument("--preset", choices=["paper", "planner"], default="paper",
+                   help="paper: the appendix's values; planner: walls as field sinks and --scale auto "
+                        "(README, Planner)")
     q.add_argument("--population", type=int, help="initial agents (unset: density 0.8 of the free cells)")
     q.add_argument("--density", type=float, help="initial agents as a fraction of the free cells")
     q.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")

@@ -38,9 +38,9 @@ def diffuse(trail, damping, k=3, edge="wall", wall=None, absorption=0.0):
     beyond the lattice lies wall whose trail has decayed to 0, so trail diffusing off the edge
     is lost, as into a deep wall.  ``"mirror"``: zero flux, the total conserved at damping 1.
 
-    ``wall`` ((H, W) bool) and ``absorption`` (Params.wall_absorption): that fraction of the
-    trail on wall px is then removed, so that at 1 a wall is a sink the field does not diffuse
-    through, however thin (Jones: 0, diffusion crosses walls)."""
+    ``wall`` ((H, W) bool, Geometry.absorbing) and ``absorption`` (Params.wall_absorption):
+    that fraction of the trail on those px is then removed, so that at 1 such a wall is a sink
+    the field does not diffuse through, however thin (Jones: 0, diffusion crosses walls)."""
     out = box_sum(trail, k, "symmetric" if edge == "mirror" else "zero") * (damping / (k * k))
     if wall is None:
         return out

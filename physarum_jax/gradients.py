@@ -38,7 +38,7 @@ def replay_field(params, model, trail0, t0, occ, entered):
         i, o, e = x
         trail = field.project(trail, geom, o, params, t0 + i + 1, st.exposure_window, st.exposure_obstacles)
         trail = field.deposit(trail, e, params.deposit)
-        return field.diffuse(trail, params.damping, st.diffusion_window, st.edge, ~geom.passable,
+        return field.diffuse(trail, params.damping, st.diffusion_window, st.edge, geom.absorbing,
                              params.wall_absorption), None
 
     k = occ.shape[0]

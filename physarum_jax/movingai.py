@@ -86,6 +86,26 @@ def read_scen(path) -> list[Scenario]:
 
 
 SOURCE_RADIUS = 3   # ours: px radius of the source disc of a point query (README, Model notes)
+# Ours, chosen on the planner's training set (README, Planner): ``--scale auto`` draws a map at
+# the least k with k * corridor_width(map) >= AUTO_SCALE_WIDTH lattice px, at most AUTO_SCALE_MAX.
+AUTO_SCALE_WIDTH = 20.0
+AUTO_SCALE_MAX = 3
+
+
+def corridor_width(free) -> float:
+    """Typical corridor width of a map, in cells: twice the median distance from the medial
+    axis (skeleton) of the free space to the nearest blocked cell or the map's edge."""
+    from skimage.morphology import skeletonize
+    d = ndimage.distance_transform_edt(np.pad(free, 1))[1:-1, 1:-1]
+    sk = skeletonize(free)
+    return float(2 * np.median(d[sk])) if sk.any() else 0.0
+
+
+def auto_scale(free) -> int:
+    """The lattice scale ``--scale auto`` chooses for a map (see AUTO_SCALE_WIDTH)."""
+    w = corridor_width(free)
+    k = int(np.ceil(AUTO_SCALE_WIDTH / w)) if w > 0 else AUTO_SCALE_MAX
+    return max(1, min(AUTO_SCALE_MAX, k))
 
 
 def query_disc(free, cell, radius):

@@ -31,8 +31,8 @@ PAPER_DEFAULTS = {
     "obstacle_factor": (1.0, "ours: scale of obstacle repellent (events may change it)", (0.0, 1e6)),
     "exposure_threshold": (0.0, "6.2 exposed iff agents in 11x11 window <= this (paper: none)", (0.0, 121.0)),
     "damping": (0.9, "6.2 diffusion damping per step", (0.0, 1.0)),
-    "wall_absorption": (0.0, "ours: share of the trail on wall px removed after diffusion; 0 = Jones "
-                        "(diffusion crosses walls), 1 = walls are sinks", (0.0, 1.0)),
+    "wall_absorption": (0.0, "ours: share of the trail on wall px joined to the lattice edge removed after "
+                        "diffusion; 0 = Jones (diffusion crosses walls), 1 = such walls are sinks", (0.0, 1.0)),
     "division_interval": (10, "6.3 division test every N steps", (1, NEVER)),
     "division_min": (1.0, "6.3 divide if 9x9 count in [min, max]", (0.0, 81.0)),
     "division_max": (10.0, "6.3", (0.0, 81.0)),

@@ -29,6 +29,16 @@ class Query:
     octile_optimum: float | None = None   # from the .scen file where there is one
 
 
+# Named parameter sets for ``plan --preset``: "paper" is the appendix (params.PAPER_DEFAULTS)
+# at lattice scale 1; "planner" is what the planner's training set chose (README, Planner):
+# walls as field sinks and maps drawn at the automatic lattice scale.  ``reproduce`` always
+# uses the paper's values.
+PRESETS = {
+    "paper": {"params": {}, "scale": 1},
+    "planner": {"params": {"wall_absorption": 1.0}, "scale": "auto"},
+}
+
+
 class Convergence:
     """The stopping rule: a run has converged at snapshot k when a path is found (a thin
     network, metrics.frame_summary) at snapshots k - WINDOW + 1 .. k and its octile ratio

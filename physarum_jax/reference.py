@@ -23,7 +23,7 @@ from scipy import ndimage
 
 from .batch import BatchResult
 from .params import PAPER_DEFAULTS, make_params
-from .state import State, wall_sites
+from .state import State, border_walls, wall_sites
 
 try:  # optional: the compiled engine
     import numba
@@ -211,6 +211,7 @@ class SequentialModel:
         wall = arena.wall
         self.passable = np.ascontiguousarray(~wall)
         self.wall_edge = wall_sites(wall, wall_depth)
+        self.absorbing = border_walls(wall)
         self.obstacle = arena.obstacle
         self.source_labels = np.asarray(arena.sources)
         self.off_step = np.full(arena.n_sources + 1, np.iinfo(np.int64).max)
@@ -273,7 +274,7 @@ class SequentialModel:
         k = self.k_diff
         pad = np.pad(self.trail, k // 2, mode="symmetric" if self.edge == "mirror" else "constant")
         self.trail = ndimage.uniform_filter(pad, k, mode="constant")[k // 2:-(k // 2), k // 2:-(k // 2)] * p["damping"]
-        self.trail[~self.passable] *= 1.0 - p["wall_absorption"]
+        self.trail[self.absorbing] *= 1.0 - p["wall_absorption"]
         if s % p["division_interval"] == 0:
             self._divide()
         if s % p["removal_interval"] == 0:

@@ -21,12 +21,21 @@ class Geometry:
     wall_edge: jax.Array      # (H, W) float32: 1 at repellent sites, the wall px within
                               # Static.wall_depth (Chebyshev px) of a passable px
     obstacle: jax.Array       # (H, W) bool: exposure-mode obstacle px
+    absorbing: jax.Array      # (H, W) bool: wall px joined (8-connected) to the lattice edge, where
+                              # Params.wall_absorption acts; wall islands are not
                               # (sources are data of the run: Params.source_labels)
 
 
 def wall_sites(wall, depth=1):
     """(H, W) bool: wall px within ``depth`` (Chebyshev) px of a non-wall px."""
     return wall & ndimage.binary_dilation(~wall, structure=np.ones((3, 3), bool), iterations=depth)
+
+
+def border_walls(wall):
+    """(H, W) bool: the wall px 8-connected to a wall px on the lattice's edge."""
+    lab, _ = ndimage.label(wall, structure=np.ones((3, 3), bool))
+    rim = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    return np.isin(lab, rim[rim > 0])
 
 
 def make_geometry(arena, wall_depth=1) -> Geometry:
@@ -37,6 +46,7 @@ def make_geometry(arena, wall_depth=1) -> Geometry:
         coverable=jnp.asarray(arena.coverable),
         wall_edge=jnp.asarray(edge, jnp.float32),
         obstacle=jnp.asarray(arena.obstacle),
+        absorbing=jnp.asarray(border_walls(wall)),
     )
 
 

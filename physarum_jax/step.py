@@ -41,7 +41,7 @@ def make_step(static: Static, geom: Geometry):
         trail = own(field.deposit, trail, entered, p.deposit)
         heading = sensing.sensory_stage(trail=trail, pos=pos, heading=heading, ids=state.ids, params=p, draws=d,
                                         edge=static.edge, own=own)
-        trail = field.diffuse(trail, p.damping, static.diffusion_window, static.edge, ~geom.passable,
+        trail = field.diffuse(trail, p.damping, static.diffusion_window, static.edge, geom.absorbing,
                               p.wall_absorption)
         pos, heading, ids, next_id, alive, moved, occ, lost = population.adapt_stage(
             step=s, pos=pos, heading=heading, ids=state.ids, next_id=state.next_id, alive=state.alive, moved=moved,

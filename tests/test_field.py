@@ -86,3 +86,28 @@ def test_schedule_switches_sources_and_repellent():
     after = np.asarray(field.project(jnp.zeros((30, 30)), geom, occ, p, 5, 11))
     assert before[25, 25] == np.float32(6.375) and after[25, 25] == 0
     assert before[0, 5] == 0 and after[0, 5] == np.float32(-6.375 * 2.0)
+
+
+def test_wall_absorption_stops_diffusion_through_a_thin_wall_but_not_round_an_island():
+    """wall_absorption = 1 makes walls joined to the lattice edge field sinks: trail no longer
+    crosses a one-px wall; a wall island (not joined to the edge) keeps Jones's diffusion."""
+    from physarum_jax.state import border_walls
+    wall = np.zeros((20, 30), bool)
+    wall[:, 15] = True                       # a one-px wall from edge to edge
+    wall[8:11, 5:8] = True                   # an island
+    assert border_walls(wall)[:, 15].all() and not border_walls(wall)[8:11, 5:8].any()
+    x = np.zeros((20, 30), np.float32)
+    x[10, 14] = 100.0                        # trail beside the wall
+    run = lambda a: _diffuse_n(x, wall, a, 6)   # noqa: E731
+    assert run(0.0)[:, 16:].sum() > 0 and run(1.0)[:, 16:].sum() == 0
+    y = np.zeros((20, 30), np.float32)
+    y[9, 4] = 100.0                          # beside the island: its trail enters the island
+    assert _diffuse_n(y, wall, 1.0, 3)[8:11, 5:8].sum() > 0
+
+
+def _diffuse_n(x, wall, absorption, n):
+    from physarum_jax.state import border_walls
+    t = jnp.asarray(x)
+    for _ in range(n):
+        t = field.diffuse(t, jnp.float32(0.9), 3, "wall", jnp.asarray(border_walls(wall)), jnp.float32(absorption))
+    return np.asarray(t)
