@@ -86,3 +86,26 @@ def test_lattice_scale_measures_in_map_cells():
     assert np.kron(free, np.ones((3, 3), bool))[three.sources > 0].all()
     with pytest.raises(InputError, match="lattice scale"):
         map_arena(MAP, (1, 11), (44, 25), scale=0)
+
+
+def test_planner_preset_draws_the_map_at_its_auto_scale(tmp_path):
+    """--preset planner: walls as field sinks and the automatic lattice scale (arena.map's
+    corridors are about 12 cells wide: scale 2); lengths stay in map cells, so the optimum
+    equals the paper preset's."""
+    from physarum_jax.movingai import auto_scale, corridor_width
+    free = read_map(MAP)
+    assert 10 < corridor_width(free) < 20 and auto_scale(free) == 2
+    outs = {}
+    for preset in ("paper", "planner"):
+        out = tmp_path / preset
+        assert main(["plan", str(MAP), "--start", "1,11", "--goal", "44,25", "--max-steps", "100", "--every", "50",
+                     "--preset", preset, "--out", str(out), "--quiet"]) == 0
+        outs[preset] = json.loads((out / "plans.json").read_text())[0]
+        man = json.loads((out / "manifest.json").read_text())
+        assert man["preset"] == preset and man["scale"] == (2 if preset == "planner" else 1)
+    assert man["params"]["wall_absorption"] == 1.0
+    assert outs["planner"]["scale"] == 2 and outs["paper"]["scale"] == 1
+    assert outs["planner"]["octile_optimum"] == pytest.approx(outs["paper"]["octile_optimum"], rel=1e-12)
+    assert outs["planner"]["optimal_length"] == pytest.approx(outs["paper"]["optimal_length"], rel=1e-9)
+    assert main(["plan", str(MAP), "--start", "1,11", "--goal", "44,25", "--preset", "fast",
+                 "--out", str(tmp_path / "f")]) == 2
