@@ -159,7 +159,9 @@ def main(argv=None):
     ap.add_argument("--max-steps", type=int, default=8000)
     ap.add_argument("--every", type=int, default=100)
     ap.add_argument("--seeds", type=int, default=1)
-    ap.add_argument("--scale", default="1", help="lattice px per map cell, or auto (movingai.auto_scale)")
+    ap.add_argument("--preset", choices=["paper", "planner"], default="paper",
+                    help="plan's presets (plan.PRESETS); --scale and --param override them")
+    ap.add_argument("--scale", default=None, help="lattice px per map cell, or auto (movingai.auto_scale)")
     ap.add_argument("--source-radius", type=int, default=3)
     ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--until", choices=["converged", "max-steps"], default="max-steps")
@@ -167,7 +169,10 @@ def main(argv=None):
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--pictures", help="folder for one montage per run")
     args = ap.parse_args(argv)
-    params = {k: float(v) for k, v in (p.split("=", 1) for p in args.param)}
+    from physarum_jax.plan import PRESETS
+    preset = PRESETS[args.preset]
+    args.scale = args.scale or str(preset["scale"])
+    params = {**preset["params"], **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
     rows, table = [], {}
     for spec in args.arenas.split(","):
         got = evaluate(spec, args, params)

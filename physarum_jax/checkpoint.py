@@ -68,9 +68,9 @@ class ChunkStore:
         self._save_snaps(0, sn)
 
     def _save_snaps(self, i, sn):
-        tmp = self.dir / f"snaps_{i:04d}.tmp.npz"
-        np.savez_compressed(tmp, t=sn.t, population=sn.population, moved=sn.moved, occ=sn.occ, trail=sn.trail)
-        tmp.replace(self.dir / f"snaps_{i:04d}.npz")
+        from .io import write_atomic
+        write_atomic(self.dir / f"snaps_{i:04d}.npz", lambda tmp: np.savez_compressed(
+            tmp, t=sn.t, population=sn.population, moved=sn.moved, occ=sn.occ, trail=sn.trail))
 
     def save(self, i, state, sn):
         self._save_snaps(i + 1, sn)

@@ -26,7 +26,10 @@ def read_toml(path, what) -> dict:
         raise InputError(path, f"invalid TOML ({e})") from None
 
 
-def _atomic(path, write):
+def write_atomic(path, write):
+    """``write(tmp)`` into a temporary file beside ``path``, then rename it over ``path``: the
+    one way every output and checkpoint of the package is written (the temporary file keeps
+    ``path``'s suffix, so writers that add one, such as ``np.savez``, leave it as it is)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=path.suffix)
@@ -46,16 +49,16 @@ def _atomic(path, write):
 def write_json(path, obj):
     def w(tmp):
         Path(tmp).write_text(json.dumps(obj, indent=2, default=_default) + "\n")
-    _atomic(path, w)
+    write_atomic(path, w)
 
 
 def save_image(path, image, **kw):
     fmt = Path(path).suffix.lstrip(".").upper().replace("JPG", "JPEG")
-    _atomic(path, lambda tmp: image.save(tmp, format=fmt, **kw))
+    write_atomic(path, lambda tmp: image.save(tmp, format=fmt, **kw))
 
 
 def write_text(path, text):
-    _atomic(path, lambda tmp: Path(tmp).write_text(text))
+    write_atomic(path, lambda tmp: Path(tmp).write_text(text))
 
 
 def _default(o):

@@ -64,13 +64,12 @@ def _named_leaves(tree):
 
 
 def save_checkpoint(path, state, extra: dict | None = None):
-    """Write a state (and JSON ``extra``) atomically (tmp file then rename) to ``path`` (.npz)."""
+    """Write a state (and JSON ``extra``) atomically (io.write_atomic) to ``path`` (.npz)."""
     path = Path(path)
     arrays = {f"state{k}": v for k, v in _named_leaves(state).items()}
     arrays["meta"] = np.frombuffer(json.dumps(extra or {}).encode(), np.uint8)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **arrays)
-    tmp.replace(path)
+    from .io import write_atomic
+    write_atomic(path, lambda tmp: np.savez(tmp, **arrays))
 
 
 def load_checkpoint(path, like_state):
