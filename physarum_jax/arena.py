@@ -308,7 +308,15 @@ def arena_from_masks(kind: np.ndarray, name="<array>", **kw) -> Arena:
     mode = kw.pop("obstacle_mode", "exposure")
     cov = kw.pop("coverage", "all" if mode == "exposure" else "habitable")
     arena = Arena(name, kind.astype(np.uint8), labels.astype(np.int32), n, mode, cov)
-    pop = kw.pop("population", None)
+    pop, density = kw.pop("population", None), kw.pop("density", None)
+    n_cells = int(arena.coverable.sum())
+    if pop is not None and density is not None:
+        raise InputError("--population/--density", "give a population count or a density, not both")
     if pop is None:
-        pop = max(1, int(round(kw.pop("density", DEFAULT_DENSITY) * arena.coverable.sum())))
+        density = DEFAULT_DENSITY if density is None else density
+        if not 0 < density <= 1:
+            raise InputError("--density", f"density {density} out of range (0, 1] for {name}")
+        pop = max(1, int(round(density * n_cells)))
+    if not 1 <= pop <= n_cells:
+        raise InputError("--population", f"population {pop} out of range 1..{n_cells} (coverable cells of {name})")
     return dataclasses.replace(arena, population=int(pop), **kw)

@@ -102,6 +102,8 @@ def _cmd(args):
         res = path
         group = None
     cols = read_results(res)
+    if "seed" not in cols or not len(cols["seed"]):
+        raise InputError(res, "not a sweep's results table: no 'seed' column or no rows")
     if group is None:
         idx = list(cols).index("seed")
         group = list(cols)[:idx]

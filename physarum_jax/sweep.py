@@ -35,7 +35,8 @@ import numpy as np
 
 from .errors import InputError
 from .io import read_toml, write_json, write_text
-from .params import INT_PARAMS, check_param_overrides
+from .params import INT_PARAMS, NEVER, check_param_overrides
+from .spec import check
 
 SPEC_KEYS = {"arena", "steps", "every", "seeds", "memory_gb", "params", "grid", "random", "population"}
 METRIC_KEYS = ("final_population", "overflow", "connected", "width", "spread", "path_found", "single_path",
@@ -56,27 +57,28 @@ def load_spec(path) -> dict:
             raise InputError(path, f"unknown key {k!r}; allowed: {sorted(SPEC_KEYS)}")
     if "arena" not in spec:
         raise InputError(path, "missing 'arena'")
-    arena = (path.parent / spec["arena"]).resolve()
+    arena = (path.parent / check(path, spec["arena"], "str", "arena")).resolve()
     if not arena.exists():
         raise InputError(path, f"arena {spec['arena']!r} not found (looked for {arena})", "arena")
     spec["arena"] = str(arena)
-    for k, default in (("steps", None), ("every", 100)):
-        v = spec.get(k, default)
-        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-            raise InputError(path, f"{k} must be a positive integer, got {v!r}", k)
-        spec[k] = v
+    if "steps" not in spec:
+        raise InputError(path, "missing 'steps'")
+    spec["steps"] = check(path, spec["steps"], "int", "steps", 1, NEVER)
+    spec["every"] = check(path, spec.get("every", 100), "int", "every", 1, NEVER)
     if spec["steps"] % spec["every"]:
         raise InputError(path, f"every ({spec['every']}) must divide steps ({spec['steps']})", "every")
     seeds = spec.get("seeds", 1)
-    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds >= 1:
-        seeds = list(range(seeds))
-    if not (isinstance(seeds, list) and seeds and all(isinstance(s, int) and s >= 0 for s in seeds)):
-        raise InputError(path, f"seeds must be a count >= 1 or a list of non-negative integers, got {seeds!r}", "seeds")
+    if isinstance(seeds, list):
+        seeds = [check(path, s, "int", "seeds", 0, 2**31 - 1) for s in seeds]
+        if not seeds:
+            raise InputError(path, "seeds must not be empty", "seeds")
+    else:
+        seeds = list(range(check(path, seeds, "int", "seeds", 1, 2**31 - 1)))
     spec["seeds"] = seeds
-    mem = spec.get("memory_gb", 4.0)
-    if not isinstance(mem, (int, float)) or not mem > 0:
-        raise InputError(path, f"memory_gb must be > 0, got {mem!r}", "memory_gb")
-    spec["memory_gb"] = float(mem)
+    spec["memory_gb"] = check(path, spec.get("memory_gb", 4.0), "float", "memory_gb", 1e-3, 1e6)
+    for k in ("params", "grid", "random"):
+        if k in spec:
+            check(path, spec[k], "table", f"[{k}]")
     check_param_overrides(path, spec.get("params", {}), "[params]")
     grid = spec.get("grid", {})
     for k, vals in grid.items():
@@ -89,10 +91,9 @@ def load_spec(path) -> dict:
         for k in rnd:
             if k not in ("n", "seed", "ranges"):
                 raise InputError(path, f"unknown key {k!r} in [random]; allowed: n, seed, ranges", "[random]")
-        n = rnd.get("n")
-        if not isinstance(n, int) or n < 1:
-            raise InputError(path, f"[random].n must be a positive integer, got {n!r}", "[random].n")
-        ranges = rnd.get("ranges", {})
+        check(path, rnd.get("n"), "int", "[random].n", 1, 10**6)
+        rnd["seed"] = check(path, rnd.get("seed", 0), "int", "[random].seed", 0, 2**63 - 1)
+        ranges = check(path, rnd.get("ranges", {}), "table", "[random].ranges")
         if not ranges:
             raise InputError(path, "[random] needs ranges = { name = [lo, hi] }", "[random].ranges")
         for k, r in ranges.items():
@@ -105,8 +106,8 @@ def load_spec(path) -> dict:
         overlap = set(ranges) & set(grid)
         if overlap:
             raise InputError(path, f"{sorted(overlap)[0]!r} is both in [grid] and [random]")
-    if "population" in spec and not (isinstance(spec["population"], int) and spec["population"] >= 1):
-        raise InputError(path, f"population must be a positive integer, got {spec['population']!r}", "population")
+    if "population" in spec:
+        check(path, spec["population"], "int", "population", 1, 10**8)
     spec["_path"] = str(path)
     return spec
 
@@ -233,9 +234,17 @@ def _cell(v):
 
 def read_results(path):
     """results.csv -> dict of column name -> numpy array (empty cells are NaN)."""
-    with open(path) as f:
-        r = list(csv.reader(f))
+    try:
+        with open(path, newline="") as f:
+            r = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise InputError(path, f"cannot read a results table ({e.__class__.__name__}: {e})") from None
+    if not r or not r[0]:
+        raise InputError(path, "empty results table: expected a header row and one row per run")
     head, body = r[0], r[1:]
+    for i, row in enumerate(body, 2):
+        if len(row) != len(head):
+            raise InputError(path, f"row has {len(row)} fields, the header {len(head)}", f"line {i}")
     cols = {}
     for j, h in enumerate(head):
         vals = [row[j] for row in body]

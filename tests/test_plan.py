@@ -109,3 +109,15 @@ def test_planner_preset_draws_the_map_at_its_auto_scale(tmp_path):
     assert outs["planner"]["optimal_length"] == pytest.approx(outs["paper"]["optimal_length"], rel=1e-9)
     assert main(["plan", str(MAP), "--start", "1,11", "--goal", "44,25", "--preset", "fast",
                  "--out", str(tmp_path / "f")]) == 2
+
+
+@pytest.mark.parametrize("flag, value, msg", [("--population", "100000", "out of range 1..2054"),
+                                              ("--population", "0", "out of range 1..2054"),
+                                              ("--density", "5", "out of range (0, 1]"),
+                                              ("--density", "-1", "out of range (0, 1]")])
+def test_map_population_is_checked_before_any_work(tmp_path, capsys, flag, value, msg):
+    for cmd in (["run", str(MAP), "--steps", "10"], ["plan", str(MAP), "--max-steps", "10", "--every", "5"]):
+        out = tmp_path / cmd[0]
+        assert main(cmd + ["--start", "1,11", "--goal", "44,25", flag, value, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and msg in err[0] and "arena.map" in err[0] and not out.exists()

@@ -47,7 +47,21 @@ def test_parameter_sets(spec_dir):
     ("arena = 'tiny.png'\nsteps = 10\nevery = 5\n[grid]\nsensr = [1.0]\n", "unknown parameter 'sensr'"),
     ("arena = 'tiny.png'\nsteps = 10\nevery = 5\n[grid]\ndamping = [2.0]\n", "out of range"),
     ("arena = 'tiny.png'\nsteps = 10\nevery = 5\n[random]\nn = 2\nranges = { damping = [0.9, 0.8] }\n", "lo <= hi"),
-    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\nseeds = -1\n", "seeds must be"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\nseeds = -1\n", "must be >= 1, got -1 at seeds"),
+    ("arena = 5\nsteps = 10\n", "must be a string, got 5 at arena"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\nmemory_gb = inf\n", "must be finite.*memory_gb"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\nmemory_gb = true\n", "must be a number.*memory_gb"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\nparams = [1, 2]\n", r"must be a table.*\[params\]"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\ngrid = 'x'\n", r"must be a table.*\[grid\]"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\nseeds = [true]\n", "must be an integer, got True at seeds"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\nseeds = []\n", "must not be empty"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\n[random]\nn = 2\nseed = 'x'\nranges = { damping = [0.8, 0.9] }\n",
+     r"must be an integer.*\[random\].seed"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\n[random]\nn = 2\nseed = -1\nranges = { damping = [0.8, 0.9] }\n",
+     r"must be >= 0.*\[random\].seed"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\n[random]\nn = 2\nseed = 1.5\nranges = { damping = [0.8, 0.9] }\n",
+     r"must be an integer.*\[random\].seed"),
+    ("arena = 'tiny.png'\nsteps = 10\nevery = 5\n[random]\nn = 2\nranges = 'x'\n", r"must be a table.*ranges"),
 ])
 def test_spec_errors(spec_dir, body, msg):
     (spec_dir / "bad.toml").write_text(body)
@@ -93,3 +107,15 @@ def test_four_devices_identical_to_one(spec_dir, tmp_path):
     man = (tmp_path / "four" / "manifest.json").read_text()
     assert '"device_count": 4' in man
     assert (tmp_path / "four" / "results.csv").read_text() == Path(one).read_text()
+
+
+@pytest.mark.parametrize("content, msg", [
+    (b"", "empty results table"), (b"a,b\n1\n", "row has 1 fields, the header 2 at line 2"),
+    (bytes(range(256)), "cannot read a results table"), (b"a,b\n1,2\n", "no 'seed' column")])
+def test_study_refuses_a_bad_table_in_one_line(tmp_path, capsys, content, msg):
+    from physarum_jax.cli import main
+    (tmp_path / "r.csv").write_bytes(content)
+    assert main(["study", str(tmp_path / "r.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and msg in err[0] and "r.csv" in err[0]
+
