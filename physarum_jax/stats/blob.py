@@ -97,21 +97,11 @@ def skeleton_length(mask):
 
 def inner_distance(mask):
     """(H, W) octile distance from each cell of ``mask`` to the nearest cell outside it (cells
-    off the lattice count as outside); 0 outside.  The host twin of native.inner_distance."""
-    mask = np.asarray(mask, bool)
-    d = np.where(mask, np.inf, 0.0)
-    h, w = mask.shape
-    while True:
-        p = np.pad(d, 1, constant_values=0.0)
-        best = d.copy()
-        for dy in (-1, 0, 1):
-            for dx in (-1, 0, 1):
-                if dy or dx:
-                    best = np.minimum(best, p[1 + dy:1 + dy + h, 1 + dx:1 + dx + w] + (math.sqrt(2) if dy and dx else 1.0))
-        best = np.where(mask, best, 0.0)
-        if np.array_equal(best, d):
-            return d
-        d = best
+    off the lattice count as outside); 0 outside.  Computed by native.inner_distance (one
+    compiled min-plus relaxation per lattice shape), so host and in-jit readings agree by
+    construction; a NumPy relaxation took seconds per frame on a 512x512 map."""
+    from .native import inner_distance_host
+    return inner_distance_host(np.asarray(mask, bool))
 
 
 def band_width(component):

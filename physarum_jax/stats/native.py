@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 INF = jnp.float32(jnp.inf)
@@ -82,6 +83,14 @@ def inner_distance(mask):
     d0 = jnp.where(mask, INF, 0.0)
     d, _ = lax.while_loop(lambda c: jnp.any(c[0] != c[1]), lambda c: (relax(c[0]), c[0]), (relax(d0), d0))
     return d
+
+
+_inner_jit = jax.jit(lambda m: inner_distance(m))
+
+
+def inner_distance_host(mask):
+    """:func:`inner_distance` of a numpy mask, as float64 numpy (blob.py's host reading)."""
+    return np.asarray(_inner_jit(jnp.asarray(mask)), np.float64)
 
 
 def band_width(inner, component):
