@@ -37,6 +37,15 @@ def _write_manifest(out, inputs, params, seeds, steps, **extra):
                                                           params, seeds, steps, **extra))
 
 
+def _warn_late_events(arena, steps):
+    """One line on stderr for sidecar events scheduled after the run's last step."""
+    late = sorted({ev["step"] for ev in arena.events if ev["step"] > steps})
+    if late:
+        where = arena.sidecar or arena.path
+        print(f"physarum-jax: warning: {where}: event(s) at step {', '.join(map(str, late))} come after the last "
+              f"step ({steps}) and will not happen", file=sys.stderr)
+
+
 def _timing(res):
     """Wall seconds compiling and running (compiling is near 0 from a warm compilation cache)."""
     return {k: round(float(v), 3) for k, v in getattr(res, "timing", {}).items()}
@@ -105,6 +114,7 @@ def cmd_run(args):
     if not 0 <= args.seed0 <= 2**31 - 1 - args.seeds:
         raise InputError("--seed0", f"seeds must lie in 0..2**31-1, got first seed {args.seed0}")
     arena = load_any_arena(args.arena, args)
+    _warn_late_events(arena, args.steps)
     if args.until == "converged" and (arena.n_sources < 2 or args.engine == "sequential"):
         raise InputError("--until", "converged needs two sources and the parallel engine")
     every = args.every or max(1, args.steps // 50)

@@ -174,3 +174,12 @@ def test_parser_does_not_import_jax():
     code = ("import sys; from physarum_jax.cli import build_parser; build_parser(); "
             "bad = [m for m in ('jax', 'scipy') if m in sys.modules]; assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_events_after_the_last_step_warn_in_one_line(tmp_path, capsys):
+    from physarum_jax.testing import tiny_room
+    png = tiny_room(tmp_path, population=200)
+    (tmp_path / "tiny.toml").write_text("[arena]\npopulation = 200\n[[events]]\nstep = 500\nremove_sources = [1]\n")
+    assert main(["run", str(png), "--steps", "20", "--every", "10", "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    err = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert len(err) == 1 and "tiny.toml" in err[0] and "step 500" in err[0] and "(20)" in err[0]
