@@ -153,9 +153,26 @@ def summary(rows):
                                                           for r in rows]))}
 
 
+def markdown_table(files):
+    """Markdown rows (file, arenas, preset, scale, runs, path found, median ratio, converged,
+    holds at 2x, end/start population) from JSON files this script wrote."""
+    out = ["| file | preset | scale | runs | path found | median ratio | converged | holds at 2x | end/start agents |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for f in files:
+        d = json.loads(Path(f).read_text())
+        c, a = d["command"], d["summary"]["all"]
+        n = a["runs"]
+        ratio = "-" if a["median_ratio"] is None else f"{a['median_ratio']:.3f}"
+        held = "-" if a["holds_at_twice"] is None else f"{round(a['holds_at_twice'] * a['holds_checked'])}/{a['holds_checked']}"
+        out.append(f"| {Path(f).stem} | {c.get('preset', '-')} | {c['scale']} | {n} | {round(a['path_found'] * n)}/{n} | "
+                   f"{ratio} | {round(a['converged'] * n)}/{n} | {held} | {a['end_over_start_population']:.2f} |")
+    return "\n".join(out)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--arenas", required=True)
+    ap.add_argument("--table", nargs="+", help="print a Markdown table of these result files and stop")
+    ap.add_argument("--arenas")
     ap.add_argument("--max-steps", type=int, default=8000)
     ap.add_argument("--every", type=int, default=100)
     ap.add_argument("--seeds", type=int, default=1)
@@ -169,6 +186,11 @@ def main(argv=None):
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--pictures", help="folder for one montage per run")
     args = ap.parse_args(argv)
+    if args.table:
+        print(markdown_table(args.table))
+        return None
+    if not args.arenas:
+        ap.error("--arenas is required")
     from physarum_jax.plan import PRESETS
     preset = PRESETS[args.preset]
     args.scale = args.scale or str(preset["scale"])
