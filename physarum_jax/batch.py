@@ -20,7 +20,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from .params import Params
 from .rollout import Snapshots, make_advance, seed_keys
-from .state import State
+from .state import State, dead_heading
 
 
 def stack_params(plist) -> tuple[Params, Params]:
@@ -156,7 +156,7 @@ def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=Tr
     steps (n,) and the frames (B, n, H, W) that it has not seen yet of the group's runs
     ``first .. first + B - 1`` (and once at the end), stops a group
     early when it returns True (the result then ends at that chunk; a resumed run stops at the
-    same chunk).  ``compaction``: re-pack into capacity buckets between chunks (see
+    same chunk).  ``compaction``: re-pack into capacity buckets between segments (see
     :func:`_run_group`); results do not depend on it.  ``BatchResult.timing`` has the seconds
     spent compiling and running.
     """
@@ -203,16 +203,17 @@ def repack(state: State, capacity: int) -> State:
     # Live first, by id; the key is 64-bit so that dead slots (key 2**32 + slot) sort last.
     key = np.where(alive, ids.astype(np.int64), (1 << 32) + np.arange(alive.shape[-1]))
     order = np.argsort(key, axis=-1, kind="stable")[..., :capacity]
+    live = np.take_along_axis(alive, order, axis=-1)
     out = {}
     for f in AGENT_FIELDS:
-        x = np.take_along_axis(np.asarray(getattr(state, f)), order[..., None, :] if f in ("pos", "heading")
-                               else order, axis=-1)
-        live = np.take_along_axis(alive, order, axis=-1)
-        # Dead slots as init_state leaves them: zero, heading +x (a unit vector).
+        x = np.asarray(getattr(state, f))
+        vector = x.ndim > alive.ndim                      # pos, heading: (..., 2, C)
+        x = np.take_along_axis(x, order[..., None, :] if vector else order, axis=-1)
+        # Dead slots as init_state leaves them: zero, heading +x (state.dead_heading).
         empty = np.zeros(x.shape[:-1] + (capacity,), x.dtype)
         if f == "heading":
-            empty[..., 0, :] = 1
-        x = np.where(live[..., None, :] if f in ("pos", "heading") else live, x, empty[..., :x.shape[-1]])
+            empty[...] = dead_heading(capacity, np)
+        x = np.where(live[..., None, :] if vector else live, x, empty[..., :x.shape[-1]])
         out[f] = np.concatenate([x, empty[..., x.shape[-1]:]], -1)
     return state.replace(**out)
 
@@ -234,9 +235,9 @@ def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_fra
                ndev, desc, runners, until=None, compaction=True, timing=None, first=0) -> BatchResult:
     """One compiled batch of runs; ``runners`` caches compiled programs across groups.
 
-    With ``compaction`` the batch is re-packed between chunks into the capacity bucket of its
-    largest live population (:func:`capacity_for`), each bucket's program compiled once.  A
-    chunk that loses children for want of a slot at a reduced capacity is run again from its
+    With ``compaction`` the batch is re-packed before each segment of about COMPACT_STEPS into
+    the capacity bucket of its largest live population (:func:`capacity_for`), each bucket's
+    program compiled once.  A segment that loses children for want of a slot at a reduced capacity is run again from its
     start at the next larger bucket, so overflow happens only where it would at full capacity
     and the results equal those without compaction."""
     from .checkpoint import ChunkStore

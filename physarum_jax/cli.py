@@ -190,9 +190,10 @@ def cmd_plan(args):
         scale = "1"
     if str(path).endswith(".map"):
         from .movingai import auto_scale, read_map
-        kw["scale"] = auto_scale(read_map(path)) if scale == "auto" else int(scale)
-        queries = read_queries(args, read_map(path))
-        arenas = query_arenas(path, queries, r, **kw)
+        free = read_map(path)
+        kw["scale"] = auto_scale(free) if scale == "auto" else int(scale)
+        queries = read_queries(args, free)
+        arenas = query_arenas(path, queries, r, free=free, **kw)
     else:
         if args.start or args.goal or args.scen:
             raise InputError(path, "a PNG arena's own sources are its query; --start/--goal/--scen are for .map files")

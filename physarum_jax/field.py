@@ -15,22 +15,20 @@ def box_sum(x, k, pad_mode="zero"):
     ``pad_mode="symmetric"``: the edge is mirrored (zero-flux boundary, so a box mean conserves mass).
     """
     r = k // 2
+    zero = jnp.zeros((), x.dtype)
     if pad_mode == "symmetric":
         x = jnp.pad(x, r, mode="symmetric")
-        rows = lax.reduce_window(x, 0.0, lax.add, (k, 1), (1, 1), "VALID")
-        return lax.reduce_window(rows, 0.0, lax.add, (1, k), (1, 1), "VALID")
-    rows = lax.reduce_window(x, 0.0, lax.add, (k, 1), (1, 1), ((r, r), (0, 0)))
-    return lax.reduce_window(rows, 0.0, lax.add, (1, k), (1, 1), ((0, 0), (r, r)))
+        rows = lax.reduce_window(x, zero, lax.add, (k, 1), (1, 1), "VALID")
+        return lax.reduce_window(rows, zero, lax.add, (1, k), (1, 1), "VALID")
+    rows = lax.reduce_window(x, zero, lax.add, (k, 1), (1, 1), ((r, r), (0, 0)))
+    return lax.reduce_window(rows, zero, lax.add, (1, k), (1, 1), ((0, 0), (r, r)))
 
 
 def window_count(occ, k):
     """(H, W) float32: number of agents in the k x k window around each cell (the cell itself included).
 
     Summed in int32 (exact either way): XLA:CPU's float reduce_window ran 2x slower at k = 11."""
-    r = k // 2
-    x = occ.astype(jnp.int32)
-    rows = lax.reduce_window(x, 0, lax.add, (k, 1), (1, 1), ((r, r), (0, 0)))
-    return lax.reduce_window(rows, 0, lax.add, (1, k), (1, 1), ((0, 0), (r, r))).astype(jnp.float32)
+    return box_sum(occ.astype(jnp.int32), k).astype(jnp.float32)
 
 
 def diffuse(trail, damping, k=3, edge="wall", wall=None, absorption=0.0):

@@ -88,12 +88,13 @@ def read_queries(args, free):
     raise InputError(args.arena, "a .map needs --start X,Y --goal X,Y or --scen FILE")
 
 
-def query_arenas(path, queries, source_radius, **kw):
-    """One arena per query (the same map, its own source discs); a query that cannot be
-    connected is refused, with its optimum as infinite."""
+def query_arenas(path, queries, source_radius, free=None, **kw):
+    """One arena per query (the same map, its own source discs; ``free``: the map's free
+    cells if already read); a query that cannot be connected is refused, with its optimum as
+    infinite."""
     from .movingai import map_arena, read_map
     from .stats.geodesic import octile_length
-    free = read_map(path)
+    free = read_map(path) if free is None else free
     out = []
     for q in queries:
         a = map_arena(path, q.start, q.goal, source_radius, free=free, **kw)

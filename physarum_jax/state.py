@@ -76,9 +76,10 @@ class State:
         return jnp.sum(self.alive, axis=-1)
 
 
-def DEAD_HEADING(n):
-    """(2, n) float32 heading of empty slots: a unit vector, so that their junk stays finite."""
-    return jnp.zeros((2, n), jnp.float32).at[0].set(1.0)
+def dead_heading(n, xp=jnp):
+    """(2, n) float32 heading of empty slots (``xp``: jnp or numpy): +x, a unit vector, so that
+    their junk stays finite."""
+    return xp.stack([xp.ones(n, xp.float32), xp.zeros(n, xp.float32)])
 
 
 def init_state(key, geom: Geometry, static, params: Params, population: int) -> State:
@@ -95,7 +96,7 @@ def init_state(key, geom: Geometry, static, params: Params, population: int) -> 
     pos = jnp.zeros((2, cap), jnp.float32).at[:, :population].set(xy)
     angle = jax.random.uniform(k_head, (population,), maxval=2 * jnp.pi)
     # Padded with dead slots heading +x: nothing about the initial blob depends on the capacity.
-    heading = DEAD_HEADING(cap).at[:, :population].set(jnp.stack([jnp.cos(angle), jnp.sin(angle)]))
+    heading = dead_heading(cap).at[:, :population].set(jnp.stack([jnp.cos(angle), jnp.sin(angle)]))
     alive = jnp.arange(cap) < population
     occ = jnp.zeros(h * w, bool).at[cells].set(True).reshape(h, w)
     return State(pos=pos, heading=heading, ids=jnp.arange(cap, dtype=jnp.uint32), alive=alive,
