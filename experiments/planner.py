@@ -103,7 +103,7 @@ def evaluate(spec, args, params):
                                     args.until == "converged", params, progress=not args.quiet)
         wall = time.perf_counter() - t0
         if args.pictures:
-            _pictures(Path(args.pictures), label, arenas, rows, res)
+            _pictures(Path(args.pictures), label, arenas, rows, res, conv)
         for b, r in enumerate(rows):
             c = conv.converged[b]
             twice = None
@@ -117,20 +117,19 @@ def evaluate(spec, args, params):
     return out
 
 
-def _pictures(folder, label, arenas, rows, res, n_panels=8):
+def _pictures(folder, label, arenas, rows, res, conv, n_panels=8):
     """One montage per run: the blob at n_panels evenly spaced snapshots, titled with the
-    step, population and reading (path found / ratio), to look at before believing a ratio."""
+    step, population and reading (path found / ratio), to look at before believing a ratio.
+    The readings are the convergence rule's own (``conv.rows``), not read again."""
     from physarum_jax.io import save_image
     from physarum_jax.viz import frame_rgb, label as title, montage, upscale
-    from physarum_jax.stats.metrics import ArenaOptimum, frame_summary
     folder.mkdir(parents=True, exist_ok=True)
     for b, r in enumerate(rows):
         a = arenas[r["query"]]
-        opt = ArenaOptimum(a)
         idx = np.linspace(0, len(res.t) - 1, n_panels).round().astype(int)
         panels = []
         for i in idx:
-            f = frame_summary(res.occ[b, i], opt, (0, 1))
+            f = conv.rows[b][i]
             read = (f"r {f['octile_ratio']:.3f}" if f["path_found"] else
                     f"no path (conn {int(f['connected'])} w {f['width']:.0f} sp {f['spread']:.0f})")
             img = upscale(frame_rgb(a.kind, res.occ[b, i]), max(1, 240 // max(a.shape)))
