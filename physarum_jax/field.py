@@ -3,6 +3,7 @@
 ``trail``: (H, W) float32, attractant units (negative = repellent).
 """
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 from .params import scheduled
@@ -15,7 +16,7 @@ def box_sum(x, k, pad_mode="zero"):
     ``pad_mode="symmetric"``: the edge is mirrored (zero-flux boundary, so a box mean conserves mass).
     """
     r = k // 2
-    zero = jnp.zeros((), x.dtype)
+    zero = np.zeros((), x.dtype)   # a constant: reverse-mode autodiff needs a known init value
     if pad_mode == "symmetric":
         x = jnp.pad(x, r, mode="symmetric")
         rows = lax.reduce_window(x, zero, lax.add, (k, 1), (1, 1), "VALID")
