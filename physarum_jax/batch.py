@@ -145,7 +145,7 @@ def group_size_for(n_runs, n_devices, platform):
 
 def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=True, field_frames=False,
               progress=False, checkpoint_dir=None, n_devices=None, desc="simulate", group_size=None,
-              until=None, compaction=True) -> BatchResult:
+              until=None, compaction=True, inspect=None) -> BatchResult:
     """Run ``len(seeds)`` simulations as vmapped (and, on several devices, sharded) batches.
 
     ``params``: one Params for all, or a list (one per seed).  ``steps`` must be a multiple of
@@ -156,7 +156,8 @@ def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=Tr
     steps (n,) and the frames (B, n, H, W) that it has not seen yet of the group's runs
     ``first .. first + B - 1`` (and once at the end), stops a group
     early when it returns True (the result then ends at that chunk; a resumed run stops at the
-    same chunk).  ``compaction``: re-pack into capacity buckets between segments (see
+    same chunk).  ``inspect(state, first)``, if given, sees the (device, possibly padded and
+    compacted) batch State after each chunk; it must not change it.  ``compaction``: re-pack into capacity buckets between segments (see
     :func:`_run_group`); results do not depend on it.  ``BatchResult.timing`` has the seconds
     spent compiling and running.
     """
@@ -175,14 +176,14 @@ def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=Tr
     timing = {}
     if size >= len(seeds):
         return _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_frames, progress,
-                          checkpoint_dir, ndev, desc, {}, until, compaction, timing)
+                          checkpoint_dir, ndev, desc, {}, until, compaction, timing, 0, inspect)
     runners, parts = {}, []
     starts = range(0, len(seeds), size)
     for k, lo in enumerate(starts):
         ck = None if checkpoint_dir is None else Path(checkpoint_dir) / f"group_{k:04d}"
         parts.append(_run_group(model, plist[lo:lo + size], seeds[lo:lo + size], steps, every, chunk_steps,
                                 frames, field_frames, progress, ck, ndev, f"{desc} {k + 1}/{len(starts)}", runners,
-                                until, compaction, timing, lo))
+                                until, compaction, timing, lo, inspect))
     out = _concat(parts)
     out.timing = dict(timing)
     return out
@@ -232,7 +233,7 @@ def capacity_for(n_live, full):
 
 
 def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_frames, progress, checkpoint_dir,
-               ndev, desc, runners, until=None, compaction=True, timing=None, first=0) -> BatchResult:
+               ndev, desc, runners, until=None, compaction=True, timing=None, first=0, inspect=None) -> BatchResult:
     """One compiled batch of runs; ``runners`` caches compiled programs across groups.
 
     With ``compaction`` the batch is re-packed before each segment of about COMPACT_STEPS into
@@ -309,6 +310,8 @@ def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_fra
             raise InputError("parameters", f"the field became non-finite by step {int(state.t)}; a parameter "
                              "or event factor is too large for float32")
         snaps.append(sn)
+        if inspect is not None:
+            inspect(state, first)
         if store is not None:
             store.save(i, state, sn)
         if bar is not None:

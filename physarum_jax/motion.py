@@ -17,16 +17,32 @@ from jax import lax
 from .rng import NO_PRIORITY, agent_bits, priorities, random_directions
 
 
-def claim_sort(cells, prio, contend, n_cells):
+def claim_sort(cells, prio, contend, n_cells, *, packed=None):
     """Sort-and-claim (the reference): sort proposals by (target cell, priority); the first of
-    each run of equal targets wins.  Returns ((C,) bool winners, (n_cells,) bool claimed cells)."""
+    each run of equal targets wins.  Returns ((C,) bool winners, (n_cells,) bool claimed cells).
+
+    ``packed`` (default: whenever it fits 32 bits): sort one uint32 key, target * C + the
+    priority's rank among the C priorities, instead of the (target, priority, index) triple.
+    The order is the same (contenders' priorities are distinct); XLA:CPU sorts one operand about 7x faster
+    than three with a two-key comparator."""
     c = cells.shape[0]
-    key = jnp.where(contend, cells, n_cells).astype(jnp.int32)
-    idx = jnp.arange(c, dtype=jnp.int32)
-    sk, _, si = lax.sort((key, prio, idx), num_keys=2)
-    first = jnp.concatenate([jnp.ones(1, bool), sk[1:] != sk[:-1]]) & (sk < n_cells)
-    claimed = jnp.zeros(n_cells, bool).at[jnp.where(first, sk, n_cells)].set(True, mode="drop")
-    return jnp.zeros(c, bool).at[si].set(first), claimed
+    target = jnp.where(contend, cells, n_cells)
+    if packed is None:
+        packed = (n_cells + 1) * c <= 2 ** 32
+    if packed:
+        # Distinct among contenders (live ids are distinct); a dead slot's junk id may repeat
+        # one of them, so only contenders are entered in the inverse.
+        rank = jnp.searchsorted(lax.sort(prio), prio).astype(jnp.uint32)
+        slot_of_rank = jnp.zeros(c, jnp.int32).at[jnp.where(contend, rank, c)].set(
+            jnp.arange(c, dtype=jnp.int32), mode="drop")
+        sk = lax.sort(target.astype(jnp.uint32) * jnp.uint32(c) + rank)
+        cell = (sk // jnp.uint32(c)).astype(jnp.int32)
+        si = slot_of_rank[sk % jnp.uint32(c)]
+    else:
+        cell, _, si = lax.sort((target.astype(jnp.int32), prio, jnp.arange(c, dtype=jnp.int32)), num_keys=2)
+    first = jnp.concatenate([jnp.ones(1, bool), cell[1:] != cell[:-1]]) & (cell < n_cells)
+    claimed = jnp.zeros(n_cells, bool).at[jnp.where(first, cell, n_cells)].set(True, mode="drop")
+    return jnp.zeros(c, bool).at[jnp.where(first, si, c)].set(True, mode="drop"), claimed
 
 
 def claim_scatter(cells, prio, contend, n_cells):

@@ -35,3 +35,49 @@ def tiny_room(folder, population=600, name="tiny") -> Path:
     Image.fromarray(g).save(folder / f"{name}.png")
     (folder / f"{name}.toml").write_text(f"[arena]\npopulation = {population}\n")
     return folder / f"{name}.png"
+
+
+def invariant_violations(state, passable) -> list[str]:
+    """What is wrong with a (possibly batched) State, as lines; empty when nothing is.
+
+    Checked per run, on the host: every live agent on the lattice and on a passable cell, one
+    agent per cell, occupancy equal to the live agents' cells, a finite trail, live ids distinct
+    and below ``next_id``, the overflow count non-negative, and ``moved`` only for the living."""
+    alive = np.asarray(state.alive)
+    pos = np.asarray(state.pos)
+    occ = np.asarray(state.occ)
+    trail = np.asarray(state.trail)
+    ids = np.asarray(state.ids)
+    next_id = np.broadcast_to(np.asarray(state.next_id), alive.shape[:-1])
+    overflow = np.broadcast_to(np.asarray(state.overflow), alive.shape[:-1])
+    moved = np.asarray(state.moved)
+    passable = np.asarray(passable)
+    h, w = occ.shape[-2:]
+    lead = alive.shape[:-1]
+    bad = []
+    for b in np.ndindex(*lead):
+        where = f"run {b[0]}" if b else "run"
+        a = alive[b]
+        c = np.floor(pos[b][:, a]).astype(np.int64)
+        if not ((c[0] >= 0) & (c[0] < w) & (c[1] >= 0) & (c[1] < h)).all():
+            bad.append(f"{where}: an agent off the lattice")
+            continue
+        flat = c[1] * w + c[0]
+        if np.unique(flat).size != flat.size:
+            bad.append(f"{where}: two agents share a cell")
+        if not passable.reshape(-1)[flat].all():
+            bad.append(f"{where}: an agent on an impassable cell")
+        grid = np.zeros(h * w, bool)
+        grid[flat] = True
+        if not np.array_equal(grid.reshape(h, w), occ[b]):
+            bad.append(f"{where}: occupancy differs from the agents' cells")
+        if not np.isfinite(trail[b]).all():
+            bad.append(f"{where}: non-finite trail")
+        live_ids = ids[b][a]
+        if np.unique(live_ids).size != live_ids.size or (live_ids.size and live_ids.max() >= next_id[b]):
+            bad.append(f"{where}: live ids repeat or reach next_id")
+        if overflow[b] < 0:
+            bad.append(f"{where}: negative overflow count")
+        if moved[b][~a].any():
+            bad.append(f"{where}: a dead slot marked as moved")
+    return bad

@@ -16,7 +16,10 @@ def test_claims_identical_on_heavy_contention():
         prio = agent_bits(jnp.uint32(trial), jnp.arange(n, dtype=jnp.uint32))
         a, claimed_a = map(np.asarray, claim_sort(target, prio, contend, cells))
         b, claimed_b = map(np.asarray, claim_scatter(target, prio, contend, cells))
+        # The triple sort (used where the packed key would not fit 32 bits) agrees too.
+        c3, claimed_c = map(np.asarray, claim_sort(target, prio, contend, cells, packed=False))
         assert np.array_equal(a, b) and np.array_equal(claimed_a, claimed_b)
+        assert np.array_equal(a, c3) and np.array_equal(claimed_a, claimed_c)
         t, c, p = np.asarray(target), np.asarray(contend), np.asarray(prio)
         # The claimed grid is exactly the set of cells someone proposed (and so won).
         assert np.array_equal(np.flatnonzero(claimed_a), np.unique(t[c]))
@@ -139,3 +142,19 @@ def test_claim_rounds_let_followers_into_vacated_cells():
         (p, h, moved, new_cells, entered), _ = _motor(pos2, heading2, [11, 10, 2], passable, rounds=2, prio=prio)
         assert np.flatnonzero(np.asarray(moved)).tolist() == [0, winner]
         assert int(new_cells[winner]) == 11
+
+
+def test_sort_claim_ignores_priorities_repeated_by_non_contenders():
+    # Dead slots hold junk ids, so their priorities may repeat a live agent's: neither sort
+    # path may let a non-contender disturb that agent's claim.
+    rng = np.random.default_rng(1)
+    n, cells = 2000, 300
+    target = jnp.asarray(rng.integers(0, cells, n), jnp.int32)
+    prio = rng.integers(0, 2 ** 32 - 1, n, dtype=np.uint64).astype(np.uint32)
+    contend = rng.random(n) < 0.5
+    prio[~contend] = prio[contend][:(~contend).sum()]
+    want = claim_scatter(target, jnp.asarray(prio), jnp.asarray(contend), cells)
+    for packed in (True, False):
+        got = claim_sort(target, jnp.asarray(prio), jnp.asarray(contend), cells, packed=packed)
+        for g, w in zip(got, want):
+            assert np.array_equal(np.asarray(g), np.asarray(w))
