@@ -9,12 +9,15 @@ claim kernel, in the batch path users run (vmapped, sharded over the host device
 on).  After every ``--every`` steps the whole batch State is checked on the host
 (physarum_jax.testing.invariant_violations: one agent per cell, none on an impassable cell,
 occupancy equal to the agents' cells, finite trail, distinct live ids, ``moved`` only for the
-living) and the overflow count must never fall.  Finished configs are kept in ``--out`` and
+living) and the overflow count must never fall.  Both claims pick the same winners, so a sort
+run's final state must equal, bit for bit, the scatter run of the same seed (compared by a
+digest of every per-run field).  Finished configs are kept in ``--out`` and
 skipped on a rerun.
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -51,13 +54,17 @@ def run_config(fig_name, claim, seeds, steps, every):
     res = run_batch(model, model.params(), seeds, steps, every, chunk_steps=every, frames=False,
                     progress=True, desc=f"{fig_name}:{claim}", inspect=inspect)
     pop = res.population
+    # Per-seed digest of the final state: the two claims must give bit-identical runs.
+    digests = [hashlib.sha256(b"".join(np.ascontiguousarray(np.asarray(getattr(res.state, f))[i]).tobytes()
+                                       for f in ("pos", "heading", "ids", "alive", "occ", "trail"))).hexdigest()[:16]
+               for i in range(len(seeds))]
     return {"arena": f"arenas/{fig.arena}.png", "obstacle_mode": arena.obstacle_mode, "claim": claim,
             "agents": int(arena.population), "capacity": int(model.static.capacity), "seeds": len(seeds),
             "steps": steps, "checked_every": every, "checks": checks[0], "violations": violations[:50],
             "n_violations": len(violations), "overflow_total": int(np.asarray(res.state.overflow).sum()),
             "population_final_median": float(np.median(pop[:, -1])),
             "population_final_range": [int(pop[:, -1].min()), int(pop[:, -1].max())],
-            "wall_s": round(time.perf_counter() - t0, 1)}
+            "final_digests": digests, "wall_s": round(time.perf_counter() - t0, 1)}
 
 
 def main(argv=None):
@@ -82,6 +89,16 @@ def main(argv=None):
         text = json.dumps(done, indent=1)
         write_atomic(out, lambda tmp: Path(tmp).write_text(text))
     bad = sum(v["n_violations"] for v in done.values())
+    # Scatter-min and sort-and-claim pick the same winners, so runs of one seed must agree.
+    for key, v in done.items():
+        fig, claim, run = key.split(":")
+        for other, w in done.items():
+            o_fig, o_claim, o_run = other.split(":")
+            if claim == "sort" and o_claim == "scatter" and o_fig == fig and o_run.split("x")[1] == run.split("x")[1]:
+                n = min(len(v["final_digests"]), len(w["final_digests"]))
+                same = sum(a == b for a, b in zip(v["final_digests"][:n], w["final_digests"][:n]))
+                print(f"{key} vs {other}: {same}/{n} seeds bit-identical at the end")
+                bad += n - same
     print(f"{len(done)} configs, {sum(v['checks'] for v in done.values())} batch checks, {bad} violations")
     return 1 if bad else 0
 

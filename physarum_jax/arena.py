@@ -19,6 +19,7 @@ from PIL import Image, UnidentifiedImageError
 from scipy import ndimage
 
 from .errors import InputError
+from .spec import check
 
 HABITABLE, WALL, OBSTACLE, SOURCE = 0, 1, 2, 3
 OBSTACLE_MODES = ("exposure", "solid")
@@ -150,17 +151,9 @@ def read_grey(path: Path) -> np.ndarray:
     return r.copy()
 
 
-# Sidecar schema: section -> {key: type}.
-_ARENA_KEYS = {"obstacle_mode": str, "coverage": str, "population": int, "density": float, "sources": list}
-_EVENT_KEYS = {"step": int, "remove_sources": list, "wall_repellent": float, "obstacle_repellent": float}
-
-
-def _check_type(src, where, value, typ):
-    if typ is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if typ is int and isinstance(value, bool) or not isinstance(value, typ):
-        raise InputError(src, f"expected {typ.__name__}, got {type(value).__name__} {value!r}", where)
-    return value
+# Sidecar schema: section -> {key: spec.check kind}; ranges are checked where the value is used.
+_ARENA_KEYS = {"obstacle_mode": "str", "coverage": "str", "population": "int", "density": "float", "sources": "list"}
+_EVENT_KEYS = {"step": "int", "remove_sources": "list", "wall_repellent": "float", "obstacle_repellent": "float"}
 
 
 def load_sidecar(path: Path) -> dict:
@@ -200,7 +193,7 @@ def load_arena(path, sidecar=None, *, obstacle_mode=None, coverage=None, populat
     for key, value in sec.items():
         if key not in _ARENA_KEYS:
             raise InputError(side, f"unknown key {key!r} in [arena]; allowed: {sorted(_ARENA_KEYS)}")
-        sec[key] = _check_type(side, f"[arena].{key}", value, _ARENA_KEYS[key])
+        sec[key] = check(side, value, _ARENA_KEYS[key], f"[arena].{key}")
 
     mode = obstacle_mode or sec.get("obstacle_mode", "exposure")
     if mode not in OBSTACLE_MODES:
@@ -281,7 +274,7 @@ def _check_events(side, events, n_sources):
         for key, value in ev.items():
             if key not in _EVENT_KEYS:
                 raise InputError(side, f"unknown key {key!r}; allowed: {sorted(_EVENT_KEYS)}", where)
-            ev[key] = _check_type(side, f"{where}.{key}", value, _EVENT_KEYS[key])
+            ev[key] = check(side, value, _EVENT_KEYS[key], f"{where}.{key}")
         if "step" not in ev:
             raise InputError(side, "event has no step", where)
         if ev["step"] < 0:

@@ -31,44 +31,35 @@ import optax
 from .errors import InputError
 from .params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
 
-KEYS = {"arena": str, "steps": int, "generations": int, "pairs": int, "seeds": int, "sigma": float,
-        "learning_rate": float, "penalty": float, "heldout_seeds": int, "tune": dict, "params": dict,
-        "population": int, "seed": int}
+# key: (kind for spec.check, lo, hi, default; None = required).
+SCHEMA = {"arena": ("str", None, None, None), "steps": ("int", 1, 2 ** 31 - 1, None),
+          "generations": ("int", 1, 10 ** 6, 8), "pairs": ("int", 1, 10 ** 6, 4), "seeds": ("int", 1, 10 ** 6, 1),
+          "sigma": ("float", 1e-9, 1e3, 0.1), "learning_rate": ("float", 1e-9, 1e3, 0.1),
+          "penalty": ("float", 0.0, 1e6, 1.0), "heldout_seeds": ("int", 1, 10 ** 6, 8),
+          "population": ("int", 1, 2 ** 31 - 1, 0), "seed": ("int", 0, 2 ** 32 - 1, 0),
+          "tune": ("table", None, None, None), "params": ("table", None, None, {})}
 
 
 def load_tune_spec(path):
     from .io import read_toml
+    from .spec import check
     path = Path(path)
     spec = read_toml(path, "tune spec")
-    for k, v in spec.items():
-        if k not in KEYS:
-            raise InputError(path, f"unknown key {k!r}; allowed: {sorted(KEYS)}")
-        t = KEYS[k]
-        if t is float and isinstance(v, int):
-            v = spec[k] = float(v)
-        if not isinstance(v, t) or isinstance(v, bool):
-            raise InputError(path, f"{k} must be {t.__name__}, got {v!r}", k)
-    for k in ("arena", "steps", "tune"):
-        if k not in spec:
+    for k in spec:
+        if k not in SCHEMA:
+            raise InputError(path, f"unknown key {k!r}; allowed: {sorted(SCHEMA)}")
+    for k, (kind, lo, hi, default) in SCHEMA.items():
+        if k in spec:
+            spec[k] = check(path, spec[k], kind, k, lo, hi)
+        elif default is None:
             raise InputError(path, f"missing {k!r}")
-    spec.setdefault("generations", 8)
-    spec.setdefault("pairs", 4)
-    spec.setdefault("seeds", 1)
-    spec.setdefault("sigma", 0.1)
-    spec.setdefault("learning_rate", 0.1)
-    spec.setdefault("penalty", 1.0)
-    spec.setdefault("heldout_seeds", 8)
-    spec.setdefault("seed", 0)
-    for k in ("steps", "generations", "pairs", "seeds", "heldout_seeds"):
-        if spec[k] < 1:
-            raise InputError(path, f"{k} must be >= 1, got {spec[k]}", k)
-    if not spec["sigma"] > 0 or not spec["learning_rate"] > 0:
-        raise InputError(path, "sigma and learning_rate must be > 0")
+        elif k != "population":      # no population: the arena's own
+            spec[k] = default
     arena = (path.parent / spec["arena"]).resolve()
     if not arena.exists():
         raise InputError(path, f"arena {spec['arena']!r} not found (looked for {arena})", "arena")
     spec["arena"] = str(arena)
-    check_param_overrides(path, spec.get("params", {}), "[params]")
+    check_param_overrides(path, spec["params"], "[params]")
     if not spec["tune"]:
         raise InputError(path, "[tune] names no parameter")
     for name, d in spec["tune"].items():

@@ -59,7 +59,7 @@ remove_sources = [2]
     ("[arena]\npopulation = 999999\n", "population 999999 out of range"),
     ("[arena]\ndensity = 0\n", "density 0.0 out of range"),
     ("[arena]\nobstacle_mode = 'soft'\n", "obstacle_mode 'soft' is not one of"),
-    ("[arena]\npopulation = 'many'\n", "expected int"),
+    ("[arena]\npopulation = 'many'\n", "must be an integer"),
     ("[arena]\nsources = [[0, 0], [4, 9]]\n", r"point \(x=0, y=0\) is not on a source pixel"),
     ("[arena]\nsources = [[4, 9]]\n", "lists 1 points but the image has 2 sources"),
     ("[[events]]\nstep = 5\nremove_sources = [3]\n", "remove_sources names 3"),

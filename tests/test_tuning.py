@@ -109,3 +109,19 @@ def test_tune_spec_errors(tmp_path):
     (tmp_path / "s.toml").write_text("arena = 'x.png'\nsteps = 10\n[tune]\ndivision_interval = { lo = 1, hi = 2 }\n")
     with pytest.raises(InputError, match="not a continuous"):
         load_tune_spec(tmp_path / "s.toml")
+
+
+@pytest.mark.parametrize("line, match", [
+    ("penalty = -5.0", "must be >= 0.0, got -5.0 at penalty"), ("penalty = nan", "must be finite, got nan at penalty"),
+    ("seed = -1", "must be >= 0, got -1 at seed"), ("seed = 1.5", "must be an integer, got 1.5 at seed"),
+    ("seeds = true", "must be an integer, got True at seeds"), ("heldout_seeds = 'x'", "must be an integer, got 'x' at heldout_seeds"),
+    ("sigma = 0", "must be >= 1e-09, got 0.0 at sigma"), ("generations = 0", "must be >= 1, got 0 at generations"),
+    ("population = -3", "must be >= 1, got -3 at population"), ("params = 3", "must be a table { ... }, got 3 at params"),
+])
+def test_tune_spec_values_are_checked(tmp_path, line, match):
+    from physarum_jax.errors import InputError
+    tiny_room(tmp_path, population=300, name="x")
+    (tmp_path / "s.toml").write_text(f"arena = 'x.png'\nsteps = 10\n{line}\n[tune]\nsensor_offset = {{ lo = 3, hi = 9 }}\n")
+    with pytest.raises(InputError) as e:
+        load_tune_spec(tmp_path / "s.toml")
+    assert str(e.value) == f"{tmp_path / 's.toml'}: {match}"
