@@ -482,7 +482,7 @@ def _interrupted(console):
 
 
 def main(argv=None):
-    console = argv is None
+    console = argv is None   # the console command's Ctrl-C: console.py
     try:
         try:
             argv = _host_devices(argv)
@@ -505,4 +505,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from physarum_jax.console import main as console_main
+    sys.exit(console_main())

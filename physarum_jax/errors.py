@@ -10,3 +10,24 @@ class InputError(ValueError):
         self.where = where
         loc = f" at {where}" if where else ""
         super().__init__(f"{self.source}: {problem}{loc}")
+
+
+# Ctrl-C in the console command.  Raising KeyboardInterrupt is not safe at every moment: in a
+# garbage-collector callback (JAX has one) it is printed as "Exception ignored" and lost, and
+# during an extension module's import it can crash the interpreter.  So the handler leaves at
+# once, after removing the temporary files of writes in progress (io.write_atomic), the only
+# files that could be left half-written, and the output folder's lock file (io.OutputLock).
+REMOVE_ON_INTERRUPT: set = set()   # paths: io.write_atomic's open temporaries, held locks
+
+
+def on_sigint(signum, frame):
+    import os
+    import sys
+    for tmp in list(REMOVE_ON_INTERRUPT):
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+    print("physarum-jax: interrupted; rerun the same command to resume", file=sys.stderr, flush=True)
+    sys.stdout.flush()
+    os._exit(130)

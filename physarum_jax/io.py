@@ -12,7 +12,7 @@ if sys.version_info >= (3, 11):
 else:  # Python 3.10: the same parser, as a package
     import tomli as tomllib
 
-from .errors import InputError
+from .errors import REMOVE_ON_INTERRUPT, InputError
 
 
 def read_toml(path, what) -> dict:
@@ -34,6 +34,7 @@ def write_atomic(path, write):
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=path.suffix)
     os.close(fd)
+    REMOVE_ON_INTERRUPT.add(tmp)
     try:
         write(tmp)
         # mkstemp makes the file private (0600); give it the usual umask-governed mode.
@@ -44,6 +45,8 @@ def write_atomic(path, write):
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    finally:
+        REMOVE_ON_INTERRUPT.discard(tmp)
 
 
 def write_json(path, obj):
@@ -86,8 +89,10 @@ class OutputLock:
         except OSError:
             self.f.close()
             raise InputError(self.path.parent, "another physarum-jax process is writing into this folder") from None
+        REMOVE_ON_INTERRUPT.add(str(self.path))
         return self
 
     def __exit__(self, *exc):
-        self.f.close()
+        REMOVE_ON_INTERRUPT.discard(str(self.path))
         self.path.unlink(missing_ok=True)
+        self.f.close()

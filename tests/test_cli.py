@@ -183,3 +183,34 @@ def test_events_after_the_last_step_warn_in_one_line(tmp_path, capsys):
     assert main(["run", str(png), "--steps", "20", "--every", "10", "--out", str(tmp_path / "o"), "--quiet"]) == 0
     err = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
     assert len(err) == 1 and "tiny.toml" in err[0] and "step 500" in err[0] and "(20)" in err[0]
+
+
+@pytest.mark.parametrize("when", ["start-up", "running"])
+def test_ctrl_c_is_one_line_and_exit_130(tiny_png, tmp_path, when):
+    # The console command, interrupted during its imports or between chunks of a run.
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    out = tmp_path / "o"
+    env = {**os.environ, "PHYSARUM_JAX_CACHE": "off"}
+    proc = subprocess.Popen([sys.executable, "-m", "physarum_jax.cli", "run", str(tiny_png), "--steps", "20000",
+                             "--every", "100", "--chunk", "100", "--seeds", "1", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+    deadline = time.time() + 120
+    if when == "start-up":
+        time.sleep(0.5)
+    else:   # wait for the first finished chunk
+        while not list(out.glob("checkpoint/**/snaps_0001.npz")) and time.time() < deadline:
+            time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, (proc.returncode, err)
+    msg = "physarum-jax: interrupted; rerun the same command to resume"
+    # One line: the message, last, after nothing but progress-bar text.
+    assert err.count(msg) == 1 and err.rstrip().endswith(msg) and "Traceback" not in err, err
+    other = [ln for ln in err.replace(msg, "").replace("\r", "\n").splitlines() if ln.strip() and "chunk" not in ln]
+    assert not other, err
+    left = [p for p in out.rglob(".*")] if out.exists() else []
+    assert not left, left   # no temporary file or lock left behind
