@@ -55,6 +55,16 @@ def mesh_for(n_devices=None) -> Mesh:
     return Mesh(np.array(devs), ("batch",))
 
 
+def to_host(x):
+    """A device array as numpy.  With several processes (jax.distributed) a sharded array is
+    gathered from all of them, so each process holds the whole batch and runs the same
+    host-side logic (compaction, checkpoints, metrics) on the same values."""
+    if isinstance(x, jax.Array) and not x.is_fully_addressable:
+        from jax.experimental import multihost_utils
+        return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+    return np.asarray(x)
+
+
 def shard_batch(tree, axes, mesh):
     """Put batched leaves (axis 0) across the mesh's ``batch`` axis; replicate the rest."""
     def put(x, ax):
@@ -82,9 +92,12 @@ class Batch:
     def __post_init__(self):
         m = self.model
         sax = state_axes(self.param_axes)
-        self.init = jax.jit(jax.vmap(lambda k, p: m.init(k, p), in_axes=(0, self.param_axes), out_axes=sax))
+        # Keys travel as raw uint32 key data (keys()), so that they shard like any array.
+        self.init = jax.jit(jax.vmap(lambda k, p: m.init(jax.random.wrap_key_data(k), p),
+                                     in_axes=(0, self.param_axes), out_axes=sax))
         adv = make_advance(m.step, self.every, self.n_snaps, self.frames, self.field_frames)
-        self.advance = jax.jit(jax.vmap(adv, in_axes=(sax, 0), out_axes=(sax, snapshot_axes())))
+        self.advance = jax.jit(jax.vmap(lambda s, k: adv(s, jax.random.wrap_key_data(k)),
+                                        in_axes=(sax, 0), out_axes=(sax, snapshot_axes())))
         self.state_axes = sax
         self.timing = {} if self.timing is None else self.timing
         self._exe = {}
@@ -100,6 +113,8 @@ class Batch:
             t0 = t1
         out = self._exe[sig](*args)
         jax.block_until_ready(out)
+        if jax.process_count() > 1:   # every process gets the whole batch (see to_host)
+            out = jax.tree_util.tree_map(to_host, out)
         self.timing["run_s"] = self.timing.get("run_s", 0.0) + time.perf_counter() - t0
         return out
 
@@ -110,8 +125,9 @@ class Batch:
         return self._call("advance", self.advance, state, run_keys)
 
     def keys(self, seeds):
+        """(init, run) key data, each (B, 2) uint32 numpy, of rollout.seed_keys."""
         ks = [seed_keys(int(s)) for s in seeds]
-        return jnp.stack([k[0] for k in ks]), jnp.stack([k[1] for k in ks])
+        return tuple(np.stack([np.asarray(jax.random.key_data(k[i])) for k in ks]) for i in (0, 1))
 
 
 @dataclasses.dataclass

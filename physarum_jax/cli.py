@@ -309,6 +309,11 @@ def build_parser():
     p.add_argument("--version", action="version", version=f"physarum-jax {_version()}")
     p.add_argument("--host-devices", metavar="N",
                    help="split the CPU into N XLA devices (accepted anywhere; default: one per core)")
+    p.add_argument("--coordinator", metavar="HOST:PORT",
+                   help="several processes (jax.distributed): process 0's address; with --num-processes and "
+                        "--process-id, accepted anywhere; each process runs the same command (README, Devices)")
+    p.add_argument("--num-processes", metavar="N", help="several processes: how many")
+    p.add_argument("--process-id", metavar="K", help="several processes: this one's rank, 0 .. N-1")
     sub = p.add_subparsers(dest="cmd", required=True)
 
     r = sub.add_parser("run", help="run K seeds of one arena as a vmapped batch",
@@ -439,14 +444,23 @@ def bench_arguments(ap):
     ap.add_argument("--claims", default="scatter,sort", help="comma list of scatter, sort")
 
 
+_DISTRIBUTED = ("--coordinator", "--num-processes", "--process-id")
+
+
 def _host_devices(argv):
     """``--host-devices N`` (anywhere on the line): split the CPU into N XLA devices so that
     batches shard over them; one run per device fills the cores best (README, Performance).
-    Must act before JAX starts its backend.  Also lets ``--start -1,0`` be read as a value."""
+    Must act before JAX starts its backend.  Also lets ``--start -1,0`` be read as a value,
+    and takes the several-process options (:func:`_distributed`) from anywhere on the line."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    out, i = [], 0
+    out, i, dist = [], 0, {}
     while i < len(argv):
         tok = argv[i]
+        name = tok.split("=", 1)[0]
+        if name in _DISTRIBUTED:
+            dist[name] = tok.split("=", 1)[1] if "=" in tok else (argv[i + 1] if i + 1 < len(argv) else "")
+            i += 1 if "=" in tok else 2
+            continue
         if tok == "--host-devices" or tok.startswith("--host-devices="):
             n = tok.split("=", 1)[1] if "=" in tok else (argv[i + 1] if i + 1 < len(argv) else "")
             i += 1 if "=" in tok else 2
@@ -466,7 +480,29 @@ def _host_devices(argv):
         # Performance).  Only the CPU platform reads this flag.
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
                                    f" --xla_force_host_platform_device_count={os.cpu_count() or 1}").strip()
+    if dist:
+        _distributed(dist)
     return out
+
+
+def _distributed(opts):
+    """Join a jax.distributed job: ``jax.devices()`` then lists every process's devices and
+    batches shard over all of them (batch.to_host gives each process the whole result)."""
+    missing = [k for k in _DISTRIBUTED if not opts.get(k)]
+    if missing:
+        raise InputError(missing[0], "several processes need --coordinator, --num-processes and --process-id")
+    addr = opts["--coordinator"]
+    host, _, port = addr.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise InputError("--coordinator", f"expected HOST:PORT, got {addr!r}")
+    n, k = opts["--num-processes"], opts["--process-id"]
+    if not n.isdigit() or int(n) < 1:
+        raise InputError("--num-processes", f"expected a positive integer, got {n!r}")
+    if not k.isdigit() or int(k) >= int(n):
+        raise InputError("--process-id", f"expected an integer in 0..{int(n) - 1}, got {k!r}")
+    import jax
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")   # CPU devices across processes
+    jax.distributed.initialize(addr, num_processes=int(n), process_id=int(k))
 
 
 def _interrupted(console):

@@ -51,7 +51,8 @@ def environment() -> dict:
             versions[pkg] = None
     return {"versions": versions, "git_commit": git_commit(), "python": sys.version.split()[0],
             "platform": platform.platform(), "backend": jax.default_backend(),
-            "devices": [str(d) for d in jax.devices()], "device_count": jax.device_count()}
+            "devices": [str(d) for d in jax.devices()], "device_count": jax.device_count(),
+            "process_count": jax.process_count(), "process_index": jax.process_index()}
 
 
 def input_digests(paths) -> dict:

@@ -87,6 +87,11 @@ def test_run_on_moving_ai_map(tmp_path, capsys):
     (["optimum", str(DATA / "arena.map"), "--start", "-1,0", "--goal", "3,3"], "not a free cell"),
     (["reproduce", "fig1", "--seeds", "0", "--out", "{out}"], "--seeds"),
     (["--host-devices", "0", "run", "{png}", "--out", "{out}"], "--host-devices"),
+    (["run", "{png}", "--out", "{out}", "--coordinator", "127.0.0.1:1234"], "need --coordinator, --num-processes"),
+    (["--coordinator", "nowhere", "--num-processes", "2", "--process-id", "0", "run", "{png}", "--out", "{out}"],
+     "expected HOST:PORT"),
+    (["--coordinator", "h:1", "--num-processes", "2", "--process-id", "2", "run", "{png}", "--out", "{out}"],
+     "expected an integer in 0..1"),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(tiny_png, tmp_path, capsys, args, msg):
     f = tmp_path / "a_file"

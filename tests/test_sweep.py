@@ -119,3 +119,28 @@ def test_study_refuses_a_bad_table_in_one_line(tmp_path, capsys, content, msg):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and msg in err[0] and "r.csv" in err[0]
 
+
+
+def test_two_processes_identical_to_one(spec_dir, tmp_path):
+    # jax.distributed on loopback: two processes of one CPU device each run one sweep over the
+    # global mesh; every process writes its own (whole) table, byte-identical to one process.
+    import json
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = dict(os.environ, JAX_PLATFORMS="cpu", PHYSARUM_JAX_CACHE="off")
+    one = tmp_path / "one"
+    subprocess.run([sys.executable, "-m", "physarum_jax.cli", "--host-devices", "1", "sweep",
+                    str(spec_dir / "spec.toml"), "--out", str(one)], check=True, env=env, capture_output=True)
+    procs = [subprocess.Popen([sys.executable, "-m", "physarum_jax.cli", "sweep", str(spec_dir / "spec.toml"),
+                               "--out", str(tmp_path / f"p{k}"), "--host-devices", "1",
+                               "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(k)],
+                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for k in (0, 1)]
+    for p in procs:
+        _, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err
+    for k in (0, 1):
+        man = json.loads((tmp_path / f"p{k}" / "manifest.json").read_text())
+        assert man["process_count"] == 2 and man["process_index"] == k and man["device_count"] == 2
+        assert (tmp_path / f"p{k}" / "results.csv").read_text() == (one / "results.csv").read_text()
