@@ -27,6 +27,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from _common import SMOKE, arena_path
+from physarum_jax.results import load
 from physarum_jax.sweep import read_results, run_sweep
 
 work = Path(tempfile.mkdtemp())
@@ -51,19 +52,13 @@ print(len(cols["seed"]), "runs;", "columns:", ", ".join(list(cols)[:12]), "...")
 # ## Success rate and ratio per parameter set
 
 # %%
-keys = sorted(set(zip(cols["sensor_offset"], cols["rotation_angle"])))
-found = np.zeros((len(offsets), len(angles)))
-ratio = np.full((len(offsets), len(angles)), np.nan)
-for i, so in enumerate(offsets):
-    for j, ra in enumerate(angles):
-        sel = (cols["sensor_offset"] == so) & (cols["rotation_angle"] == ra)
-        found[i, j] = np.nanmean(cols["path_found"][sel])
-        r = cols["length_ratio"][sel]
-        if np.isfinite(r).any():
-            ratio[i, j] = np.nanmedian(r)
+df = load(work / "out")   # one row per (parameter set, seed), every resolved parameter a column
+found = df.pivot_table(index="sensor_offset", columns="rotation_angle", values="path_found", aggfunc="mean")
+ratio = df.pivot_table(index="sensor_offset", columns="rotation_angle", values="length_ratio", aggfunc="median",
+                       dropna=False).reindex_like(found)
 fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
 for a, data, title in ((ax[0], found, "path found fraction"), (ax[1], ratio, "median length ratio")):
-    im = a.imshow(data, origin="lower", cmap="viridis")
+    im = a.imshow(data.to_numpy(float), origin="lower", cmap="viridis")
     a.set_xticks(range(len(angles)), [f"{x:g}" for x in angles])
     a.set_yticks(range(len(offsets)), [f"{x:g}" for x in offsets])
     a.set_xlabel("rotation angle (deg)")
@@ -71,7 +66,7 @@ for a, data, title in ((ax[0], found, "path found fraction"), (ax[1], ratio, "me
     a.set_title(title)
     fig.colorbar(im, ax=a)
 fig.tight_layout()
-print("path found fraction:\n", found, "\nmedian ratio:\n", ratio)
+print("path found fraction:\n", found.round(3), "\nmedian ratio:\n", ratio.round(4))
 
 # %% [markdown]
 # ## Distribution of length ratios
@@ -82,13 +77,13 @@ r = cols["length_ratio"]
 ax.hist(r[np.isfinite(r)], bins=20)
 ax.set_xlabel("length ratio (blob / optimum)")
 ax.set_ylabel("runs")
+plt.show()
 print("finite ratios:", np.isfinite(r).sum(), "of", r.size, "min", np.nanmin(r) if np.isfinite(r).any() else None)
 
 # %% [markdown]
 # ## Example final frames (paper defaults vs the first grid point)
 
 # %%
-import jax
 from physarum_jax import viz
 from physarum_jax.arena import load_arena
 from physarum_jax.batch import run_batch

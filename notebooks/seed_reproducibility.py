@@ -60,5 +60,6 @@ for m in ("final_population", "length_ratio", "band_width", "hausdorff", "cleara
 fig, ax = plt.subplots(figsize=(6, 3))
 ax.plot(big.t, big.population.T, color="k", alpha=0.4)
 ax.set_xlabel("step")
-ax.set_ylabel("population")
+ax.set_ylabel("live agents")
 ax.set_title(f"{n} seeds")
+plt.show()

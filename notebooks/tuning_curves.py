@@ -59,6 +59,7 @@ for name in tuned:
     ax[1].plot(g, [h["params"][name] for h in history], label=name)
 ax[1].set_xlabel("generation")
 ax[1].legend()
+plt.show()
 
 # %%
 held = tuner.heldout(tuned)

@@ -63,7 +63,8 @@ def load(folder):
 
 
 def load_series(folder):
-    """Per-snapshot series of a ``run`` folder, long form: seed, param_id, t, metric, value."""
+    """Per-snapshot series of a ``run`` folder, long form: seed, param_id, t, metric, value
+    (float: booleans as 0/1, a missing reading as NaN)."""
     pd = _pandas()
     folder = Path(folder)
     if _kind(folder) != "run":
@@ -75,5 +76,6 @@ def load_series(folder):
         for metric, values in ser.items():
             if metric == "t":
                 continue
-            out += [{"seed": r["seed"], "param_id": 0, "t": tt, "metric": metric, "value": v} for tt, v in zip(t, values)]
-    return pd.DataFrame(out, columns=["seed", "param_id", "t", "metric", "value"])
+            out += [{"seed": r["seed"], "param_id": 0, "t": tt, "metric": metric,
+                     "value": float("nan") if v is None else float(v)} for tt, v in zip(t, values)]
+    return pd.DataFrame(out, columns=["seed", "param_id", "t", "metric", "value"]).astype({"value": float})

@@ -7,7 +7,7 @@ import pytest
 from nbclient import NotebookClient
 
 NB = Path(__file__).resolve().parents[1] / "notebooks"
-NAMES = ["path_quality", "seed_reproducibility", "tuning_curves"]
+NAMES = ["path_quality", "seed_reproducibility", "tuning_curves", "study_analysis"]
 
 
 @pytest.mark.parametrize("name", NAMES)
