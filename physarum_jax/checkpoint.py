@@ -7,13 +7,13 @@ after the last chunk; a different plan in the same directory is refused.
 from __future__ import annotations
 
 import json
-import zipfile
 from pathlib import Path
 
 import jax
 import numpy as np
 
 from .errors import InputError
+from .io import read_npz, write_text
 from .manifest import array_sha256
 from .params import array_digests, params_to_dict
 from .rollout import Snapshots, load_checkpoint, save_checkpoint
@@ -37,7 +37,7 @@ class ChunkStore:
         gives a state of ``cap`` agent slots, whose structure the saved one must have."""
         plan_file = self.dir / "plan.json"
         if not plan_file.exists():
-            plan_file.write_text(json.dumps(self.plan, indent=1))
+            write_text(plan_file, json.dumps(self.plan, indent=1))
             return None, 0, []
         try:
             old = json.loads(plan_file.read_text())
@@ -56,12 +56,11 @@ class ChunkStore:
         snaps = []
         for i in range(-1, done):
             f = self.dir / f"snaps_{i + 1:04d}.npz"
+            d = read_npz(f, "snapshots")
             try:
-                with np.load(f) as d:
-                    snaps.append(Snapshots(d["t"], d["population"], d["moved"], d["occ"], d["trail"]))
-            except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:
-                raise InputError(f, f"missing or damaged snapshots ({e.__class__.__name__}); "
-                                 "rerun with --restart to discard the checkpoint") from None
+                snaps.append(Snapshots(d["t"], d["population"], d["moved"], d["occ"], d["trail"]))
+            except KeyError as e:
+                raise InputError(f, f"damaged snapshots (no {e}); rerun with --restart to discard the checkpoint") from None
         return state, done, snaps
 
     def save_initial(self, sn):

@@ -49,6 +49,20 @@ def write_atomic(path, write):
         REMOVE_ON_INTERRUPT.discard(tmp)
 
 
+def read_npz(path, what) -> dict:
+    """Every array of an ``.npz`` file, read whole; a missing, truncated or garbage file is one
+    InputError naming ``what`` it held and the way out (``--restart``)."""
+    import zipfile
+
+    import numpy as np
+    try:
+        with np.load(path) as d:
+            return {k: d[k] for k in d.files}
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        raise InputError(path, f"missing or damaged {what} ({e.__class__.__name__}); "
+                         "rerun with --restart to discard the checkpoint") from None
+
+
 def write_json(path, obj):
     def w(tmp):
         Path(tmp).write_text(json.dumps(obj, indent=2, default=_default) + "\n")

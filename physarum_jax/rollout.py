@@ -6,7 +6,6 @@ params, seed, steps): not on chunk size, batch size or slot, or a checkpoint/res
 from __future__ import annotations
 
 import dataclasses
-import zipfile
 import json
 from pathlib import Path
 
@@ -77,23 +76,25 @@ def load_checkpoint(path, like_state):
     structure, or is a function of the checkpoint's JSON ``extra`` that returns it.
 
     Run keys are not stored: they are derived from the seeds (see :func:`seed_keys`)."""
+    from .io import read_npz
     path = Path(path)
+    data = read_npz(path, "checkpoint")
+
+    def damaged(why):
+        return InputError(path, f"damaged checkpoint ({why}); rerun with --restart to discard it")
     try:
-        data = np.load(path)
         meta = json.loads(bytes(data["meta"]).decode())
-        if callable(like_state):
-            like_state = like_state(meta)
-        names = _named_leaves(like_state)
-        leaves = []
-        for k, ref in names.items():
-            v = data[f"state{k}"]
-            if v.shape != ref.shape or v.dtype != ref.dtype:
-                raise InputError(path, f"checkpoint field {k} is {v.dtype}{v.shape}, expected {ref.dtype}{ref.shape}")
-            leaves.append(jnp.asarray(v))
-        treedef = jax.tree_util.tree_structure(like_state)
-        state = jax.tree_util.tree_unflatten(treedef, leaves)
-    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:
-        if isinstance(e, InputError):
-            raise
-        raise InputError(path, f"damaged checkpoint ({e.__class__.__name__}); rerun with --restart to discard it") from None
+    except (KeyError, UnicodeDecodeError, ValueError) as e:
+        raise damaged(f"{e.__class__.__name__} reading its meta") from None
+    if callable(like_state):
+        like_state = like_state(meta)
+    leaves = []
+    for k, ref in _named_leaves(like_state).items():
+        v = data.get(f"state{k}")
+        if v is None:
+            raise damaged(f"no field {k}")
+        if v.shape != ref.shape or v.dtype != ref.dtype:
+            raise InputError(path, f"checkpoint field {k} is {v.dtype}{v.shape}, expected {ref.dtype}{ref.shape}")
+        leaves.append(jnp.asarray(v))
+    state = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like_state), leaves)
     return state, meta

@@ -155,6 +155,14 @@ def test_resume_is_keyed_by_content_and_damage_is_one_line(tiny_png, tmp_path, c
     capsys.readouterr()
     assert main(cmd) == 2
     assert "state.npz" in capsys.readouterr().err and main(cmd + ["--restart"]) == 0
+    for damage in (b"garbage", None):     # a garbage and a missing snapshot file
+        snap = out / "checkpoint" / "snaps_0001.npz"
+        snap.write_bytes(damage) if damage else snap.unlink()
+        capsys.readouterr()
+        assert main(cmd) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "snaps_0001.npz: missing or damaged snapshots" in err[0] and "--restart" in err[0]
+        assert main(cmd + ["--restart"]) == 0
     with OutputLock(out):
         capsys.readouterr()
         assert main(cmd + ["--restart"]) == 2
