@@ -134,8 +134,10 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
         found = [r["path_found"] for r in conv.rows[b]]
         ro = c if c is not None else (max(i for i, f in enumerate(found) if f) if any(found) else None)
         unit = arenas[k].scale   # lengths and points in map cells, the lattice's px / scale
+        opt_len, opt_path = opt.pair(0, 1)
         row = {"query": k, "seed": int(s), "start": list(q.start), "goal": list(q.goal), "bucket": q.bucket,
-               "scale": unit, "octile_optimum": opt.octile(0, 1) / unit, "optimal_length": opt.pair(0, 1)[0] / unit,
+               "scale": unit, "octile_optimum": opt.octile(0, 1) / unit, "optimal_length": opt_len / unit,
+               "optimal_path": None if opt_path is None else (np.asarray(opt_path, float) / unit).tolist(),
                "converged_step": None if c is None else int(res.t[c]), "steps_run": int(res.t[-1]),
                "readout_step": None if ro is None else int(res.t[ro]),
                "path_found": False, "path_length": None, "length_ratio": None, "path": None}
@@ -186,9 +188,8 @@ def draw_plans(path, arenas, rows, result, max_panels=16):
         rgb[a.sources > 0] = 255
         im = Image.fromarray(rgb).resize((a.shape[1] * scale, a.shape[0] * scale), Image.NEAREST)
         d = ImageDraw.Draw(im)
-        opt_poly = ArenaOptimum(a).pair(0, 1)[1]
-        blob_poly = None if r["path"] is None else np.asarray(r["path"], float) * a.scale   # map cells -> px
-        for poly, colour in ((opt_poly, (80, 140, 255)), (blob_poly, (255, 60, 60))):
+        polys = [None if r[k] is None else np.asarray(r[k], float) * a.scale for k in ("optimal_path", "path")]
+        for poly, colour in zip(polys, ((80, 140, 255), (255, 60, 60))):   # map cells -> px
             if poly is not None and len(poly) > 1:
                 d.line([(float(x) * scale, float(y) * scale) for x, y in poly], fill=colour, width=max(1, scale))
         ratio = "no path" if not r["path_found"] else f"ratio {r['length_ratio']:.3f}"
