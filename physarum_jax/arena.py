@@ -13,12 +13,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+import warnings
 
-import numpy as np
 from PIL import Image, UnidentifiedImageError
+import numpy as np
 from scipy import ndimage
 
 from .errors import InputError
+from .io import read_toml
+from .params import check_param_overrides
 from .spec import check
 
 HABITABLE, WALL, OBSTACLE, SOURCE = 0, 1, 2, 3
@@ -116,7 +119,6 @@ MAX_PIXELS = 16_000_000   # ours: the largest arena read (4000 x 4000), checked 
 def read_grey(path: Path) -> np.ndarray:
     """Read a PNG as (H, W) uint8 grey levels; non-grey or transparent pixels, other formats
     named .png, and images over MAX_PIXELS are errors."""
-    import warnings
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", Image.DecompressionBombWarning)
@@ -157,7 +159,6 @@ _EVENT_KEYS = {"step": "int", "remove_sources": "list", "wall_repellent": "float
 
 
 def load_sidecar(path: Path) -> dict:
-    from .io import read_toml
     data = read_toml(path, "sidecar")
     unknown = set(data) - {"arena", "params", "events"}
     if unknown:
@@ -175,7 +176,6 @@ def load_arena(path, sidecar=None, *, obstacle_mode=None, coverage=None, populat
     """Load and validate an arena PNG and its sidecar (``<stem>.toml`` beside it, if present).
 
     Keyword arguments override the sidecar (as the CLI flags do)."""
-    from .params import check_param_overrides  # params imports nothing from here
 
     path = Path(path)
     if not path.exists():

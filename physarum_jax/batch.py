@@ -10,14 +10,20 @@ one run per device (:func:`group_size_for`).
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
+import time
+import warnings
 
 import jax
+from jax.experimental import multihost_utils
 import jax.numpy as jnp
-import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+import numpy as np
+from tqdm import tqdm
 
+from .checkpoint import ChunkStore
+from .compile_cache import ensure_cache
+from .errors import InputError
 from .params import Params
 from .rollout import Snapshots, make_advance, seed_keys
 from .state import State, dead_heading
@@ -60,7 +66,6 @@ def to_host(x):
     gathered from all of them, so each process holds the whole batch and runs the same
     host-side logic (compaction, checkpoints, metrics) on the same values."""
     if isinstance(x, jax.Array) and not x.is_fully_addressable:
-        from jax.experimental import multihost_utils
         return np.asarray(multihost_utils.process_allgather(x, tiled=True))
     return np.asarray(x)
 
@@ -177,9 +182,7 @@ def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=Tr
     :func:`_run_group`); results do not depend on it.  ``BatchResult.timing`` has the seconds
     spent compiling and running.
     """
-    from .compile_cache import ensure_cache
     ensure_cache()
-    from .errors import InputError
 
     seeds = [int(s) for s in seeds]
     if steps % every:
@@ -257,7 +260,6 @@ def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_fra
     program compiled once.  A segment that loses children for want of a slot at a reduced capacity is run again from its
     start at the next larger bucket, so overflow happens only where it would at full capacity
     and the results equal those without compaction."""
-    from .checkpoint import ChunkStore
 
     if len(seeds) < ndev:
         ndev = len(seeds)   # a batch smaller than the mesh: one run per device, no padding
@@ -266,7 +268,6 @@ def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_fra
     pbatch, axes = stack_params(pplist)
     batched = [f for f in ("division_interval", "removal_interval") if getattr(axes, f) == 0]
     if batched:   # the step tests them with lax.cond, which vmap turns into running both branches
-        import warnings
         warnings.warn(f"{', '.join(batched)} differ across the batch: every run then pays for division and removal "
                       "on every step; batch runs with equal intervals together for speed", stacklevel=3)
     n_total = steps // every
@@ -322,7 +323,6 @@ def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_fra
             parts.append(sn)
         sn = jax.tree_util.tree_map(lambda *x: np.concatenate([np.asarray(v) for v in x]), *parts)
         if not bool(jnp.all(jnp.isfinite(state.trail))):   # never yield metrics of a broken field
-            from .errors import InputError
             raise InputError("parameters", f"the field became non-finite by step {int(state.t)}; a parameter "
                              "or event factor is too large for float32")
         snaps.append(sn)
@@ -393,5 +393,4 @@ def _host_snap(state, frames, field_frames):
 def _progress(on, total, done, desc):
     if not on:
         return None
-    from tqdm import tqdm
     return tqdm(total=total, initial=done, desc=desc, unit="chunk")

@@ -22,15 +22,20 @@ import argparse
 import json
 import platform
 import statistics
+import sys
 import time
 
+from PIL import Image, ImageDraw
 import jax
 import numpy as np
-from PIL import Image, ImageDraw
 
-from .arena import classify, arena_from_masks
-from .batch import Batch, divisor_at_most, mesh_for, shard_batch, stack_params
-from .reference import has_compiler
+from .arena import arena_from_masks, classify, load_arena
+from .batch import Batch, divisor_at_most, mesh_for, run_batch, shard_batch, stack_params
+from .cli import bench_arguments
+from .errors import InputError
+from .io import write_json
+from .reference import SequentialModel, has_compiler
+from .reproduce import arena_path
 from .step import Model
 
 
@@ -98,7 +103,6 @@ def time_cases(cases, repeats):
 def time_reference(arena, steps):
     """Agent-steps/s of the sequential engine (compiled by numba where installed), one core;
     the first step (numba's compile or cache load) is not timed."""
-    from .reference import SequentialModel
     m = SequentialModel(arena, 0)
     m.step()
     t = time.perf_counter()
@@ -115,9 +119,6 @@ RUN_CASES = (("fig1", 4, 5000), ("fig7", 4, 17000))
 def time_runs(repeats, quick=False):
     """Rows of the whole-run case: per figure and compaction setting, the median over
     ``repeats`` interleaved runs of wall, compile and run seconds and live agent-steps/s."""
-    from .arena import load_arena
-    from .batch import run_batch
-    from .reproduce import arena_path
     rows = []
     for name, n_seeds, steps in RUN_CASES:
         if quick:
@@ -147,7 +148,6 @@ def time_runs(repeats, quick=False):
 
 def run(args):
     """Time the requested cases and the sequential reference; returns the JSON rows."""
-    from .errors import InputError
     steps, repeats = (50, 3) if args.quick else (100, 5)
     cases = {"a": [("a", 416, 70000, 1)], "b": [("b", 200, 24000, 1)],
              "c": [("c", 200, 24000, 8)] + ([] if args.quick else [("c", 200, 24000, 32)]),
@@ -186,13 +186,11 @@ def run(args):
         if "agent_steps_per_s" in r:
             r["speedup_vs_sequential"] = r["agent_steps_per_s"] / ref
     if args.json:
-        from .io import write_json
         write_json(args.json, results)
     return results
 
 
 def main(argv=None):
-    from .cli import bench_arguments
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     bench_arguments(ap)
     return run(ap.parse_args(argv))
@@ -201,8 +199,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    import sys
-    from .errors import InputError
     try:
         main()
     except InputError as e:

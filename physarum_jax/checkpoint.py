@@ -13,7 +13,7 @@ import jax
 import numpy as np
 
 from .errors import InputError
-from .io import read_npz, write_text
+from .io import read_npz, write_atomic, write_text
 from .manifest import array_sha256
 from .params import array_digests, params_to_dict
 from .rollout import Snapshots, load_checkpoint, save_checkpoint
@@ -67,7 +67,6 @@ class ChunkStore:
         self._save_snaps(0, sn)
 
     def _save_snaps(self, i, sn):
-        from .io import write_atomic
         write_atomic(self.dir / f"snaps_{i:04d}.npz", lambda tmp: np.savez_compressed(
             tmp, t=sn.t, population=sn.population, moved=sn.moved, occ=sn.occ, trail=sn.trail))
 

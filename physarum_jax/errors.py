@@ -1,4 +1,6 @@
 """One exception type for bad user input, so the CLI can print one clear line."""
+import os
+import sys
 
 
 class InputError(ValueError):
@@ -21,8 +23,6 @@ REMOVE_ON_INTERRUPT: set = set()   # paths: io.write_atomic's open temporaries, 
 
 
 def on_sigint(signum, frame):
-    import os
-    import sys
     for tmp in list(REMOVE_ON_INTERRUPT):
         try:
             os.unlink(tmp)

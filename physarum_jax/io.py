@@ -1,11 +1,15 @@
 """Atomic output writing: a failed run never leaves a half-written file behind."""
 from __future__ import annotations
 
+import fcntl
 import json
 import os
+from pathlib import Path
 import sys
 import tempfile
-from pathlib import Path
+import zipfile
+
+import numpy as np
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -52,9 +56,6 @@ def write_atomic(path, write):
 def read_npz(path, what) -> dict:
     """Every array of an ``.npz`` file, read whole; a missing, truncated or garbage file is one
     InputError naming ``what`` it held and the way out (``--restart``)."""
-    import zipfile
-
-    import numpy as np
     try:
         with np.load(path) as d:
             return {k: d[k] for k in d.files}
@@ -79,7 +80,6 @@ def write_text(path, text):
 
 
 def _default(o):
-    import numpy as np
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -95,7 +95,6 @@ class OutputLock:
         self.path = Path(folder) / ".lock"
 
     def __enter__(self):
-        import fcntl
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.f = open(self.path, "w")
         try:

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import hashlib
 import importlib.metadata as md
+from pathlib import Path
 import platform
 import subprocess
 import sys
-from pathlib import Path
 
+import jax
 import numpy as np
 
 PACKAGES = ("physarum-jax", "jax", "jaxlib", "numpy", "scipy", "scikit-image", "optax", "numba")
@@ -42,7 +43,6 @@ def git_commit():
 
 
 def environment() -> dict:
-    import jax
     versions = {}
     for pkg in PACKAGES:
         try:

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
+from skimage.morphology import skeletonize
 
-from .arena import HABITABLE, SOURCE, WALL, arena_from_masks
+from .arena import HABITABLE, MAX_PIXELS, SOURCE, WALL, arena_from_masks
 from .errors import InputError
 
 PASSABLE = set(".GS")
@@ -41,7 +42,6 @@ def read_map(path) -> np.ndarray:
         h, w = int(head["height"]), int(head["width"])
     except (KeyError, ValueError):
         raise InputError(path, "header lacks 'height N' / 'width N' before the 'map' line") from None
-    from .arena import MAX_PIXELS
     if h < 1 or w < 1 or h * w > MAX_PIXELS:
         raise InputError(path, f"header size {w}x{h} is not between 1x1 and {MAX_PIXELS:,} cells")
     rows = [ln.rstrip("\r\n") for ln in lines[i + 1:i + 1 + h]]
@@ -96,7 +96,6 @@ AUTO_SCALE_MAX = 2
 def corridor_width(free) -> float:
     """Typical corridor width of a map, in cells: twice the median distance from the medial
     axis (skeleton) of the free space to the nearest blocked cell or the map's edge."""
-    from skimage.morphology import skeletonize
     d = ndimage.distance_transform_edt(np.pad(free, 1))[1:-1, 1:-1]
     sk = skeletonize(free)
     return float(2 * np.median(d[sk])) if sk.any() else 0.0

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import InputError
+from .manifest import array_sha256
 
 NEVER = np.iinfo(np.int32).max  # step at which a never-happening event happens
 
@@ -148,7 +149,6 @@ def params_to_dict(p: Params) -> dict:
 
 def array_digests(p: Params) -> dict:
     """sha256 of every non-scalar field (sources, event schedules): keys a resume by content."""
-    from .manifest import array_sha256
     return {f.name: array_sha256(getattr(p, f.name)) for f in dataclasses.fields(p) if f.name not in PAPER_DEFAULTS}
 
 

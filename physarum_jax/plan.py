@@ -13,10 +13,18 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from PIL import Image, ImageDraw
 import numpy as np
 
+from .batch import run_batch
 from .errors import InputError
+from .io import save_image
+from .movingai import map_arena, parse_xy, read_map, read_scen
+from .params import make_params
+from .stats.geodesic import octile_length
 from .stats.metrics import CONVERGED_TOL, ArenaOptimum, frame_summary, path_metrics
+from .step import Model
+from .viz import label, montage
 
 WINDOW = 5   # ours: snapshots a path must hold, ratio within CONVERGED_TOL, to count as converged
 
@@ -69,9 +77,7 @@ class Convergence:
 
 def read_queries(args, free):
     """The queries of a ``plan`` command line (a .map's --start/--goal or --scen rows)."""
-    from .movingai import parse_xy
     if args.scen:
-        from .movingai import read_scen
         rows = read_scen(args.scen)
         rows = [r for r in rows if r.optimal >= args.min_length]
         if not rows:
@@ -92,8 +98,6 @@ def query_arenas(path, queries, source_radius, free=None, **kw):
     """One arena per query (the same map, its own source discs; ``free``: the map's free
     cells if already read); a query that cannot be connected is refused, with its optimum as
     infinite."""
-    from .movingai import map_arena, read_map
-    from .stats.geodesic import octile_length
     free = read_map(path) if free is None else free
     out = []
     for q in queries:
@@ -107,9 +111,6 @@ def query_arenas(path, queries, source_radius, free=None, **kw):
 def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, params=None, progress=True,
               checkpoint_dir=None, chunk_steps=None, window=WINDOW):
     """Run every (query, seed) as one batch; returns (rows, result, convergence)."""
-    from .batch import run_batch
-    from .params import make_params
-    from .step import Model
     model = Model.build(arenas[0])
     plist, run_seeds, opts, pairs, qi = [], [], [], [], []
     optima = [ArenaOptimum(a) for a in arenas]
@@ -169,10 +170,7 @@ def summarise(rows):
 def draw_plans(path, arenas, rows, result, max_panels=16):
     """plans.png: for the first seed of each query, the map with the blob at the readout
     (yellow), the optimal path (blue) and the blob's path (red)."""
-    from PIL import Image, ImageDraw
 
-    from .io import save_image
-    from .viz import label, montage
     panels, seen = [], set()
     for b, r in enumerate(rows):
         if r["query"] in seen or len(panels) >= max_panels:

@@ -15,11 +15,14 @@ The sensory stage reads a trail that nothing changes during it, so its order doe
 """
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
 import math
+import multiprocessing
 
 import jax
 import numpy as np
 from scipy import ndimage
+from tqdm import tqdm
 
 from .batch import BatchResult
 from .params import PAPER_DEFAULTS, make_params
@@ -338,11 +341,8 @@ def run_sequential(arena, seeds, steps, every, params: dict | None = None, *, pr
     jobs = [(arena, s, steps, every, params, frames, model_kw) for s in seeds]
     bar = None
     if progress:
-        from tqdm import tqdm
         bar = tqdm(total=len(seeds), desc=desc, unit="run")
     if workers > 1 and len(seeds) > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
         ctx = multiprocessing.get_context("spawn")   # JAX's threads do not survive fork
         with ProcessPoolExecutor(min(workers, len(seeds)), mp_context=ctx) as ex:
             futs = [ex.submit(_run_one, *j) for j in jobs]

@@ -10,25 +10,28 @@ seed) and summary.json (the figure's outcome measures over seeds).
 from __future__ import annotations
 
 import dataclasses
+from importlib.resources import files
 import json
 import math
-import time
 from pathlib import Path
+import time
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .arena import load_arena
 from .batch import run_batch
+from .errors import InputError
 from .io import write_json
 from .report import json_safe, seed_metrics, write_pictures
 from .stats.metrics import ArenaOptimum, path_metrics
 from .step import Model
 
+
 def arena_path(name):
     """The packaged figure arena ``name`` (``arenas/NAME.png`` with its sidecar), as a path;
     an installed wheel carries them as package data (``physarum_jax.arenas``)."""
-    from importlib.resources import files
     try:
         base = files("physarum_jax.arenas")
     except ModuleNotFoundError:   # a source tree (editable install): the top-level arenas/
@@ -82,7 +85,6 @@ def _median(xs):
 
 def _slice(res, lo, hi):
     """Runs lo..hi of a batch result (for figures that run several arms side by side)."""
-    import jax
     state = jax.tree_util.tree_map(lambda x, ax: x[lo:hi] if ax == 0 else x, res.state, res.state_axes,
                                    is_leaf=lambda x: x is None)
     return dataclasses.replace(res, seeds=res.seeds[lo:hi], state=state, population=res.population[lo:hi],
@@ -178,7 +180,6 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
 
 
 def _cmd(args):
-    from .errors import InputError
     seeds = args.seeds if args.seeds is not None else (2 if args.quick else 16)
     if seeds < 1:
         raise InputError("--seeds", f"must be >= 1, got {seeds}")

@@ -10,11 +10,12 @@ import json
 from pathlib import Path
 
 import jax
+from jax import lax
 import jax.numpy as jnp
 import numpy as np
-from jax import lax
 
 from .errors import InputError
+from .io import read_npz, write_atomic
 from .state import State
 
 
@@ -67,7 +68,6 @@ def save_checkpoint(path, state, extra: dict | None = None):
     path = Path(path)
     arrays = {f"state{k}": v for k, v in _named_leaves(state).items()}
     arrays["meta"] = np.frombuffer(json.dumps(extra or {}).encode(), np.uint8)
-    from .io import write_atomic
     write_atomic(path, lambda tmp: np.savez(tmp, **arrays))
 
 
@@ -76,7 +76,6 @@ def load_checkpoint(path, like_state):
     structure, or is a function of the checkpoint's JSON ``extra`` that returns it.
 
     Run keys are not stored: they are derived from the seeds (see :func:`seed_keys`)."""
-    from .io import read_npz
     path = Path(path)
     data = read_npz(path, "checkpoint")
 

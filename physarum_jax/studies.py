@@ -3,14 +3,16 @@ intervals, and how many seeds a given interval width needs."""
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
+import sys
 
 import numpy as np
 from scipy import stats
 
 from .errors import InputError
-
+from .io import write_json
+from .report import json_safe
+from .sweep import load_spec, read_results, run_sweep
 
 FEW_SEEDS = 5   # below this, intervals are shown with a warning: they say little
 
@@ -86,9 +88,6 @@ def seed_study(cols: dict, group_by=(), metrics=None, width=None, level=0.95) ->
 
 
 def _cmd(args):
-    from .io import write_json
-    from .report import json_safe
-    from .sweep import load_spec, read_results, run_sweep
     path = Path(args.results)
     if path.suffix == ".toml":
         if not args.out:

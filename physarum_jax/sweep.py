@@ -32,11 +32,18 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from tqdm import tqdm
 
+from .arena import load_arena
+from .batch import group_size_for, run_batch
 from .errors import InputError
 from .io import read_toml, write_json, write_text
-from .params import INT_PARAMS, NEVER, check_param_overrides
+from .manifest import environment, file_sha256, input_digests
+from .params import INT_PARAMS, NEVER, check_param_overrides, params_to_dict
+from .report import json_safe, seed_metrics
 from .spec import check
+from .stats.metrics import ArenaOptimum
+from .step import Model
 
 SPEC_KEYS = {"arena", "steps", "every", "seeds", "memory_gb", "params", "grid", "random", "population"}
 METRIC_KEYS = ("final_population", "overflow", "connected", "width", "spread", "path_found", "single_path",
@@ -131,8 +138,6 @@ def run_bytes(static, n_snaps) -> int:
 
 
 def manifest(spec, model, n_rows, chunk):
-    from .manifest import environment, file_sha256, input_digests
-    from .params import params_to_dict
     sidecar = model.arena.sidecar
     return {"spec": {k: v for k, v in spec.items() if not k.startswith("_")}, **environment(),
             "inputs": input_digests([spec.get("_path"), spec["arena"], sidecar]),
@@ -151,12 +156,6 @@ def _spec_hash(spec):
 
 def run_sweep(spec_path, out, progress=True, n_devices=None, chunk=None) -> Path:
     """Run (or resume) a sweep; returns the path of ``results.csv``."""
-    from .arena import load_arena
-    from .batch import group_size_for, run_batch
-    from .report import json_safe
-    from .stats.metrics import ArenaOptimum
-    from .step import Model
-    from .report import seed_metrics
 
     spec = load_spec(spec_path)
     out = Path(out)
@@ -187,7 +186,6 @@ def run_sweep(spec_path, out, progress=True, n_devices=None, chunk=None) -> Path
     n_chunks = math.ceil(len(rows) / chunk)
     bar = None
     if progress:
-        from tqdm import tqdm
         bar = tqdm(total=n_chunks, desc="sweep", unit="chunk")
     header = swept + ["seed"] + list(METRIC_KEYS)
     for c in range(n_chunks):

@@ -25,11 +25,21 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+from jax.scipy.stats import rankdata
 import numpy as np
 import optax
+from tqdm import tqdm
 
+from .arena import load_arena
+from .batch import run_batch
 from .errors import InputError
+from .io import read_toml, write_json
 from .params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
+from .report import seed_metrics
+from .spec import check
+from .stats.metrics import ArenaOptimum
+from .stats.native import make_headline
+from .step import Model
 
 # key: (kind for spec.check, lo, hi, default; None = required).
 SCHEMA = {"arena": ("str", None, None, None), "steps": ("int", 1, 2 ** 31 - 1, None),
@@ -41,8 +51,6 @@ SCHEMA = {"arena": ("str", None, None, None), "steps": ("int", 1, 2 ** 31 - 1, N
 
 
 def load_tune_spec(path):
-    from .io import read_toml
-    from .spec import check
     path = Path(path)
     spec = read_toml(path, "tune spec")
     for k in spec:
@@ -79,7 +87,6 @@ def load_tune_spec(path):
 def centred_ranks(x):
     """Ranks scaled to [-0.5, 0.5] (fitness shaping); tied values share their mean rank, so
     equal objectives carry no signal (all ties: all zero, and the ES step is zero)."""
-    from jax.scipy.stats import rankdata
     return (rankdata(x, method="average").astype(jnp.float32) - 1.0) / (x.size - 1) - 0.5
 
 
@@ -92,9 +99,6 @@ def es_gradient(objective, eps, sigma):
 
 class Tuner:
     def __init__(self, spec):
-        from .arena import load_arena
-        from .stats.native import make_headline
-        from .step import Model
         self.spec = spec
         self.arena = load_arena(spec["arena"], population=spec.get("population"))
         self.model = Model.build(self.arena)
@@ -109,7 +113,6 @@ class Tuner:
 
     def objective(self, param_dicts, seeds, frames=False):
         """Objective per run (lower is better) from native metrics of the final states."""
-        from .batch import run_batch
         base = self.spec.get("params", {})
         plist = [self.model.params({**base, **d}) for d in param_dicts]
         res = run_batch(self.model, plist, seeds, self.spec["steps"], self.spec["steps"], frames=frames)
@@ -128,7 +131,6 @@ class Tuner:
         history = []
         it = range(s["generations"])
         if progress:
-            from tqdm import tqdm
             it = tqdm(it, desc="tune", unit="gen")
         for g in it:
             eps = rng.standard_normal((s["pairs"], d)).astype(np.float32)
@@ -150,8 +152,6 @@ class Tuner:
 
     def heldout(self, tuned: dict):
         """Defaults vs tuned on held-out seeds: native objective and host Euclidean metrics."""
-        from .report import seed_metrics
-        from .stats.metrics import ArenaOptimum
         n = self.spec["heldout_seeds"]
         seeds = list(range(10**6, 10**6 + n))   # never drawn in training (those are random 31-bit)
         defaults = {k: self.spec["tune"][k]["init"] for k in self.names}
@@ -170,7 +170,6 @@ class Tuner:
 
 
 def _cmd(args):
-    from .io import write_json
     spec = load_tune_spec(args.spec)
     tuner = Tuner(spec)
     out = Path(args.out)

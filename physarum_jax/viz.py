@@ -1,10 +1,11 @@
 """Pictures: arena + blob frames, montages, GIFs and the gamma-corrected gradient field."""
 from __future__ import annotations
 
-import numpy as np
 from PIL import Image, ImageDraw
+import numpy as np
 
 from .arena import HABITABLE, OBSTACLE, SOURCE, WALL
+from .io import save_image
 
 _ARENA_GREY = {HABITABLE: 0, WALL: 90, OBSTACLE: 170, SOURCE: 255}
 BLOB = np.array([255, 200, 40], np.uint8)   # agents drawn in amber over the grey arena
@@ -57,6 +58,5 @@ def montage(panels, cols) -> Image.Image:
 
 
 def save_gif(frames, path, ms=80):
-    from .io import save_image
     ims = [Image.fromarray(f) if isinstance(f, np.ndarray) else f for f in frames]
     save_image(path, ims[0], save_all=True, append_images=ims[1:], duration=ms, loop=0)

@@ -14,6 +14,8 @@ import numpy as np
 from scipy import ndimage, sparse
 from skimage.morphology import skeletonize
 
+from .native import inner_distance_host
+
 _SQ3 = np.ones((3, 3), bool)
 _FOUR = ndimage.generate_binary_structure(2, 1)
 
@@ -100,7 +102,6 @@ def inner_distance(mask):
     off the lattice count as outside); 0 outside.  Computed by native.inner_distance (one
     compiled min-plus relaxation per lattice shape), so host and in-jit readings agree by
     construction; a NumPy relaxation took seconds per frame on a 512x512 map."""
-    from .native import inner_distance_host
     return inner_distance_host(np.asarray(mask, bool))
 
 

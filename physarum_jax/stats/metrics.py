@@ -15,25 +15,8 @@ from scipy.sparse.csgraph import minimum_spanning_tree
 from scipy.spatial.distance import directed_hausdorff
 
 from .blob import band_width, blob_mask, components, loops, skeleton_length, source_components
-from .geodesic import Geodesic, octile_path
-
-# Ours: a blob "holds a single path" when 95 % of its connecting component lies within this
-# many px of that component's own shortest path (no filled arena, no pseudopodia) and it has
-# no loop.  The paper's final bands are a few px wide.
-SINGLE_PATH_RADIUS = 12.0
-
-CONVERGED_TOL = 0.005   # converged: ratio changes by < 0.5 % for the rest of the run
-
-# Ours: a blob holds a path only as a thin network: the mean band width of its connecting
-# component (blob.band_width: from each cell's distance to the outside, so loops and branches
-# a band wide pass, as in Fig. 6) is at most this many px.  A filled or barely shrunk blob
-# scores about the arena's breadth.  The component also holds at most MAX_SPREAD px of area
-# per px of the optimal path and at most MAX_COVER of the free space, which a blob filling
-# an obstacle field or a small map (thin between the obstacles) fails.  Chosen on the
-# training arenas (README, Model notes).
-THIN_WIDTH = 16.0
-MAX_SPREAD = 40.0
-MAX_COVER = 0.3
+from .geodesic import Geodesic, octile_length, octile_path
+from .thresholds import CONVERGED_TOL, MAX_COVER, MAX_SPREAD, SINGLE_PATH_RADIUS, THIN_WIDTH
 
 
 class ArenaOptimum:
@@ -59,7 +42,6 @@ class ArenaOptimum:
         at a lattice scale k is measured on the map itself (its cells), times k."""
         key = ("octile", i, j)
         if key not in self._pairs:
-            from .geodesic import octile_length
             k = self.arena.scale
             a, b = (tuple(int(v) for v in np.floor(self.points[m] / k)) for m in (i, j))
             free = self.arena.free_space[k // 2::k, k // 2::k] if k > 1 else self.arena.free_space

@@ -2,7 +2,7 @@
 
 Same blob mask as blob.py (3x3 closing, free space, sources added) and 4-connectivity, and
 the same reading as the host's ``frame_summary``: a path is found only where the blob joins
-the pair's source points as a thin network (metrics.THIN_WIDTH).  Path length here is the
+the pair's source points as a thin network (thresholds.THIN_WIDTH).  Path length here is the
 **octile** metric (min-plus relaxation on the 8-neighbour graph with no corner cutting),
 tested equal to the host's exact Dijkstra on the same mask.  Sources are 0-based, as on the
 host.
@@ -10,9 +10,11 @@ host.
 from __future__ import annotations
 
 import jax
+from jax import lax
 import jax.numpy as jnp
 import numpy as np
-from jax import lax
+
+from .thresholds import MAX_COVER, MAX_SPREAD, THIN_WIDTH
 
 INF = jnp.float32(jnp.inf)
 SQRT2 = jnp.float32(2.0 ** 0.5)
@@ -126,7 +128,6 @@ def headline(occ, free_space, sources, a, b, optimal_octile, thin_width, max_spr
 def make_headline(arena, pair=(0, 1), thin_width=None, max_spread=None, max_cover=None):
     """``f(occ) -> dict`` of :func:`headline` for one arena, between the cells of the pair's
     source points (0-based sources, as on the host); the octile optimum is computed once."""
-    from .metrics import MAX_COVER, MAX_SPREAD, THIN_WIDTH
     fs = jnp.asarray(arena.free_space)
     src = jnp.asarray(arena.sources)
     w = arena.shape[1]
