@@ -32,7 +32,7 @@ def main():
     plist, seeds = [], []
     for f in arms.values():
         for s in range(a.seeds):
-            plist.append(dataclasses.replace(base, wall_event_factor=jnp.asarray(f, jnp.float32)))
+            plist.append(dataclasses.replace(base, events=dataclasses.replace(base.events, wall_factor=jnp.asarray(f, jnp.float32))))
             seeds.append(s)
     r = run_batch(model, plist, seeds, 10000, 2500)
     for i, lab in enumerate(arms):

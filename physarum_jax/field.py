@@ -54,13 +54,13 @@ def exposed_obstacles(geom, occ, params, k):
 def project(trail, geom, occ, params, step, exposure_window, exposure_obstacles=True):
     """Add this step's stimuli: attractant at active sources, repellent at wall edges and obstacles.
     ``exposure_obstacles`` (static) False skips the exposure test for arenas that have none."""
-    active = jnp.concatenate([jnp.zeros(1, bool), step < params.source_off_step])
+    active = jnp.concatenate([jnp.zeros(1, bool), step < params.events.source_off])
     trail = trail + jnp.where(active[params.source_labels], params.source_strength, 0.0)
-    wall_f = scheduled(params.wall_factor, params.wall_event_step, params.wall_event_factor, step)
+    wall_f = scheduled(params.wall_factor, params.events.wall_step, params.events.wall_factor, step)
     trail = trail + geom.wall_edge * (params.wall_strength * wall_f)
     if not exposure_obstacles:
         return trail
-    obst_f = scheduled(params.obstacle_factor, params.obstacle_event_step, params.obstacle_event_factor, step)
+    obst_f = scheduled(params.obstacle_factor, params.events.obstacle_step, params.events.obstacle_factor, step)
     exposed = exposed_obstacles(geom, occ, params, exposure_window)
     obst = jnp.where(exposed, params.obstacle_exposed, params.obstacle_covered) * obst_f
     return trail + jnp.where(geom.obstacle, obst, 0.0)

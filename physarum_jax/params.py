@@ -47,6 +47,19 @@ INT_PARAMS = {"division_interval", "removal_interval"}
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
+class Schedule:
+    """The sidecar's events as data, applied inside the compiled rollout (field.project).
+    Steps are 1-based step numbers; NEVER pads an empty list."""
+
+    source_off: jax.Array       # (S,) int32: step from which source k (1-based k = index + 1) projects nothing
+    wall_step: jax.Array        # (E,) int32, ascending
+    wall_factor: jax.Array      # (E,) float32: Params.wall_factor from that step on
+    obstacle_step: jax.Array    # (E,) int32, ascending
+    obstacle_factor: jax.Array  # (E,) float32: Params.obstacle_factor from that step on
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
 class Params:
     """Traced parameters.  Scalars are float32 (intervals int32); schedules are per-arena arrays.
 
@@ -76,12 +89,7 @@ class Params:
     random_side: jax.Array
     # Sources (data, so that K queries on one arena run as one vmapped batch).
     source_labels: jax.Array         # (H, W) int32: 0 none, k = source k (1-based)
-    # Event schedule (data from the sidecar, applied inside the compiled rollout).
-    source_off_step: jax.Array       # (S,) int32: step from which source k projects nothing
-    wall_event_step: jax.Array       # (E,) int32, ascending; NEVER pads
-    wall_event_factor: jax.Array     # (E,) float32: wall_factor from that step on
-    obstacle_event_step: jax.Array   # (E,) int32
-    obstacle_event_factor: jax.Array  # (E,) float32
+    events: Schedule
 
 
 SCALAR_FIELDS = tuple(PAPER_DEFAULTS)
@@ -111,10 +119,10 @@ def make_params(arena=None, overrides: dict | None = None, src="parameters") -> 
         check_param_overrides(src, overrides, where="")
         values.update(overrides)
     scal = {k: jnp.asarray(v, jnp.int32 if k in INT_PARAMS else jnp.float32) for k, v in values.items()}
-    return Params(**scal, source_labels=jnp.asarray(labels, jnp.int32), **schedule_arrays(events, n_sources))
+    return Params(**scal, source_labels=jnp.asarray(labels, jnp.int32), events=make_schedule(events, n_sources))
 
 
-def schedule_arrays(events, n_sources):
+def make_schedule(events, n_sources) -> Schedule:
     off = np.full(n_sources, NEVER, np.int32)
     wall, obst = [], []
     for ev in events:
@@ -131,8 +139,7 @@ def schedule_arrays(events, n_sources):
 
     ws, wf = pad(wall)
     os_, of = pad(obst)
-    return dict(source_off_step=jnp.asarray(off), wall_event_step=ws, wall_event_factor=wf,
-                obstacle_event_step=os_, obstacle_event_factor=of)
+    return Schedule(source_off=jnp.asarray(off), wall_step=ws, wall_factor=wf, obstacle_step=os_, obstacle_factor=of)
 
 
 def scheduled(base, steps, factors, t):
@@ -148,8 +155,11 @@ def params_to_dict(p: Params) -> dict:
 
 
 def array_digests(p: Params) -> dict:
-    """sha256 of every non-scalar field (sources, event schedules): keys a resume by content."""
-    return {f.name: array_sha256(getattr(p, f.name)) for f in dataclasses.fields(p) if f.name not in PAPER_DEFAULTS}
+    """sha256 of every non-scalar field (sources, event schedule): keys a resume by content."""
+    out = {"source_labels": array_sha256(p.source_labels)}
+    for f in dataclasses.fields(p.events):
+        out[f"events.{f.name}"] = array_sha256(getattr(p.events, f.name))
+    return out
 
 
 @dataclasses.dataclass(frozen=True)

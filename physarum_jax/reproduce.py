@@ -123,7 +123,7 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
     arms = fig.arms or (("main", None),)
     plist, run_seeds = [], []
     for _, factors in arms:
-        p = base if factors is None else dataclasses.replace(base, wall_event_factor=jnp.asarray(factors, jnp.float32))
+        p = base if factors is None else dataclasses.replace(base, events=dataclasses.replace(base.events, wall_factor=jnp.asarray(factors, jnp.float32)))
         plist += [p] * len(seed_list)
         run_seeds += seed_list
     full = run_batch(model, plist, run_seeds, fig.steps, fig.every, chunk_steps=1000, field_frames=fig.field,
