@@ -93,6 +93,7 @@ class Batch:
     frames: bool = True
     field_frames: bool = False
     timing: dict = None
+    n_devices: int = 1            # the batch axis is sharded over this many devices (place)
 
     def __post_init__(self):
         m = self.model
@@ -106,6 +107,12 @@ class Batch:
         self.state_axes = sax
         self.timing = {} if self.timing is None else self.timing
         self._exe = {}
+        self.mesh = mesh_for(self.n_devices) if self.n_devices > 1 else None
+
+    def place(self, tree, axes):
+        """``tree`` (a State with ``axes`` = state_axes, or keys with 0) sharded over the mesh;
+        unchanged on one device."""
+        return tree if self.mesh is None else shard_batch(tree, axes, self.mesh)
 
     def _call(self, name, fn, *args):
         sig = (name, jax.tree_util.tree_structure(args),
@@ -192,20 +199,61 @@ def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=Tr
         raise ValueError("one parameter set per seed")
     ndev = n_devices or len(jax.devices())
     size = group_size or group_size_for(len(seeds), ndev, jax.devices()[0].platform)
-    timing = {}
+    plan = RunPlan(steps, every, chunk_steps, frames, field_frames, compaction)
+    hooks = Hooks(progress, until, inspect)
+    timing, runners = {}, {}
     if size >= len(seeds):
-        return _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_frames, progress,
-                          checkpoint_dir, ndev, desc, {}, until, compaction, timing, 0, inspect)
-    runners, parts = {}, []
+        return _run_group(model, plist, seeds, plan, hooks, ndev=ndev, runners=runners, timing=timing,
+                          checkpoint_dir=checkpoint_dir, desc=desc)
+    parts = []
     starts = range(0, len(seeds), size)
     for k, lo in enumerate(starts):
         ck = None if checkpoint_dir is None else Path(checkpoint_dir) / f"group_{k:04d}"
-        parts.append(_run_group(model, plist[lo:lo + size], seeds[lo:lo + size], steps, every, chunk_steps,
-                                frames, field_frames, progress, ck, ndev, f"{desc} {k + 1}/{len(starts)}", runners,
-                                until, compaction, timing, lo, inspect))
+        parts.append(_run_group(model, plist[lo:lo + size], seeds[lo:lo + size], plan, hooks, ndev=ndev,
+                                runners=runners, timing=timing, checkpoint_dir=ck,
+                                desc=f"{desc} {k + 1}/{len(starts)}", first=lo))
     out = _concat(parts)
     out.timing = dict(timing)
     return out
+
+
+@dataclasses.dataclass(frozen=True)
+class RunPlan:
+    """What each group of a :func:`run_batch` call runs and records."""
+
+    steps: int
+    every: int               # snapshot interval (steps)
+    chunk_steps: int = 1000  # about this many steps per chunk (progress, checkpoints, the until hook)
+    frames: bool = True
+    field_frames: bool = False
+    compaction: bool = True
+
+    @property
+    def n_snapshots(self):
+        return self.steps // self.every
+
+    @property
+    def chunk_snapshots(self):
+        return divisor_at_most(self.n_snapshots, max(1, self.chunk_steps // self.every))
+
+    @property
+    def segment_snapshots(self):
+        """Snapshots per segment: with compaction a chunk runs in segments of about
+        COMPACT_STEPS, the bucket chosen anew before each (the blob shrinks fastest early,
+        when a chunk would hold its first bucket too long)."""
+        if not self.compaction:
+            return self.chunk_snapshots
+        return divisor_at_most(self.chunk_snapshots, max(1, COMPACT_STEPS // self.every))
+
+
+@dataclasses.dataclass(frozen=True)
+class Hooks:
+    """The caller's view of a run: a progress bar, an early stop and a state inspector
+    (see :func:`run_batch`)."""
+
+    progress: bool = False
+    until: object = None
+    inspect: object = None
 
 
 AGENT_FIELDS = ("pos", "heading", "ids", "alive", "moved")   # the State fields with an agent axis (last)
@@ -251,118 +299,147 @@ def capacity_for(n_live, full):
     return cap
 
 
-def _run_group(model, plist, seeds, steps, every, chunk_steps, frames, field_frames, progress, checkpoint_dir,
-               ndev, desc, runners, until=None, compaction=True, timing=None, first=0, inspect=None) -> BatchResult:
-    """One compiled batch of runs; ``runners`` caches compiled programs across groups.
+def _run_group(model, plist, seeds, plan: RunPlan, hooks: Hooks, *, ndev, runners, timing, checkpoint_dir=None,
+               desc="simulate", first=0) -> BatchResult:
+    """One compiled batch of runs (``runners`` caches compiled programs across groups): prepare,
+    drive, collect.
 
-    With ``compaction`` the batch is re-packed before each segment of about COMPACT_STEPS into
-    the capacity bucket of its largest live population (:func:`capacity_for`), each bucket's
-    program compiled once.  A segment that loses children for want of a slot at a reduced capacity is run again from its
+    With compaction the batch is re-packed before each segment into the capacity bucket of its
+    largest live population (:func:`capacity_for`), each bucket's program compiled once.  A
+    segment that loses children for want of a slot at a reduced capacity is run again from its
     start at the next larger bucket, so overflow happens only where it would at full capacity
     and the results equal those without compaction."""
+    g = _Group.prepare(model, plist, seeds, plan, ndev, runners, timing, checkpoint_dir)
+    g.drive(hooks, desc, first)
+    return g.collect()
 
-    if len(seeds) < ndev:
-        ndev = len(seeds)   # a batch smaller than the mesh: one run per device, no padding
-    pad = (-len(seeds)) % ndev
-    pseeds, pplist = seeds + seeds[-1:] * pad, list(plist) + list(plist[-1:]) * pad
-    pbatch, axes = stack_params(pplist)
-    batched = [f for f in ("division_interval", "removal_interval") if getattr(axes, f) == 0]
-    if batched:   # the step tests them with lax.cond, which vmap turns into running both branches
-        warnings.warn(f"{', '.join(batched)} differ across the batch: every run then pays for division and removal "
-                      "on every step; batch runs with equal intervals together for speed", stacklevel=3)
-    n_total = steps // every
-    n_chunk = divisor_at_most(n_total, max(1, chunk_steps // every))
-    # With compaction a chunk runs in segments of about COMPACT_STEPS, the bucket chosen anew
-    # before each: the blob shrinks fastest early, when a chunk would hold its first bucket too long.
-    n_seg = divisor_at_most(n_chunk, max(1, COMPACT_STEPS // every)) if compaction else n_chunk
-    full = model.static.capacity
-    timing = timing if timing is not None else {}
 
-    def runner_for(cap):
-        key = (repr(axes), len(pseeds), n_seg, cap)
-        if key not in runners:
-            runners[key] = Batch(model.with_capacity(cap), axes, every, n_seg, frames, field_frames, timing)
-        return runners[key]
+@dataclasses.dataclass
+class _Group:
+    """A group's padded batch, its programs and its progress (state, snapshots, chunks done)."""
 
-    runner = runner_for(full)
-    init_keys, run_keys = runner.keys(pseeds)
-    store = ChunkStore(checkpoint_dir, model, pseeds, pplist, steps, every, n_chunk) if checkpoint_dir else None
+    model: object
+    plan: RunPlan
+    seeds: list               # the group's own seeds (unpadded)
+    padded: list              # seeds padded to a multiple of the device count
+    axes: Params
+    ndev: int
+    runners: dict
+    timing: dict
+    store: object             # ChunkStore or None
+    state: State = None
+    snaps: list = None
+    done: int = 0
+    run_keys: object = None
 
-    mesh = mesh_for(ndev) if ndev > 1 else None
-    place = (lambda tree, ax: shard_batch(tree, ax, mesh)) if mesh is not None else (lambda tree, ax: tree)
-    state, done, snaps = None, 0, []
-    if store is not None:
-        state, done, snaps = store.resume(lambda cap: repack(runner.run_init(init_keys, pbatch), cap))
-    if state is None:
-        state = runner.run_init(init_keys, pbatch)
-        snaps = [_host_snap(state, frames, field_frames)]
-        done = 0
+    @classmethod
+    def prepare(cls, model, plist, seeds, plan, ndev, runners, timing, checkpoint_dir):
+        ndev = min(ndev, len(seeds))   # a batch smaller than the mesh: one run per device, no padding
+        pad = (-len(seeds)) % ndev
+        padded, pplist = seeds + seeds[-1:] * pad, list(plist) + list(plist[-1:]) * pad
+        pbatch, axes = stack_params(pplist)
+        batched = [f for f in ("division_interval", "removal_interval") if getattr(axes, f) == 0]
+        if batched:   # the step tests them with lax.cond, which vmap turns into running both branches
+            warnings.warn(f"{', '.join(batched)} differ across the batch: every run then pays for division and "
+                          "removal on every step; batch runs with equal intervals together for speed", stacklevel=4)
+        store = (ChunkStore(checkpoint_dir, model, padded, pplist, plan.steps, plan.every, plan.chunk_snapshots)
+                 if checkpoint_dir else None)
+        g = cls(model, plan, seeds, padded, axes, ndev, runners, timing, store)
+        runner = g.runner(model.static.capacity)
+        init_keys, run_keys = runner.keys(padded)
         if store is not None:
-            store.save_initial(snaps[0])
-    run_keys = place(run_keys, 0)
+            g.state, g.done, g.snaps = store.resume(lambda cap: repack(runner.run_init(init_keys, pbatch), cap))
+        if g.state is None:
+            g.state = runner.run_init(init_keys, pbatch)
+            g.snaps, g.done = [_host_snap(g.state, plan.frames, plan.field_frames)], 0
+            if store is not None:
+                store.save_initial(g.snaps[0])
+        g.run_keys = runner.place(run_keys, 0)
+        return g
 
-    n_chunks = n_total // n_chunk
-    bar = _progress(progress, n_chunks, done, desc)
-    b = len(seeds)
-    fed = 0
+    def runner(self, cap) -> Batch:
+        """The compiled program for ``cap`` agent slots (one per bucket, shared across groups)."""
+        p = self.plan
+        key = (repr(self.axes), len(self.padded), self.ndev, p.segment_snapshots, cap)
+        if key not in self.runners:
+            self.runners[key] = Batch(self.model.with_capacity(cap), self.axes, p.every, p.segment_snapshots,
+                                      p.frames, p.field_frames, self.timing, self.ndev)
+        return self.runners[key]
 
-    def stop():
-        nonlocal fed
-        if until is None:
-            return False
-        new, fed = snaps[fed:], len(snaps)
-        t = np.concatenate([np.atleast_1d(s.t) for s in new])
-        return bool(until(t, np.concatenate([_bt(s.occ, len(pseeds)) for s in new], 1)[:b], first))
+    def drive(self, hooks, desc, first):
+        """Run the chunks not done yet, saving each; ``hooks.until`` may stop early."""
+        p = self.plan
+        n_chunks = p.n_snapshots // p.chunk_snapshots
+        bar = _progress(hooks.progress, n_chunks, self.done, desc)
+        fed = 0
 
-    for i in range(done, n_chunks):
-        if stop():
-            break
-        parts = []
-        for _ in range(n_chunk // n_seg):
-            state, sn, cap = _segment(state, full, compaction, runner_for, place, run_keys)
-            parts.append(sn)
-        sn = jax.tree_util.tree_map(lambda *x: np.concatenate([np.asarray(v) for v in x]), *parts)
-        if not bool(jnp.all(jnp.isfinite(state.trail))):   # never yield metrics of a broken field
-            raise InputError("parameters", f"the field became non-finite by step {int(state.t)}; a parameter "
-                             "or event factor is too large for float32")
-        snaps.append(sn)
-        if inspect is not None:
-            inspect(state, first)
-        if store is not None:
-            store.save(i, state, sn)
+        def stop():
+            nonlocal fed
+            if hooks.until is None:
+                return False
+            new, fed = self.snaps[fed:], len(self.snaps)
+            t = np.concatenate([np.atleast_1d(s.t) for s in new])
+            occ = np.concatenate([_bt(s.occ, len(self.padded)) for s in new], 1)[:len(self.seeds)]
+            return bool(hooks.until(t, occ, first))
+
+        for i in range(self.done, n_chunks):
+            if stop():
+                break
+            parts = []
+            for _ in range(p.chunk_snapshots // p.segment_snapshots):
+                sn, cap = self._segment()
+                parts.append(sn)
+            sn = jax.tree_util.tree_map(lambda *x: np.concatenate([np.asarray(v) for v in x]), *parts)
+            if not bool(jnp.all(jnp.isfinite(self.state.trail))):   # never yield metrics of a broken field
+                raise InputError("parameters", f"the field became non-finite by step {int(self.state.t)}; a "
+                                 "parameter or event factor is too large for float32")
+            self.snaps.append(sn)
+            if hooks.inspect is not None:
+                hooks.inspect(self.state, first)
+            if self.store is not None:
+                self.store.save(i, self.state, sn)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(t=int(self.state.t), alive=int(np.asarray(self.state.population).mean()), slots=cap)
         if bar is not None:
-            bar.update(1)
-            bar.set_postfix(t=int(state.t), alive=int(np.asarray(state.population).mean()), slots=cap)
-    if bar is not None:
-        bar.close()
-    if fed < len(snaps):
-        stop()   # the hook sees every snapshot
+            bar.close()
+        if fed < len(self.snaps):
+            stop()   # the hook sees every snapshot
 
-    host = jax.tree_util.tree_map(lambda x, ax: np.asarray(x)[:b] if ax == 0 else np.asarray(x),
-                                  repack(state, full), runner.state_axes, is_leaf=lambda x: x is None)
-    t = np.concatenate([np.atleast_1d(s.t) for s in snaps])
-    pop = np.concatenate([np.asarray(s.population).reshape(-1, len(pseeds)) for s in snaps])[:, :b].T
-    mv = np.concatenate([np.asarray(s.moved).reshape(-1, len(pseeds)) for s in snaps])[:, :b].T
-    occ = np.concatenate([_bt(s.occ, len(pseeds)) for s in snaps], 1)[:b] if frames else np.zeros((b, 0, 0, 0), bool)
-    tr = (np.concatenate([_bt(s.trail, len(pseeds)) for s in snaps], 1)[:b] if field_frames
-          else np.zeros((b, 0, 0, 0), np.float32))
-    return BatchResult(seeds, host, t, pop, mv, occ, tr, runner.state_axes, dict(timing))
+    def _segment(self):
+        """Advance one segment in the capacity bucket of the live population (compaction) or at
+        the state's own; a segment that loses children at a reduced capacity runs again from
+        its start one bucket up.  Returns (snapshots, capacity)."""
+        full = self.model.static.capacity
+        cap = np.shape(self.state.alive)[-1]
+        if self.plan.compaction:
+            cap = capacity_for(int(np.asarray(self.state.alive).sum(-1).max()), full)
+        start = repack(self.state, cap) if cap != np.shape(self.state.alive)[-1] else self.state
+        start = self.runner(cap).place(start, self.runner(cap).state_axes)
+        while True:
+            state, sn = self.runner(cap).run(start, self.run_keys)
+            if cap >= full or int(np.max(np.asarray(state.overflow) - np.asarray(start.overflow))) == 0:
+                self.state = state
+                return sn, cap
+            cap = min(full, 2 * cap)   # children lost for want of a slot: redo one bucket up
+            start = self.runner(cap).place(repack(start, cap), self.runner(cap).state_axes)
 
-
-def _segment(state, full, compaction, runner_for, place, run_keys):
-    """Advance one segment in the capacity bucket of the live population (compaction) or at
-    the state's own; a segment that loses children at a reduced capacity runs again from its
-    start one bucket up.  Returns (state, snapshots, capacity)."""
-    cap = np.shape(state.alive)[-1]
-    if compaction:
-        cap = capacity_for(int(np.asarray(state.alive).sum(-1).max()), full)
-    start = place(repack(state, cap) if cap != np.shape(state.alive)[-1] else state, runner_for(cap).state_axes)
-    while True:
-        state, sn = runner_for(cap).run(start, run_keys)
-        if cap >= full or int(np.max(np.asarray(state.overflow) - np.asarray(start.overflow))) == 0:
-            return state, sn, cap
-        cap = min(full, 2 * cap)   # children lost for want of a slot: redo one bucket up
-        start = place(repack(start, cap), runner_for(cap).state_axes)
+    def collect(self) -> BatchResult:
+        """The group's host-side result: the final state re-packed to full capacity (one
+        canonical slot order), the snapshot series and frames, unpadded."""
+        p, b, n = self.plan, len(self.seeds), len(self.padded)
+        axes = self.runner(self.model.static.capacity).state_axes
+        host = jax.tree_util.tree_map(lambda x, ax: np.asarray(x)[:b] if ax == 0 else np.asarray(x),
+                                      repack(self.state, self.model.static.capacity), axes,
+                                      is_leaf=lambda x: x is None)
+        snaps = self.snaps
+        t = np.concatenate([np.atleast_1d(s.t) for s in snaps])
+        pop = np.concatenate([np.asarray(s.population).reshape(-1, n) for s in snaps])[:, :b].T
+        mv = np.concatenate([np.asarray(s.moved).reshape(-1, n) for s in snaps])[:, :b].T
+        occ = np.concatenate([_bt(s.occ, n) for s in snaps], 1)[:b] if p.frames else np.zeros((b, 0, 0, 0), bool)
+        tr = (np.concatenate([_bt(s.trail, n) for s in snaps], 1)[:b] if p.field_frames
+              else np.zeros((b, 0, 0, 0), np.float32))
+        return BatchResult(self.seeds, host, t, pop, mv, occ, tr, axes, dict(self.timing))
 
 
 def _concat(parts) -> BatchResult:

@@ -30,7 +30,7 @@ import jax
 import numpy as np
 
 from .arena import arena_from_masks, classify, load_arena
-from .batch import Batch, divisor_at_most, mesh_for, run_batch, shard_batch, stack_params
+from .batch import Batch, divisor_at_most, run_batch, stack_params
 from .cli import bench_arguments
 from .errors import InputError
 from .io import write_json
@@ -57,18 +57,14 @@ def prepare_case(arena, batch, claim, steps):
     model = Model.build(arena, claim=claim)
     every = 10
     params, axes = stack_params([model.params()] * batch)
-    runner = Batch(model, axes, every, steps // every, frames=False)
-    keys = runner.keys(list(range(batch)))
     # As many devices as divide the batch: on a CPU with host devices, one run per device is
     # what fills the cores (README, Performance).
     ndev = divisor_at_most(batch, jax.device_count())
+    runner = Batch(model, axes, every, steps // every, frames=False, n_devices=ndev)
+    keys = runner.keys(list(range(batch)))
     t0 = time.perf_counter()
-    state0 = runner.init(keys[0], params)
-    run_key = keys[1]
-    if ndev > 1:   # shard the batch over the (host) devices
-        mesh = mesh_for(ndev)
-        state0 = shard_batch(state0, runner.state_axes, mesh)
-        run_key = shard_batch(run_key, 0, mesh)
+    state0 = runner.place(runner.init(keys[0], params), runner.state_axes)
+    run_key = runner.place(keys[1], 0)
     jax.block_until_ready(runner.advance(state0, run_key))
     info = {"compile_s": time.perf_counter() - t0, "devices": ndev, "capacity": model.static.capacity}
 

@@ -113,12 +113,12 @@ def motor(pos, heading, proposal, alive, occ, passable, prio, random_heading, cl
     h, w = passable.shape
     n = h * w
     top = NO_PRIORITY
-    own = cell_of(pos, w)
+    start = cell_of(pos, w)   # each agent's cell at the start of the stage
     new, cells, inside = proposal
-    # One gather against "passable and empty at the start of the step"; the own cell is
+    # One gather against "passable and empty at the start of the step"; the agent's cell is
     # occupied, so a move within it is recognised by comparing cells.
     ok = inside & (passable & ~occ).reshape(-1)[cells]
-    same = inside & (cells == own)
+    same = inside & (cells == start)
     moved, entered = CLAIMS[claim](cells, prio, alive & (ok | same), n)
     if rounds > 1:
         reachable = alive & inside & passable.reshape(-1)[cells]
@@ -127,14 +127,14 @@ def motor(pos, heading, proposal, alive, occ, passable, prio, random_heading, cl
     for _ in range(1, rounds):
         # Each cell left so far holds its leaver's priority (its place in the order); a cell
         # entered since, or never left, holds the top value, which no priority exceeds.
-        left_by = left_by.at[jnp.where(won, own, n)].set(prio)
+        left_by = left_by.at[jnp.where(won, start, n)].set(prio)
         after = jnp.where(entered, top, left_by[:n])
         retry = reachable & ~moved & (prio > after[cells])
         won, got = CLAIMS[claim](cells, prio, retry, n)
         moved, entered = moved | won, entered | got
     pos = jnp.where(moved, new, pos)
     heading = jnp.where(alive & ~moved, random_heading, heading)
-    return pos, heading, moved, jnp.where(moved, cells, own), entered.reshape(h, w)
+    return pos, heading, moved, jnp.where(moved, cells, start), entered.reshape(h, w)
 
 
 def occupancy(cells, alive, shape):
