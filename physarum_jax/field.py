@@ -46,24 +46,41 @@ def diffuse(trail, damping, k=3, edge="wall", wall=None, absorption=0.0):
     return out * jnp.where(wall, 1.0 - absorption, 1.0)
 
 
-def exposed_obstacles(geom, occ, params, k):
-    """(H, W) bool: obstacle pixels with at most ``exposure_threshold`` agents in their k x k window."""
-    return geom.obstacle & (window_count(occ, k) <= params.exposure_threshold)
+def exposed_obstacles(obstacle, occ, threshold, k):
+    """(H, W) bool: obstacle pixels with at most ``threshold`` agents in their k x k window."""
+    return obstacle & (window_count(occ, k) <= threshold)
 
 
-def project(trail, geom, occ, params, step, exposure_window, exposure_obstacles=True):
+def obstacle_stimulus(geom, occ, params, step, k, box):
+    """(H, W) float32: the exposure-mode obstacles' repellent (6.2): ``obstacle_exposed`` at
+    uncovered obstacle px, ``obstacle_covered`` under the blob, scaled by the scheduled factor.
+
+    ``box`` (static, Static.exposure_box): the window is counted only over the obstacles'
+    bounding box and a margin of k // 2, which holds every agent their windows see (beyond
+    the lattice, zero padding counts none, as on the full lattice), so the counts are exact."""
+    h, w = occ.shape
+    y0, y1, x0, x1 = box
+    r = k // 2
+    ys, ye, xs, xe = max(0, y0 - r), min(h, y1 + r), max(0, x0 - r), min(w, x1 + r)
+    count_occ = occ[ys:ye, xs:xe]
+    obst = geom.obstacle[ys:ye, xs:xe]
+    exposed = exposed_obstacles(obst, count_occ, params.exposure_threshold, k)
+    f = scheduled(params.obstacle_factor, params.events.obstacle_step, params.events.obstacle_factor, step)
+    local = jnp.where(obst, jnp.where(exposed, params.obstacle_exposed, params.obstacle_covered) * f, 0.0)
+    return jnp.pad(local, ((ys, h - ye), (xs, w - xe)))
+
+
+def project(trail, geom, occ, params, step, exposure_window, exposure_box=()):
     """Add this step's stimuli: attractant at active sources, repellent at wall edges and obstacles.
-    ``exposure_obstacles`` (static) False skips the exposure test for arenas that have none."""
+    ``exposure_box`` (static): the box round the exposure-mode obstacles (Static.exposure_box);
+    () skips them, for arenas that have none."""
     active = jnp.concatenate([jnp.zeros(1, bool), step < params.events.source_off])
     trail = trail + jnp.where(active[params.source_labels], params.source_strength, 0.0)
     wall_f = scheduled(params.wall_factor, params.events.wall_step, params.events.wall_factor, step)
     trail = trail + geom.wall_edge * (params.wall_strength * wall_f)
-    if not exposure_obstacles:
+    if not exposure_box:
         return trail
-    obst_f = scheduled(params.obstacle_factor, params.events.obstacle_step, params.events.obstacle_factor, step)
-    exposed = exposed_obstacles(geom, occ, params, exposure_window)
-    obst = jnp.where(exposed, params.obstacle_exposed, params.obstacle_covered) * obst_f
-    return trail + jnp.where(geom.obstacle, obst, 0.0)
+    return trail + obstacle_stimulus(geom, occ, params, step, exposure_window, exposure_box)
 
 
 def deposit(trail, entered, amount):

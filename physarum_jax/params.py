@@ -180,7 +180,8 @@ class Static:
                                   # as Jones's update) or all at once ("parallel")
     edge: str = "wall"            # ours: the lattice edge as wall ("wall": trail beyond it is 0) or
                                   # mirrored ("mirror": zero flux, sensors read the edge cell)
-    exposure_obstacles: bool = True  # the arena has exposure-mode obstacles (False skips their test)
+    exposure_box: tuple = ()      # (y0, y1, x0, x1), half-open: the box round the arena's exposure-mode
+                                  # obstacle px, where alone their window is counted; () = none
     fusion_boundaries: bool = True   # CPU tactic: gather indices in buffers of their own (step.py);
                                      # Model.build turns it on only on the CPU backend
 
@@ -193,6 +194,9 @@ class Static:
             raise InputError("edge", f"unknown lattice edge {self.edge!r}; use 'wall' or 'mirror'")
         if not (isinstance(self.claim_rounds, int) and 1 <= self.claim_rounds <= 8):
             raise InputError("claim_rounds", f"must be an integer in 1..8, got {self.claim_rounds!r}")
+        if self.exposure_box and not (len(self.exposure_box) == 4 and 0 <= self.exposure_box[0] < self.exposure_box[1]
+                                      <= self.height and 0 <= self.exposure_box[2] < self.exposure_box[3] <= self.width):
+            raise InputError("exposure_box", f"must be (y0, y1, x0, x1) inside the lattice, got {self.exposure_box!r}")
         for name in ("diffusion_window", "adapt_window", "exposure_window"):
             if getattr(self, name) % 2 != 1:
                 raise InputError(name, f"window must be odd, got {getattr(self, name)}")

@@ -6,6 +6,7 @@ import functools
 
 import jax
 from jax import lax
+import numpy as np
 
 from . import field, motion, population, sensing
 from .params import Params, Static, make_params
@@ -25,6 +26,14 @@ def fusion_boundary(step, on):
     return lambda f, *args: lax.cond(step >= 0, lambda a: f(*a), lambda a: f(*a), args)
 
 
+def obstacle_box(obstacle) -> tuple:
+    """(y0, y1, x0, x1), half-open, of the True px of an (H, W) mask; () if there are none."""
+    ys, xs = np.nonzero(np.asarray(obstacle))
+    if ys.size == 0:
+        return ()
+    return (int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1)
+
+
 def make_step(static: Static, geom: Geometry):
     """Return the pure ``step(state, key) -> state`` for one arena."""
 
@@ -33,7 +42,7 @@ def make_step(static: Static, geom: Geometry):
         d = draws(key)
         own = fusion_boundary(s, static.fusion_boundaries)
 
-        trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window, static.exposure_obstacles)
+        trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window, static.exposure_box)
         pos, heading, moved, occ, entered = motion.motor_stage(
             pos=state.pos, heading=state.heading, ids=state.ids, alive=state.alive, occ=state.occ,
             passable=geom.passable, step_size=p.step_size, draws=d, claim=static.claim, rounds=static.claim_rounds,
@@ -68,7 +77,7 @@ class Model:
         h, w = arena.shape
         # Ours: 5 % headroom for divisions (the blob only shrinks on the whole); overflow is counted.
         cap = capacity or int(arena.population * 1.05) + 64
-        static_kw.setdefault("exposure_obstacles", bool(arena.obstacle.any()))
+        static_kw.setdefault("exposure_box", obstacle_box(arena.obstacle))
         # The fusion boundaries were measured on XLA:CPU only; elsewhere they stay off.
         static_kw.setdefault("fusion_boundaries", jax.default_backend() == "cpu")
         static = Static(h, w, cap, claim=claim, **static_kw)

@@ -54,24 +54,49 @@ def _obstacle_arena():
     return arena_from_masks(k, population=10)
 
 
+BOX = (10, 15, 10, 15)   # the obstacle's box in _obstacle_arena (step.obstacle_box)
+
+
+def test_obstacle_box_and_cropped_counts_are_exact():
+    from physarum_jax.step import obstacle_box
+    arena = _obstacle_arena()
+    assert obstacle_box(arena.obstacle) == BOX and obstacle_box(np.zeros((4, 4), bool)) == ()
+    # The cropped exposure count equals the count over the whole lattice, obstacle px by px,
+    # also for a box at the lattice's corner.
+    rng = np.random.default_rng(0)
+    geom = make_geometry(arena)
+    p = make_params(arena, {"exposure_threshold": 2.0})
+    for box, obst in ((BOX, np.asarray(geom.obstacle)), ((0, 4, 26, 30), None)):
+        if obst is None:
+            obst = np.zeros((30, 30), bool)
+            obst[0:4, 26:30] = True
+        g = dataclasses.replace(geom, obstacle=jnp.asarray(obst))
+        for _ in range(5):
+            occ = jnp.asarray(rng.random((30, 30)) < 0.05)
+            full = field.exposed_obstacles(g.obstacle, occ, p.exposure_threshold, 11)
+            want = jnp.where(g.obstacle, jnp.where(full, p.obstacle_exposed, p.obstacle_covered) * p.obstacle_factor, 0.0)
+            got = field.obstacle_stimulus(g, occ, p, 1, 11, box)
+            assert np.array_equal(np.asarray(got), np.asarray(want))
+
+
 def test_exposure_gating():
     arena = _obstacle_arena()
     geom = make_geometry(arena)
     p = make_params(arena)
     occ = np.zeros((30, 30), bool)
     occ[12, 12] = True                       # one agent on the obstacle's middle
-    trail = field.project(jnp.zeros((30, 30)), geom, jnp.asarray(occ), p, 1, 11)
+    trail = field.project(jnp.zeros((30, 30)), geom, jnp.asarray(occ), p, 1, 11, BOX)
     t = np.asarray(trail)
     # every obstacle px has the agent within its 11x11 window: all covered
     assert np.allclose(t[10:15, 10:15], -0.006375)
     occ[:] = False
     occ[12, 1] = True                        # 9 columns left of the obstacle's left edge (x=10)
-    t = np.asarray(field.project(jnp.zeros((30, 30)), geom, jnp.asarray(occ), p, 1, 11))
+    t = np.asarray(field.project(jnp.zeros((30, 30)), geom, jnp.asarray(occ), p, 1, 11, BOX))
     covered = t[10:15, 10:15] > -1
     # px with x - 1 <= 5 (x <= 6) would be covered; the obstacle starts at x=10: all exposed
     assert not covered.any() and np.allclose(t[10:15, 10:15], -6.375)
     occ[12, 5] = True                        # within 5 columns of x=10
-    t = np.asarray(field.project(jnp.zeros((30, 30)), geom, jnp.asarray(occ), p, 1, 11))
+    t = np.asarray(field.project(jnp.zeros((30, 30)), geom, jnp.asarray(occ), p, 1, 11, BOX))
     assert np.allclose(t[10:15, 10], -0.006375) and np.allclose(t[10:15, 11:15], -6.375)
     assert t[25, 25] == np.float32(6.375) and t[0, 0] == 0   # wall repellent off by default
 
@@ -82,8 +107,8 @@ def test_schedule_switches_sources_and_repellent():
     geom = make_geometry(arena)
     p = make_params(arena)
     occ = jnp.ones((30, 30), bool)
-    before = np.asarray(field.project(jnp.zeros((30, 30)), geom, occ, p, 4, 11))
-    after = np.asarray(field.project(jnp.zeros((30, 30)), geom, occ, p, 5, 11))
+    before = np.asarray(field.project(jnp.zeros((30, 30)), geom, occ, p, 4, 11, BOX))
+    after = np.asarray(field.project(jnp.zeros((30, 30)), geom, occ, p, 5, 11, BOX))
     assert before[25, 25] == np.float32(6.375) and after[25, 25] == 0
     assert before[0, 5] == 0 and after[0, 5] == np.float32(-6.375 * 2.0)
 
