@@ -29,7 +29,7 @@ from physarum_jax.batch import run_batch
 from physarum_jax.io import write_atomic
 from physarum_jax.reproduce import FIGURES, arena_path
 from physarum_jax.step import Model
-from physarum_jax.testing import invariant_violations
+from physarum_jax.testing import invariant_violations, state_field
 
 
 def run_config(fig_name, claim, seeds, steps, every):
@@ -55,7 +55,7 @@ def run_config(fig_name, claim, seeds, steps, every):
                     progress=True, desc=f"{fig_name}:{claim}", inspect=inspect)
     pop = res.population
     # Per-seed digest of the final state: the two claims must give bit-identical runs.
-    digests = [hashlib.sha256(b"".join(np.ascontiguousarray(np.asarray(getattr(res.state, f))[i]).tobytes()
+    digests = [hashlib.sha256(b"".join(np.ascontiguousarray(np.asarray(state_field(res.state, f))[i]).tobytes()
                                        for f in ("pos", "heading", "ids", "alive", "occ", "trail"))).hexdigest()[:16]
                for i in range(len(seeds))]
     return {"arena": f"arenas/{fig.arena}.png", "obstacle_mode": arena.obstacle_mode, "claim": claim,

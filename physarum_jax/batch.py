@@ -26,7 +26,7 @@ from .compile_cache import ensure_cache
 from .errors import InputError
 from .params import Params
 from .rollout import Snapshots, make_advance, seed_keys
-from .state import State, dead_heading
+from .state import Agents, State, dead_heading
 
 
 def stack_params(plist) -> tuple[Params, Params]:
@@ -48,8 +48,8 @@ def stack_params(plist) -> tuple[Params, Params]:
 
 
 def state_axes(param_axes: Params) -> State:
-    return State(pos=0, heading=0, ids=0, alive=0, moved=0, occ=0, trail=0, t=None, overflow=0, next_id=0,
-                 params=param_axes)
+    return State(agents=Agents(pos=0, heading=0, ids=0, alive=0, moved=0), occ=0, trail=0, t=None, overflow=0,
+                 next_id=0, params=param_axes)
 
 
 def snapshot_axes() -> Snapshots:
@@ -256,15 +256,12 @@ class Hooks:
     inspect: object = None
 
 
-AGENT_FIELDS = ("pos", "heading", "ids", "alive", "moved")   # the State fields with an agent axis (last)
-
-
 def repack(state: State, capacity: int) -> State:
     """Host-side (numpy): every run's live agents in id order in the first slots of
     ``capacity`` slots, dead slots zero.  Results do not depend on the slot order (rng.py),
     so this changes nothing but the cost of the steps that follow."""
-    alive = np.asarray(state.alive)
-    ids = np.asarray(state.ids)
+    alive = np.asarray(state.agents.alive)
+    ids = np.asarray(state.agents.ids)
     n_live = int(alive.sum(-1).max()) if alive.size else 0
     if n_live > capacity:
         raise ValueError(f"{n_live} live agents do not fit {capacity} slots")
@@ -273,8 +270,8 @@ def repack(state: State, capacity: int) -> State:
     order = np.argsort(key, axis=-1, kind="stable")[..., :capacity]
     live = np.take_along_axis(alive, order, axis=-1)
     out = {}
-    for f in AGENT_FIELDS:
-        x = np.asarray(getattr(state, f))
+    for f in (f.name for f in dataclasses.fields(Agents)):   # every field has the agent axis last
+        x = np.asarray(getattr(state.agents, f))
         vector = x.ndim > alive.ndim                      # pos, heading: (..., 2, C)
         x = np.take_along_axis(x, order[..., None, :] if vector else order, axis=-1)
         # Dead slots as init_state leaves them: zero, heading +x (state.dead_heading).
@@ -283,7 +280,7 @@ def repack(state: State, capacity: int) -> State:
             empty[...] = dead_heading(capacity, np)
         x = np.where(live[..., None, :] if vector else live, x, empty[..., :x.shape[-1]])
         out[f] = np.concatenate([x, empty[..., x.shape[-1]:]], -1)
-    return state.replace(**out)
+    return state.replace(agents=Agents(**out))
 
 
 COMPACT_STEPS = 250   # ours: steps between compaction decisions (a segment of a chunk)
@@ -411,10 +408,10 @@ class _Group:
         the state's own; a segment that loses children at a reduced capacity runs again from
         its start one bucket up.  Returns (snapshots, capacity)."""
         full = self.model.static.capacity
-        cap = np.shape(self.state.alive)[-1]
+        cap = np.shape(self.state.agents.alive)[-1]
         if self.plan.compaction:
-            cap = capacity_for(int(np.asarray(self.state.alive).sum(-1).max()), full)
-        start = repack(self.state, cap) if cap != np.shape(self.state.alive)[-1] else self.state
+            cap = capacity_for(int(np.asarray(self.state.agents.alive).sum(-1).max()), full)
+        start = repack(self.state, cap) if cap != np.shape(self.state.agents.alive)[-1] else self.state
         start = self.runner(cap).place(start, self.runner(cap).state_axes)
         while True:
             state, sn = self.runner(cap).run(start, self.run_keys)
@@ -461,10 +458,10 @@ def _bt(x, b):
 
 
 def _host_snap(state, frames, field_frames):
-    occ = np.asarray(state.occ)[None] if frames else np.zeros((1, state.pos.shape[0], 0, 0), bool)
-    tr = np.asarray(state.trail)[None] if field_frames else np.zeros((1, state.pos.shape[0], 0, 0), np.float32)
+    occ = np.asarray(state.occ)[None] if frames else np.zeros((1, state.occ.shape[0], 0, 0), bool)
+    tr = np.asarray(state.trail)[None] if field_frames else np.zeros((1, state.occ.shape[0], 0, 0), np.float32)
     return Snapshots(np.asarray(state.t)[None], np.asarray(state.population)[None],
-                     np.zeros((1, state.pos.shape[0]), np.float32), occ, tr)
+                     np.zeros((1, state.occ.shape[0]), np.float32), occ, tr)
 
 
 def _progress(on, total, done, desc):

@@ -73,4 +73,4 @@ class ChunkStore:
     def save(self, i, state, sn):
         self._save_snaps(i + 1, sn)
         save_checkpoint(self.dir / "state.npz", state, {"chunks_done": i + 1,
-                                                       "capacity": int(np.shape(state.alive)[-1])})
+                                                       "capacity": int(np.shape(state.agents.alive)[-1])})

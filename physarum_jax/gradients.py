@@ -25,7 +25,7 @@ def record_agents(model, state, run_key, steps):
     def body(s, _):
         s2 = step(s, jax.random.fold_in(run_key, s.t))
         # Movers keep ``moved`` through the population stage (children start unmoved).
-        return s2, (s.occ, occupancy(cell_of(s2.pos, w), s2.moved, s.occ.shape))
+        return s2, (s.occ, occupancy(cell_of(s2.agents.pos, w), s2.agents.moved, s.occ.shape))
 
     return lax.scan(body, state, None, length=steps)
 

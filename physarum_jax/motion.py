@@ -80,20 +80,20 @@ def propose(pos, heading, step_size, shape):
     return new, cells, inside
 
 
-def motor_stage(*, pos, heading, ids, alive, occ, passable, step_size, draws, claim, rounds, own):
+def motor_stage(*, agents, occ, passable, step_size, draws, claim, rounds, own):
     """The step's motor stage: propose, claim in ``rounds`` (the claim priorities from
-    ``draws.claim`` and the agents' ``ids`` are the random order), move; agents that could not move take a random
-    heading from ``draws.turn``.  Returns (pos, heading, moved, occ, entered).
+    ``draws.claim`` and the agents' ids are the random order), move; agents that could not
+    move take a random heading from ``draws.turn``.  Returns (agents, occ, entered).
 
     ``own(f, *args)`` computes ``f(*args)`` into a buffer of its own (the step's fusion
     boundary, see step.py); the proposals and the random-heading bits go through it."""
     h, w = passable.shape
-    proposal = own(functools.partial(propose, shape=(h, w)), pos, heading, step_size)
-    turn_bits = own(agent_bits, draws.turn, ids)
-    pos, heading, moved, cells, entered = motor(pos, heading, proposal, alive, occ, passable,
-                                                priorities(draws.claim, ids), random_directions(turn_bits),
+    proposal = own(functools.partial(propose, shape=(h, w)), agents.pos, agents.heading, step_size)
+    turn_bits = own(agent_bits, draws.turn, agents.ids)
+    pos, heading, moved, cells, entered = motor(agents.pos, agents.heading, proposal, agents.alive, occ, passable,
+                                                priorities(draws.claim, agents.ids), random_directions(turn_bits),
                                                 claim, rounds=rounds)
-    return pos, heading, moved, occupancy(cells, alive, (h, w)), entered
+    return agents.replace(pos=pos, heading=heading, moved=moved), occupancy(cells, agents.alive, (h, w)), entered
 
 
 def motor(pos, heading, proposal, alive, occ, passable, prio, random_heading, claim, *, rounds=1):

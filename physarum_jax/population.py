@@ -16,6 +16,7 @@ from jax import lax
 from .field import window_count
 from .motion import CLAIMS, cell_of
 from .rng import ID_LIMIT, NO_PRIORITY, agent_bits, priorities, random_directions, streams, to_uniform
+from .state import Agents
 
 # The 8 neighbours (dx, dy) of the 3x3 neighbourhood, bit k of a neighbour mask is NEIGHBOURS[k].
 NEIGHBOURS = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dx, dy) != (0, 0)], np.int32)
@@ -53,29 +54,30 @@ def pick_empty_neighbour(cells, occ, passable, u):
     return cells + off[k], n > 0
 
 
-def adapt_stage(*, step, pos, heading, ids, next_id, alive, moved, occ, passable, params, draws, window, claim,
-                removal):
+def adapt_stage(*, step, agents, next_id, occ, passable, params, draws, window, claim, removal):
     """The step's population adaptation: division every ``division_interval`` steps, then
     removal every ``removal_interval`` (in the sequential order with ``removal="sequential"``,
-    from ``draws.removal``).  Returns (pos, heading, ids, next_id, alive, moved, occ, n_lost);
-    an agent removed on the step it moved no longer counts as a mover."""
+    from ``draws.removal``).  Returns (agents, next_id, occ, n_lost); an agent removed on the
+    step it moved no longer counts as a mover."""
     def div(a):
-        out = divide(pos=a[0], heading=a[1], ids=a[2], next_id=a[3], alive=a[4], moved=a[5], occ=a[6],
-                     passable=passable, params=params, draws=draws, window=window, claim=claim)
-        return out[:7], out[7]
+        agents, next_id, occ = a
+        agents, next_id, occ, lost = divide(agents=agents, next_id=next_id, occ=occ, passable=passable,
+                                            params=params, draws=draws, window=window, claim=claim)
+        return (agents, next_id, occ), lost
 
-    (pos, heading, ids, next_id, alive, moved, occ), lost = lax.cond(
-        step % params.division_interval == 0, div, lambda a: (a, jnp.int32(0)),
-        (pos, heading, ids, next_id, alive, moved, occ))
-    order = (lambda: priorities(draws.removal, ids)) if removal == "sequential" else (lambda: None)
+    (agents, next_id, occ), lost = lax.cond(step % params.division_interval == 0, div,
+                                            lambda a: (a, jnp.int32(0)), (agents, next_id, occ))
+    order = (lambda: priorities(draws.removal, agents.ids)) if removal == "sequential" else (lambda: None)
     alive, occ = lax.cond(step % params.removal_interval == 0,
-                          lambda a: remove(pos, a[0], a[1], params, window, order()), lambda a: a, (alive, occ))
-    return pos, heading, ids, next_id, alive, moved & alive, occ, lost
+                          lambda a: remove(agents.pos, a[0], a[1], params, window, order()), lambda a: a,
+                          (agents.alive, occ))
+    return agents.replace(alive=alive, moved=agents.moved & alive), next_id, occ, lost
 
 
-def divide(*, pos, heading, ids, next_id, alive, moved, occ, passable, params, draws, window, claim):
+def divide(*, agents, next_id, occ, passable, params, draws, window, claim):
     """Division test (random numbers from ``draws.div_*`` keyed by the parents' ids).  Returns
-    (pos, heading, ids, next_id, alive, moved, occ, n_lost)."""
+    (agents, next_id, occ, n_lost)."""
+    pos, heading, ids, alive, moved = agents.pos, agents.heading, agents.ids, agents.alive, agents.moved
     h, w = occ.shape
     cap = alive.shape[0]
     cells = cell_of(pos, w)
@@ -103,7 +105,7 @@ def divide(*, pos, heading, ids, next_id, alive, moved, occ, passable, params, d
     moved = moved.at[slot].set(False, mode="drop")
     occ = occ.reshape(-1).at[jnp.where(placed, target, h * w)].set(True, mode="drop").reshape(h, w)
     next_id = (next_id + n_made.astype(jnp.uint32)) % ID_LIMIT
-    return pos, heading, ids, next_id, alive, moved, occ, n_won - n_made
+    return Agents(pos=pos, heading=heading, ids=ids, alive=alive, moved=moved), next_id, occ, n_won - n_made
 
 
 def window_min(grid, k):

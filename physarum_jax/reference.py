@@ -26,7 +26,7 @@ from tqdm import tqdm
 
 from .batch import BatchResult
 from .params import PAPER_DEFAULTS, make_params
-from .state import State, border_walls, wall_sites
+from .state import Agents, State, border_walls, wall_sites
 
 try:  # optional: the compiled engine
     import numba
@@ -369,9 +369,9 @@ def run_sequential(arena, seeds, steps, every, params: dict | None = None, *, pr
         head[k, :, :n] = np.cos(m.heading), np.sin(m.heading)
         alive[k, :n] = True
     pb = _stack(make_params(arena, params), b)
-    state = State(pos=pos, heading=head, ids=np.broadcast_to(np.arange(cap, dtype=np.uint32), (b, cap)).copy(),
-                  alive=alive, moved=np.zeros((b, cap), bool),
-                  occ=np.stack([m.occ for m in models]), trail=np.stack([m.trail.astype(np.float32) for m in models]),
+    agents = Agents(pos=pos, heading=head, ids=np.broadcast_to(np.arange(cap, dtype=np.uint32), (b, cap)).copy(),
+                    alive=alive, moved=np.zeros((b, cap), bool))
+    state = State(agents=agents, occ=np.stack([m.occ for m in models]), trail=np.stack([m.trail.astype(np.float32) for m in models]),
                   t=np.int32(steps), overflow=np.zeros(b, np.int32),
                   next_id=np.array([m.population for m in models], np.uint32), params=pb)
     t = np.arange(0, steps + 1, every)

@@ -48,7 +48,7 @@ def make_advance(step, every: int, n_snaps: int, frames=True, field_frames=False
             state = lax.fori_loop(0, every, one, state)
             occ = state.occ if frames else jnp.zeros((0, 0), bool)
             tr = state.trail if field_frames else jnp.zeros((0, 0), jnp.float32)
-            frac = jnp.sum(state.moved) / jnp.maximum(state.population, 1)
+            frac = jnp.sum(state.agents.moved) / jnp.maximum(state.population, 1)
             return state, Snapshots(state.t, state.population.astype(jnp.int32), frac.astype(jnp.float32), occ, tr)
 
         return lax.scan(block, state, None, length=n_snaps)

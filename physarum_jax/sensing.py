@@ -63,14 +63,14 @@ def turn(fl, f, fr, u_rule, u_side, params):
     return jnp.where((f > fl) & (f > fr), 0, jnp.where((f < fl) & (f < fr), weakest, other))
 
 
-def sensory_stage(*, trail, pos, heading, ids, params, draws, edge, own):
-    """The step's sensory stage: new headings (2, C) from the three sensors, with the rule's
-    random numbers from ``draws.rule`` and ``draws.side``.  The sensor cells and the uniforms
-    go through ``own`` (the step's fusion boundary, see step.py)."""
-    cells = own(functools.partial(sensor_cells, shape=trail.shape, edge=edge), pos, heading, params)
+def sensory_stage(*, trail, agents, params, draws, edge, own):
+    """The step's sensory stage: the agents with new headings from the three sensors, the
+    rule's random numbers from ``draws.rule`` and ``draws.side``.  The sensor cells and the
+    uniforms go through ``own`` (the step's fusion boundary, see step.py)."""
+    cells = own(functools.partial(sensor_cells, shape=trail.shape, edge=edge), agents.pos, agents.heading, params)
     u_rule, u_side = own(lambda a, b, i: (to_uniform(agent_bits(a, i)), to_uniform(agent_bits(b, i))),
-                         draws.rule, draws.side, ids)
-    return sense(trail, cells, heading, u_rule, u_side, params)
+                         draws.rule, draws.side, agents.ids)
+    return agents.replace(heading=sense(trail, cells, agents.heading, u_rule, u_side, params))
 
 
 def sense(trail, cells, heading, u_rule, u_side, params):

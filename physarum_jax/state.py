@@ -52,15 +52,26 @@ def make_geometry(arena, wall_depth=1) -> Geometry:
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class State:
-    """One simulation.  Under vmap every field gains a leading batch axis except ``t``."""
+class Agents:
+    """The C agent slots, live and dead.  Under vmap every field gains a leading batch axis."""
 
     pos: jax.Array       # (2, C) float32 lattice px: row 0 x (column), row 1 y (row); cell = floor
     heading: jax.Array   # (2, C) float32 unit vectors (dx, dy); dead slots hold junk in both
     ids: jax.Array       # (C,) uint32 persistent agent id (< rng.ID_LIMIT), the key of all its
                          # random numbers; distinct among live agents; dead slots hold junk
     alive: jax.Array     # (C,) bool
-    moved: jax.Array     # (C,) bool: moved in the last motor stage
+    moved: jax.Array     # (C,) bool: moved in the last motor stage (live agents only)
+
+    def replace(self, **kw) -> "Agents":
+        return dataclasses.replace(self, **kw)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class State:
+    """One simulation.  Under vmap every field gains a leading batch axis except ``t``."""
+
+    agents: Agents
     occ: jax.Array       # (H, W) bool occupancy (one agent per cell at most)
     trail: jax.Array     # (H, W) float32 chemoattractant, units
     t: jax.Array         # () int32 steps completed
@@ -73,7 +84,7 @@ class State:
 
     @property
     def population(self):
-        return jnp.sum(self.alive, axis=-1)
+        return jnp.sum(self.agents.alive, axis=-1)
 
 
 def dead_heading(n, xp=jnp):
@@ -99,6 +110,7 @@ def init_state(key, geom: Geometry, static, params: Params, population: int) -> 
     heading = dead_heading(cap).at[:, :population].set(jnp.stack([jnp.cos(angle), jnp.sin(angle)]))
     alive = jnp.arange(cap) < population
     occ = jnp.zeros(h * w, bool).at[cells].set(True).reshape(h, w)
-    return State(pos=pos, heading=heading, ids=jnp.arange(cap, dtype=jnp.uint32), alive=alive,
-                 moved=jnp.zeros(cap, bool), occ=occ, trail=jnp.zeros((h, w), jnp.float32), t=jnp.int32(0),
+    agents = Agents(pos=pos, heading=heading, ids=jnp.arange(cap, dtype=jnp.uint32), alive=alive,
+                    moved=jnp.zeros(cap, bool))
+    return State(agents=agents, occ=occ, trail=jnp.zeros((h, w), jnp.float32), t=jnp.int32(0),
                  overflow=jnp.int32(0), next_id=jnp.uint32(population), params=params)

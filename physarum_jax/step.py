@@ -43,22 +43,19 @@ def make_step(static: Static, geom: Geometry):
         own = fusion_boundary(s, static.fusion_boundaries)
 
         trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window, static.exposure_box)
-        pos, heading, moved, occ, entered = motion.motor_stage(
-            pos=state.pos, heading=state.heading, ids=state.ids, alive=state.alive, occ=state.occ,
-            passable=geom.passable, step_size=p.step_size, draws=d, claim=static.claim, rounds=static.claim_rounds,
-            own=own)
+        agents, occ, entered = motion.motor_stage(
+            agents=state.agents, occ=state.occ, passable=geom.passable, step_size=p.step_size, draws=d,
+            claim=static.claim, rounds=static.claim_rounds, own=own)
         trail = own(field.deposit, trail, entered, p.deposit)
-        heading = sensing.sensory_stage(trail=trail, pos=pos, heading=heading, ids=state.ids, params=p, draws=d,
-                                        edge=static.edge, own=own)
+        agents = sensing.sensory_stage(trail=trail, agents=agents, params=p, draws=d, edge=static.edge, own=own)
         trail = field.diffuse(trail, p.damping, static.diffusion_window, static.edge, geom.absorbing,
                               p.wall_absorption)
-        pos, heading, ids, next_id, alive, moved, occ, lost = population.adapt_stage(
-            step=s, pos=pos, heading=heading, ids=state.ids, next_id=state.next_id, alive=state.alive, moved=moved,
-            occ=occ, passable=geom.passable, params=p, draws=d, window=static.adapt_window, claim=static.claim,
-            removal=static.removal)
+        agents, next_id, occ, lost = population.adapt_stage(
+            step=s, agents=agents, next_id=state.next_id, occ=occ, passable=geom.passable, params=p, draws=d,
+            window=static.adapt_window, claim=static.claim, removal=static.removal)
 
-        return State(pos=pos, heading=heading, ids=ids, alive=alive, moved=moved, occ=occ, trail=trail,
-                     t=s, overflow=state.overflow + lost, next_id=next_id, params=p)
+        return State(agents=agents, occ=occ, trail=trail, t=s, overflow=state.overflow + lost, next_id=next_id,
+                     params=p)
 
     return step
 

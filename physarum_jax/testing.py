@@ -3,12 +3,14 @@
 or ``experiments``."""
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
 from .arena import HABITABLE, SOURCE, WALL
+from .state import Agents
 
 # Grey levels of the PNG palette (arena.classify): habitable, wall, source.
 GREY_HABITABLE, GREY_WALL, GREY_SOURCE = 0, 100, 255
@@ -43,14 +45,14 @@ def invariant_violations(state, passable) -> list[str]:
     Checked per run, on the host: every live agent on the lattice and on a passable cell, one
     agent per cell, occupancy equal to the live agents' cells, a finite trail, live ids distinct
     and below ``next_id``, the overflow count non-negative, and ``moved`` only for the living."""
-    alive = np.asarray(state.alive)
-    pos = np.asarray(state.pos)
+    alive = np.asarray(state.agents.alive)
+    pos = np.asarray(state.agents.pos)
     occ = np.asarray(state.occ)
     trail = np.asarray(state.trail)
-    ids = np.asarray(state.ids)
+    ids = np.asarray(state.agents.ids)
     next_id = np.broadcast_to(np.asarray(state.next_id), alive.shape[:-1])
     overflow = np.broadcast_to(np.asarray(state.overflow), alive.shape[:-1])
-    moved = np.asarray(state.moved)
+    moved = np.asarray(state.agents.moved)
     passable = np.asarray(passable)
     h, w = occ.shape[-2:]
     lead = alive.shape[:-1]
@@ -81,3 +83,9 @@ def invariant_violations(state, passable) -> list[str]:
         if moved[b][~a].any():
             bad.append(f"{where}: a dead slot marked as moved")
     return bad
+
+
+def state_field(state, name):
+    """A State's field by name, the agents' fields (pos, heading, ids, alive, moved) included."""
+    agent_fields = {f.name for f in dataclasses.fields(Agents)}
+    return getattr(state.agents if name in agent_fields else state, name)

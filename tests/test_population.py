@@ -4,6 +4,7 @@ import numpy as np
 
 from physarum_jax.params import make_params
 from physarum_jax.population import divide, remove
+from physarum_jax.state import Agents
 
 P = make_params()
 
@@ -43,9 +44,12 @@ def _divide(pos, heading, alive, moved, occ, passable, seeds, claim, ids=None, f
     d = Draws(*([jnp.uint32(0)] * 4), *seeds, jnp.uint32(0))
     cap = alive.shape[0]
     ids = jnp.arange(cap, dtype=jnp.uint32) if ids is None else ids
-    out = divide(pos=pos, heading=heading, ids=ids, next_id=jnp.uint32(100), alive=alive, moved=moved, occ=occ,
-                 passable=passable, params=P, draws=d, window=9, claim=claim)
-    return out if full else (out[0], out[1], out[4], out[5], out[6], out[7])
+    agents = Agents(pos=pos, heading=heading, ids=ids, alive=alive, moved=moved)
+    a, next_id, occ, lost = divide(agents=agents, next_id=jnp.uint32(100), occ=occ, passable=passable, params=P,
+                                   draws=d, window=9, claim=claim)
+    if full:
+        return a.pos, a.heading, a.ids, next_id, a.alive, a.moved, occ, lost
+    return a.pos, a.heading, a.alive, a.moved, occ, lost
 
 
 def test_division_window_and_placement():

@@ -8,11 +8,12 @@ import pytest
 from physarum_jax.batch import group_size_for, run_batch
 from physarum_jax.rollout import load_checkpoint, save_checkpoint, seed_keys
 from physarum_jax.step import Model
+from physarum_jax.testing import state_field
 
 
 def check_invariants(state, geom):
-    alive = np.asarray(state.alive)
-    pos = np.asarray(state.pos).T[alive]
+    alive = np.asarray(state.agents.alive)
+    pos = np.asarray(state.agents.pos).T[alive]
     h, w = np.asarray(state.occ).shape
     c = np.floor(pos).astype(int)
     assert ((c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)).all()
@@ -24,7 +25,7 @@ def check_invariants(state, geom):
     assert np.array_equal(occ.reshape(h, w), np.asarray(state.occ)), "occupancy != positions"
     assert np.isfinite(np.asarray(state.trail)).all()
     # Dead slots are really dead: no occupancy of their own, and `moved` only for the living.
-    assert not np.asarray(state.moved)[~alive].any()
+    assert not np.asarray(state.agents.moved)[~alive].any()
 
 
 def test_invariants_over_rollout(small_model, jstep):
@@ -69,7 +70,7 @@ def test_vmapped_slot_equals_single_run_with_its_params(small_model):
     batch = run_batch(small_model, [p0, p1, p0], [7, 8, 9], 200, 100, chunk_steps=200)
     single = run_batch(small_model, p1, [8], 200, 100, chunk_steps=100)
     assert np.array_equal(batch.occ[1], single.occ[0])
-    assert np.array_equal(np.asarray(batch.state.pos)[1], np.asarray(single.state.pos)[0])
+    assert np.array_equal(np.asarray(batch.state.agents.pos)[1], np.asarray(single.state.agents.pos)[0])
     assert np.array_equal(np.asarray(batch.state.trail)[1], np.asarray(single.state.trail)[0])
     assert not np.array_equal(batch.occ[0], batch.occ[1])
 
@@ -78,7 +79,7 @@ def test_sort_and_scatter_claims_give_identical_runs(small_arena):
     a = run_batch(Model.build(small_arena, claim="sort"), Model.build(small_arena).params(), [1], 100, 50)
     m = Model.build(small_arena, claim="scatter")
     b = run_batch(m, m.params(), [1], 100, 50)
-    assert np.array_equal(a.occ, b.occ) and np.array_equal(np.asarray(a.state.pos), np.asarray(b.state.pos))
+    assert np.array_equal(a.occ, b.occ) and np.array_equal(np.asarray(a.state.agents.pos), np.asarray(b.state.agents.pos))
 
 
 def test_checkpoint_resume_bit_identical(small_model, tmp_path, jstep):
@@ -112,7 +113,7 @@ def test_interrupted_chunked_run_resumes_identically(small_model, tmp_path, monk
     monkeypatch.setattr(ck.ChunkStore, "save", orig)
     resumed = run_batch(small_model, p, [4, 5], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path)
     assert np.array_equal(full.occ, resumed.occ) and np.array_equal(full.population, resumed.population)
-    assert np.array_equal(np.asarray(full.state.pos), np.asarray(resumed.state.pos))
+    assert np.array_equal(np.asarray(full.state.agents.pos), np.asarray(resumed.state.agents.pos))
 
 
 def test_chunking_and_batch_size_do_not_change_results(small_model, small_run):
@@ -209,10 +210,10 @@ def test_fusion_boundaries_change_no_decision(small_arena):
     a, b = runs
     assert np.array_equal(a.occ, b.occ) and np.array_equal(a.population, b.population)
     for f in ("alive", "moved", "occ", "overflow"):
-        assert np.array_equal(np.asarray(getattr(a.state, f)), np.asarray(getattr(b.state, f)))
-    alive = np.asarray(a.state.alive)[0]
+        assert np.array_equal(np.asarray(state_field(a.state, f)), np.asarray(state_field(b.state, f)))
+    alive = np.asarray(a.state.agents.alive)[0]
     for f in ("pos", "heading", "trail"):
-        x, y = np.asarray(getattr(a.state, f))[0], np.asarray(getattr(b.state, f))[0]
+        x, y = np.asarray(state_field(a.state, f))[0], np.asarray(state_field(b.state, f))[0]
         if f != "trail":
             x, y = x[:, alive], y[:, alive]
         assert np.allclose(x, y, rtol=0, atol=1e-4), f
@@ -255,7 +256,7 @@ def _equal_runs(a, b):
     assert np.array_equal(a.t, b.t) and np.array_equal(a.population, b.population)
     assert np.array_equal(a.occ, b.occ) and np.array_equal(a.moved, b.moved)
     for f in ("pos", "heading", "ids", "alive", "moved", "occ", "trail", "overflow", "next_id"):
-        assert np.array_equal(np.asarray(getattr(a.state, f)), np.asarray(getattr(b.state, f))), f
+        assert np.array_equal(np.asarray(state_field(a.state, f)), np.asarray(state_field(b.state, f))), f
 
 
 def _capacities(fn):
@@ -285,7 +286,7 @@ def test_compaction_changes_no_result(small_arena, tmp_path):
     off = run_batch(m, p, [3, 4], 300, 50, chunk_steps=300, compaction=False)
     _equal_runs(on, off)
     one = run_batch(m, p, [4], 300, 50, chunk_steps=50)
-    assert np.array_equal(one.occ[0], on.occ[1]) and np.array_equal(one.state.pos[0], on.state.pos[1])
+    assert np.array_equal(one.occ[0], on.occ[1]) and np.array_equal(one.state.agents.pos[0], on.state.agents.pos[1])
     with pytest.raises(KeyboardInterrupt):
         run_batch(m, p, [3, 4], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path,
                   until=lambda t, occ, first: (_ for _ in ()).throw(KeyboardInterrupt) if t[-1] >= 200 else False)
