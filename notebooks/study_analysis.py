@@ -58,7 +58,7 @@ series = []
 for so in offsets:
     out = work / f"run_so{so:g}"
     assert cli(["run", str(arena), "--steps", str(steps), "--every", str(every), "--seeds", str(seeds),
-                "--param", f"sensor_offset={so}", "--out", str(out)]) == 0
+                "--param", f"sensor_offset={so}", "--out", str(out), "--quiet"]) == 0
     series.append(load_series(out).assign(sensor_offset=so))
 series = pd.concat(series, ignore_index=True)
 pop = series[series.metric == "population"]
@@ -87,7 +87,7 @@ print("median live agents at the start, middle and end:\n", median.iloc[[0, len(
 spec = work / "sweep.toml"
 spec.write_text(f'arena = "{arena}"\nsteps = {steps}\nevery = {every}\nseeds = {seeds}\n'
                 f"[grid]\nsensor_offset = {offsets}\n")
-assert cli(["sweep", str(spec), "--out", str(work / "sweep")]) == 0
+assert cli(["sweep", str(spec), "--out", str(work / "sweep"), "--quiet"]) == 0
 df = load(work / "sweep")
 
 

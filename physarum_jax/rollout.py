@@ -1,4 +1,4 @@
-"""Rollouts: ``lax.scan`` over steps, snapshots every k steps, chunked host driving, checkpoints.
+"""Rollouts: ``lax.scan`` over steps, snapshots every k steps (checkpoints: checkpoint.py).
 
 Step ``t``'s key is ``fold_in(run_key, t)``, so a run's result depends only on (arena,
 params, seed, steps): not on chunk size, batch size or slot, or a checkpoint/resume.
@@ -6,16 +6,11 @@ params, seed, steps): not on chunk size, batch size or slot, or a checkpoint/res
 from __future__ import annotations
 
 import dataclasses
-import json
-from pathlib import Path
 
 import jax
 from jax import lax
 import jax.numpy as jnp
-import numpy as np
 
-from .errors import InputError
-from .io import read_npz, write_atomic
 from .state import State
 
 
@@ -54,46 +49,3 @@ def make_advance(step, every: int, n_snaps: int, frames=True, field_frames=False
         return lax.scan(block, state, None, length=n_snaps)
 
     return advance
-
-
-# --- checkpoints ---------------------------------------------------------------------------
-
-def _named_leaves(tree):
-    leaves, _ = jax.tree_util.tree_flatten_with_path(tree)
-    return {jax.tree_util.keystr(p): np.asarray(v) for p, v in leaves}
-
-
-def save_checkpoint(path, state, extra: dict | None = None):
-    """Write a state (and JSON ``extra``) atomically (io.write_atomic) to ``path`` (.npz)."""
-    path = Path(path)
-    arrays = {f"state{k}": v for k, v in _named_leaves(state).items()}
-    arrays["meta"] = np.frombuffer(json.dumps(extra or {}).encode(), np.uint8)
-    write_atomic(path, lambda tmp: np.savez(tmp, **arrays))
-
-
-def load_checkpoint(path, like_state):
-    """Read a checkpoint written by :func:`save_checkpoint`; ``like_state`` gives the tree
-    structure, or is a function of the checkpoint's JSON ``extra`` that returns it.
-
-    Run keys are not stored: they are derived from the seeds (see :func:`seed_keys`)."""
-    path = Path(path)
-    data = read_npz(path, "checkpoint")
-
-    def damaged(why):
-        return InputError(path, f"damaged checkpoint ({why}); rerun with --restart to discard it")
-    try:
-        meta = json.loads(bytes(data["meta"]).decode())
-    except (KeyError, UnicodeDecodeError, ValueError) as e:
-        raise damaged(f"{e.__class__.__name__} reading its meta") from None
-    if callable(like_state):
-        like_state = like_state(meta)
-    leaves = []
-    for k, ref in _named_leaves(like_state).items():
-        v = data.get(f"state{k}")
-        if v is None:
-            raise damaged(f"no field {k}")
-        if v.shape != ref.shape or v.dtype != ref.dtype:
-            raise InputError(path, f"checkpoint field {k} is {v.dtype}{v.shape}, expected {ref.dtype}{ref.shape}")
-        leaves.append(jnp.asarray(v))
-    state = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like_state), leaves)
-    return state, meta

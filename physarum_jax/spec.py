@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import math
 
+from pathlib import Path
+
 from .errors import InputError
+
+REQUIRED = object()   # schema default: the key must be given
+OPTIONAL = object()   # schema default: the key may be left out, and stays out
 
 
 def check(path, value, kind, where, lo=None, hi=None):
@@ -30,3 +35,33 @@ def check(path, value, kind, where, lo=None, hi=None):
         if hi is not None and value > hi:
             raise InputError(path, f"must be <= {hi}, got {value!r}", where)
     return value
+
+
+def validate(path, table, schema, where=""):
+    """``table`` (a TOML table) checked against ``schema``: {key: (kind, lo, hi, default)}.
+
+    An unknown key, a missing REQUIRED key or a value of the wrong kind or range is one
+    InputError naming the file and the key (``where`` prefixes nested keys, e.g. "[arena].").
+    ``kind`` None leaves the value to the caller.  Returns a new dict: checked values, and
+    defaults for absent keys (OPTIONAL ones stay absent)."""
+    for k in table:
+        if k not in schema:
+            raise InputError(path, f"unknown key {k!r}; allowed: {sorted(schema)}", f"{where}{k}" if where else None)
+    out = {}
+    for k, (kind, lo, hi, default) in schema.items():
+        if k in table:
+            label = f"[{k}]" if kind == "table" and not where else f"{where}{k}"   # top-level tables as [name]
+            out[k] = table[k] if kind is None else check(path, table[k], kind, label, lo, hi)
+        elif default is REQUIRED:
+            raise InputError(path, f"missing {k!r}", where.rstrip(".") or None)
+        elif default is not OPTIONAL:
+            out[k] = default
+    return out
+
+
+def resolve_file(path, value, key):
+    """The file a spec names (relative to the spec's folder), which must exist; as a str."""
+    f = (Path(path).parent / value).resolve()
+    if not f.exists():
+        raise InputError(path, f"{key} {value!r} not found (looked for {f})", key)
+    return str(f)

@@ -41,11 +41,18 @@ from .io import read_toml, write_json, write_text
 from .manifest import environment, file_sha256, input_digests
 from .params import INT_PARAMS, NEVER, check_param_overrides, params_to_dict
 from .report import json_safe, seed_metrics
-from .spec import check
+from .spec import OPTIONAL, REQUIRED, check, resolve_file, validate
 from .stats.metrics import ArenaOptimum
 from .step import Model
 
-SPEC_KEYS = {"arena", "steps", "every", "seeds", "memory_gb", "params", "grid", "random", "population"}
+# key: (kind for spec.check, lo, hi, default); seeds (a count or a list) are checked in load_spec.
+SPEC_SCHEMA = {"arena": ("str", None, None, REQUIRED), "steps": ("int", 1, NEVER, REQUIRED),
+               "every": ("int", 1, NEVER, 100), "seeds": (None, None, None, 1),
+               "memory_gb": ("float", 1e-3, 1e6, 4.0), "params": ("table", None, None, {}),
+               "grid": ("table", None, None, {}), "random": ("table", None, None, OPTIONAL),
+               "population": ("int", 1, 10 ** 8, OPTIONAL)}
+RANDOM_SCHEMA = {"n": ("int", 1, 10 ** 6, REQUIRED), "seed": ("int", 0, 2 ** 63 - 1, 0),
+                 "ranges": ("table", None, None, REQUIRED)}
 METRIC_KEYS = ("final_population", "overflow", "connected", "width", "spread", "path_found", "single_path",
                "n_loops", "path_length",
                "optimal_length", "length_ratio", "hausdorff", "band_width", "clearance_min", "clearance_mean",
@@ -58,20 +65,8 @@ METRIC_KEYS = ("final_population", "overflow", "connected", "width", "spread", "
 def load_spec(path) -> dict:
     """Parse and validate a sweep spec; every problem is reported before any work starts."""
     path = Path(path)
-    spec = read_toml(path, "sweep spec")
-    for k in spec:
-        if k not in SPEC_KEYS:
-            raise InputError(path, f"unknown key {k!r}; allowed: {sorted(SPEC_KEYS)}")
-    if "arena" not in spec:
-        raise InputError(path, "missing 'arena'")
-    arena = (path.parent / check(path, spec["arena"], "str", "arena")).resolve()
-    if not arena.exists():
-        raise InputError(path, f"arena {spec['arena']!r} not found (looked for {arena})", "arena")
-    spec["arena"] = str(arena)
-    if "steps" not in spec:
-        raise InputError(path, "missing 'steps'")
-    spec["steps"] = check(path, spec["steps"], "int", "steps", 1, NEVER)
-    spec["every"] = check(path, spec.get("every", 100), "int", "every", 1, NEVER)
+    spec = validate(path, read_toml(path, "sweep spec"), SPEC_SCHEMA)
+    spec["arena"] = resolve_file(path, spec["arena"], "arena")
     if spec["steps"] % spec["every"]:
         raise InputError(path, f"every ({spec['every']}) must divide steps ({spec['steps']})", "every")
     seeds = spec.get("seeds", 1)
@@ -82,12 +77,8 @@ def load_spec(path) -> dict:
     else:
         seeds = list(range(check(path, seeds, "int", "seeds", 1, 2**31 - 1)))
     spec["seeds"] = seeds
-    spec["memory_gb"] = check(path, spec.get("memory_gb", 4.0), "float", "memory_gb", 1e-3, 1e6)
-    for k in ("params", "grid", "random"):
-        if k in spec:
-            check(path, spec[k], "table", f"[{k}]")
-    check_param_overrides(path, spec.get("params", {}), "[params]")
-    grid = spec.get("grid", {})
+    check_param_overrides(path, spec["params"], "[params]")
+    grid = spec["grid"]
     for k, vals in grid.items():
         if not isinstance(vals, list) or not vals:
             raise InputError(path, f"grid values for {k!r} must be a non-empty list", f"[grid].{k}")
@@ -95,12 +86,8 @@ def load_spec(path) -> dict:
             check_param_overrides(path, {k: v}, f"[grid].{k}")
     rnd = spec.get("random")
     if rnd is not None:
-        for k in rnd:
-            if k not in ("n", "seed", "ranges"):
-                raise InputError(path, f"unknown key {k!r} in [random]; allowed: n, seed, ranges", "[random]")
-        check(path, rnd.get("n"), "int", "[random].n", 1, 10**6)
-        rnd["seed"] = check(path, rnd.get("seed", 0), "int", "[random].seed", 0, 2**63 - 1)
-        ranges = check(path, rnd.get("ranges", {}), "table", "[random].ranges")
+        rnd = spec["random"] = validate(path, rnd, RANDOM_SCHEMA, "[random].")
+        ranges = rnd["ranges"]
         if not ranges:
             raise InputError(path, "[random] needs ranges = { name = [lo, hi] }", "[random].ranges")
         for k, r in ranges.items():
@@ -113,8 +100,6 @@ def load_spec(path) -> dict:
         overlap = set(ranges) & set(grid)
         if overlap:
             raise InputError(path, f"{sorted(overlap)[0]!r} is both in [grid] and [random]")
-    if "population" in spec:
-        check(path, spec["population"], "int", "population", 1, 10**8)
     spec["_path"] = str(path)
     return spec
 

@@ -36,37 +36,24 @@ from .errors import InputError
 from .io import read_toml, write_json
 from .params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
 from .report import seed_metrics
-from .spec import check
+from .spec import OPTIONAL, REQUIRED, resolve_file, validate
 from .stats.metrics import ArenaOptimum
 from .stats.native import make_headline
 from .step import Model
 
-# key: (kind for spec.check, lo, hi, default; None = required).
-SCHEMA = {"arena": ("str", None, None, None), "steps": ("int", 1, 2 ** 31 - 1, None),
+# key: (kind for spec.check, lo, hi, default).
+SCHEMA = {"arena": ("str", None, None, REQUIRED), "steps": ("int", 1, 2 ** 31 - 1, REQUIRED),
           "generations": ("int", 1, 10 ** 6, 8), "pairs": ("int", 1, 10 ** 6, 4), "seeds": ("int", 1, 10 ** 6, 1),
           "sigma": ("float", 1e-9, 1e3, 0.1), "learning_rate": ("float", 1e-9, 1e3, 0.1),
           "penalty": ("float", 0.0, 1e6, 1.0), "heldout_seeds": ("int", 1, 10 ** 6, 8),
-          "population": ("int", 1, 2 ** 31 - 1, 0), "seed": ("int", 0, 2 ** 32 - 1, 0),
-          "tune": ("table", None, None, None), "params": ("table", None, None, {})}
+          "population": ("int", 1, 2 ** 31 - 1, OPTIONAL), "seed": ("int", 0, 2 ** 32 - 1, 0),
+          "tune": ("table", None, None, REQUIRED), "params": ("table", None, None, {})}
 
 
 def load_tune_spec(path):
     path = Path(path)
-    spec = read_toml(path, "tune spec")
-    for k in spec:
-        if k not in SCHEMA:
-            raise InputError(path, f"unknown key {k!r}; allowed: {sorted(SCHEMA)}")
-    for k, (kind, lo, hi, default) in SCHEMA.items():
-        if k in spec:
-            spec[k] = check(path, spec[k], kind, k, lo, hi)
-        elif default is None:
-            raise InputError(path, f"missing {k!r}")
-        elif k != "population":      # no population: the arena's own
-            spec[k] = default
-    arena = (path.parent / spec["arena"]).resolve()
-    if not arena.exists():
-        raise InputError(path, f"arena {spec['arena']!r} not found (looked for {arena})", "arena")
-    spec["arena"] = str(arena)
+    spec = validate(path, read_toml(path, "tune spec"), SCHEMA)
+    spec["arena"] = resolve_file(path, spec["arena"], "arena")
     check_param_overrides(path, spec["params"], "[params]")
     if not spec["tune"]:
         raise InputError(path, "[tune] names no parameter")

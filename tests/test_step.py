@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from physarum_jax.batch import group_size_for, run_batch
-from physarum_jax.rollout import load_checkpoint, save_checkpoint, seed_keys
+from physarum_jax.checkpoint import load_checkpoint, save_checkpoint
+from physarum_jax.rollout import seed_keys
 from physarum_jax.step import Model
 from physarum_jax.testing import state_field
 

@@ -116,7 +116,7 @@ def test_tune_spec_errors(tmp_path):
     ("seed = -1", "must be >= 0, got -1 at seed"), ("seed = 1.5", "must be an integer, got 1.5 at seed"),
     ("seeds = true", "must be an integer, got True at seeds"), ("heldout_seeds = 'x'", "must be an integer, got 'x' at heldout_seeds"),
     ("sigma = 0", "must be >= 1e-09, got 0.0 at sigma"), ("generations = 0", "must be >= 1, got 0 at generations"),
-    ("population = -3", "must be >= 1, got -3 at population"), ("params = 3", "must be a table { ... }, got 3 at params"),
+    ("population = -3", "must be >= 1, got -3 at population"), ("params = 3", "must be a table { ... }, got 3 at [params]"),
 ])
 def test_tune_spec_values_are_checked(tmp_path, line, match):
     from physarum_jax.errors import InputError
