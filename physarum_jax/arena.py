@@ -22,7 +22,7 @@ from scipy import ndimage
 from .errors import InputError
 from .io import read_toml
 from .params import check_param_overrides
-from .spec import check
+from .spec import OPTIONAL, REQUIRED, validate
 
 HABITABLE, WALL, OBSTACLE, SOURCE = 0, 1, 2, 3
 OBSTACLE_MODES = ("exposure", "solid")
@@ -153,9 +153,12 @@ def read_grey(path: Path) -> np.ndarray:
     return r.copy()
 
 
-# Sidecar schema: section -> {key: spec.check kind}; ranges are checked where the value is used.
-_ARENA_KEYS = {"obstacle_mode": "str", "coverage": "str", "population": "int", "density": "float", "sources": "list"}
-_EVENT_KEYS = {"step": "int", "remove_sources": "list", "wall_repellent": "float", "obstacle_repellent": "float"}
+# Sidecar schemas (spec.validate): every key optional here; ranges are checked where the value is used.
+_ARENA_SCHEMA = {k: (kind, None, None, OPTIONAL) for k, kind in
+                 (("obstacle_mode", "str"), ("coverage", "str"), ("population", "int"), ("density", "float"),
+                  ("sources", "list"))}
+_EVENT_SCHEMA = {"step": ("int", None, None, REQUIRED), "remove_sources": ("list", None, None, OPTIONAL),
+                 "wall_repellent": ("float", None, None, OPTIONAL), "obstacle_repellent": ("float", None, None, OPTIONAL)}
 
 
 def load_sidecar(path: Path) -> dict:
@@ -189,11 +192,7 @@ def load_arena(path, sidecar=None, *, obstacle_mode=None, coverage=None, populat
     data = load_sidecar(side) if side.exists() else {}
     if sidecar and not side.exists():
         raise InputError(side, "no such sidecar file")
-    sec = data.get("arena", {})
-    for key, value in sec.items():
-        if key not in _ARENA_KEYS:
-            raise InputError(side, f"unknown key {key!r} in [arena]; allowed: {sorted(_ARENA_KEYS)}")
-        sec[key] = check(side, value, _ARENA_KEYS[key], f"[arena].{key}")
+    sec = validate(side, data.get("arena", {}), _ARENA_SCHEMA, "[arena].")
 
     mode = obstacle_mode or sec.get("obstacle_mode", "exposure")
     if mode not in OBSTACLE_MODES:
@@ -271,12 +270,7 @@ def _check_events(side, events, n_sources):
         raise InputError(side, "events must be an array of tables [[events]]")
     for i, ev in enumerate(events):
         where = f"[[events]] #{i + 1}"
-        for key, value in ev.items():
-            if key not in _EVENT_KEYS:
-                raise InputError(side, f"unknown key {key!r}; allowed: {sorted(_EVENT_KEYS)}", where)
-            ev[key] = check(side, value, _EVENT_KEYS[key], f"{where}.{key}")
-        if "step" not in ev:
-            raise InputError(side, "event has no step", where)
+        ev = validate(side, ev, _EVENT_SCHEMA, f"{where}.")
         if ev["step"] < 0:
             raise InputError(side, f"step {ev['step']} is negative", where)
         if len(ev) == 1:

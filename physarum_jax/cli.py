@@ -109,6 +109,8 @@ def cmd_run(args):
     for flag, v in (("--steps", args.steps), ("--seeds", args.seeds), ("--chunk", args.chunk)):
         if v < 1:
             raise InputError(flag, f"must be >= 1, got {v}")
+    if args.seeds > MAX_SEEDS:
+        raise InputError("--seeds", f"at most {MAX_SEEDS} in one command, got {args.seeds}; use a sweep spec's seed list")
     if args.every < 0:
         raise InputError("--every", f"must be >= 0 (0: steps/50), got {args.every}")
     if not 0 <= args.seed0 <= 2**31 - 1 - args.seeds:
@@ -172,6 +174,8 @@ def cmd_plan(args):
                         ("--sample", args.sample or 1, 1)):
         if v < lo:
             raise InputError(flag, f"must be >= {lo}, got {v}")
+    if args.seeds > MAX_SEEDS:
+        raise InputError("--seeds", f"at most {MAX_SEEDS} in one command, got {args.seeds}")
     if args.max_steps % args.every:
         raise InputError("--every", f"{args.every} does not divide --max-steps {args.max_steps}")
     r = args.source_radius
@@ -294,6 +298,20 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
 
 
+MAX_SEEDS = 100_000   # seeds one run/plan/reproduce command takes (its seed list is built on the host)
+
+
+def _int(text):
+    """An integer flag's value: every count, step and seed ends up in an int32 (or below)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
+    if not -2 ** 31 < v < 2 ** 31:
+        raise argparse.ArgumentTypeError(f"{text} is beyond the 32-bit integer range")
+    return v
+
+
 def _version():
     from importlib.metadata import PackageNotFoundError, version
     try:
@@ -319,14 +337,14 @@ def build_parser():
     r = sub.add_parser("run", help="run K seeds of one arena as a vmapped batch",
                        epilog="example: physarum-jax run arenas/fig1.png --steps 5000 --seeds 4 --out runs/fig1")
     r.add_argument("arena", help="arena PNG (with optional <stem>.toml sidecar) or Moving AI .map")
-    r.add_argument("--steps", type=int, default=5000, help="steps per run")
-    r.add_argument("--seeds", type=int, default=4, help="number of seeds (run as one batch)")
-    r.add_argument("--seed0", type=int, default=0, help="first seed")
+    r.add_argument("--steps", type=_int, default=5000, help="steps per run")
+    r.add_argument("--seeds", type=_int, default=4, help="number of seeds (run as one batch)")
+    r.add_argument("--seed0", type=_int, default=0, help="first seed")
     r.add_argument("--out", required=True, help="output folder")
-    r.add_argument("--every", type=int, default=0, help="snapshot interval (default steps/50)")
-    r.add_argument("--chunk", type=int, default=1000, help="steps per compiled chunk (progress, checkpoints)")
+    r.add_argument("--every", type=_int, default=0, help="snapshot interval (default steps/50)")
+    r.add_argument("--chunk", type=_int, default=1000, help="steps per compiled chunk (progress, checkpoints)")
     r.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")
-    r.add_argument("--population", type=int, help="initial agents (overrides the sidecar)")
+    r.add_argument("--population", type=_int, help="initial agents (overrides the sidecar)")
     r.add_argument("--density", type=float, help="initial agents as a fraction of the coverable cells")
     r.add_argument("--obstacle-mode", choices=["exposure", "solid"], help="obstacles repel once uncovered, or are walls")
     r.add_argument("--coverage", choices=["habitable", "all"], help="initial blob on habitable cells or obstacles too")
@@ -338,7 +356,7 @@ def build_parser():
                         "update (reference.py, compiled by numba; seeds in parallel processes, no checkpoints)")
     r.add_argument("--start", help="X,Y source cell (for .map arenas)")
     r.add_argument("--goal", help="X,Y source cell (for .map arenas)")
-    r.add_argument("--source-radius", type=int, default=None,
+    r.add_argument("--source-radius", type=_int, default=None,
                    help="px radius of the source discs of --start/--goal on a .map ")
     r.add_argument("--compaction", choices=["on", "off"], default="on",
                    help="re-pack the batch into smaller capacity buckets as the blob shrinks (results do not "
@@ -357,23 +375,23 @@ def build_parser():
     q.add_argument("--start", help="X,Y start cell (.map)")
     q.add_argument("--goal", help="X,Y goal cell (.map)")
     q.add_argument("--scen", help="Moving AI .scen file: one query per row")
-    q.add_argument("--sample", type=int, default=0, help="run K scenario rows chosen at random (default all)")
-    q.add_argument("--sample-seed", type=int, default=0, help="seed of --sample")
+    q.add_argument("--sample", type=_int, default=0, help="run K scenario rows chosen at random (default all)")
+    q.add_argument("--sample-seed", type=_int, default=0, help="seed of --sample")
     q.add_argument("--min-length", type=float, default=0.0, help="only scenarios with optimum >= this (default 0)")
-    q.add_argument("--seeds", type=int, default=1, help="seeds per query")
-    q.add_argument("--seed0", type=int, default=0, help="first seed")
-    q.add_argument("--max-steps", type=int, default=12000, help="step budget per run")
-    q.add_argument("--every", type=int, default=100, help="snapshot interval")
+    q.add_argument("--seeds", type=_int, default=1, help="seeds per query")
+    q.add_argument("--seed0", type=_int, default=0, help="first seed")
+    q.add_argument("--max-steps", type=_int, default=12000, help="step budget per run")
+    q.add_argument("--every", type=_int, default=100, help="snapshot interval")
     q.add_argument("--until", choices=["converged", "max-steps"], default="converged",
                    help="stop when every run's path has converged (default) or run to --max-steps")
-    q.add_argument("--source-radius", type=int, default=3, help="px radius of the query source discs ")
+    q.add_argument("--source-radius", type=_int, default=3, help="px radius of the query source discs ")
     q.add_argument("--scale", default=None,
                    help="lattice px per map cell: a .map drawn k x k px per cell (lengths still in map "
                         "cells), or auto (from the map's corridor width); default: the preset's (paper: 1)")
     q.add_argument("--preset", choices=["paper", "planner"], default="paper",
                    help="paper: the appendix's values; planner: walls as field sinks and --scale auto "
                         "(README, Planner)")
-    q.add_argument("--population", type=int, help="initial agents (unset: density 0.8 of the free cells)")
+    q.add_argument("--population", type=_int, help="initial agents (unset: density 0.8 of the free cells)")
     q.add_argument("--density", type=float, help="initial agents as a fraction of the free cells")
     q.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")
     q.add_argument("--out", required=True, help="output folder")
@@ -393,7 +411,7 @@ def build_parser():
     # so that --help and bad arguments answer at once.
     r = sub.add_parser("reproduce", help="reproduce a figure of the paper (fig1..fig8, or all)")
     r.add_argument("figure", help="fig1 .. fig8, or all")
-    r.add_argument("--seeds", type=int, default=None, help="seeds per figure (default 16; 2 with --quick)")
+    r.add_argument("--seeds", type=_int, default=None, help="seeds per figure (default 16; 2 with --quick)")
     r.add_argument("--out", help="output folder (default results/repro, results/repro-quick with --quick)")
     r.add_argument("--quick", action="store_true", help="fewer seeds, for a quick check of every figure")
     r.add_argument("--smoke", action="store_true", help="100 steps per figure: checks the pipeline only")
@@ -407,7 +425,7 @@ def build_parser():
     w = sub.add_parser("sweep", help="run a parameter sweep from a TOML spec")
     w.add_argument("spec")
     w.add_argument("--out", required=True)
-    w.add_argument("--chunk", type=int, help="runs per compiled batch (default: from memory_gb)")
+    w.add_argument("--chunk", type=_int, help="runs per compiled batch (default: from memory_gb)")
     w.add_argument("--quiet", action="store_true")
     w.set_defaults(func=_lazy("sweep", "_cmd"))
 

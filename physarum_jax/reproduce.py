@@ -181,8 +181,8 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
 
 def _cmd(args):
     seeds = args.seeds if args.seeds is not None else (2 if args.quick else 16)
-    if seeds < 1:
-        raise InputError("--seeds", f"must be >= 1, got {seeds}")
+    if not 1 <= seeds <= 100_000:
+        raise InputError("--seeds", f"must be in 1..100000, got {seeds}")
     if args.figure != "all" and args.figure not in FIGURES:
         raise InputError("figure", f"unknown figure {args.figure!r}; choose from {', '.join(sorted(FIGURES))}, all")
     names = sorted(FIGURES) if args.figure == "all" else [args.figure]

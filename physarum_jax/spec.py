@@ -46,7 +46,8 @@ def validate(path, table, schema, where=""):
     defaults for absent keys (OPTIONAL ones stay absent)."""
     for k in table:
         if k not in schema:
-            raise InputError(path, f"unknown key {k!r}; allowed: {sorted(schema)}", f"{where}{k}" if where else None)
+            section = f" in {where.rstrip('.')}" if where else ""
+            raise InputError(path, f"unknown key {k!r}{section}; allowed: {sorted(schema)}")
     out = {}
     for k, (kind, lo, hi, default) in schema.items():
         if k in table:

@@ -86,6 +86,8 @@ def test_run_on_moving_ai_map(tmp_path, capsys):
     (["optimum", str(DATA / "arena.map"), "--start", "1,11"], "give both"),
     (["optimum", str(DATA / "arena.map"), "--start", "-1,0", "--goal", "3,3"], "not a free cell"),
     (["reproduce", "fig1", "--seeds", "0", "--out", "{out}"], "--seeds"),
+    (["reproduce", "fig1", "--seeds", "18446744073709551616", "--out", "{out}"], "beyond the 32-bit integer range"),
+    (["run", "{png}", "--seeds", "2000000000", "--out", "{out}"], "at most 100000"),
     (["--host-devices", "0", "run", "{png}", "--out", "{out}"], "--host-devices"),
     (["run", "{png}", "--out", "{out}", "--coordinator", "127.0.0.1:1234"], "need --coordinator, --num-processes"),
     (["--coordinator", "nowhere", "--num-processes", "2", "--process-id", "0", "run", "{png}", "--out", "{out}"],
