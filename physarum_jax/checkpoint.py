@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import InputError
-from .io import read_npz, write_atomic, write_text
+from .io import make_folder, read_npz, write_atomic, write_text
 from .manifest import array_sha256
 from .params import array_digests, params_to_dict
 from .rollout import Snapshots
@@ -66,7 +66,7 @@ def load_checkpoint(path, like_state):
 class ChunkStore:
     def __init__(self, directory, model, seeds, plist, steps, every, n_chunk):
         self.dir = Path(directory)
-        self.dir.mkdir(parents=True, exist_ok=True)
+        make_folder(self.dir)
         self.plan = {
             "arena": model.arena.path, "population": model.arena.population,
             "static": repr(model.static), "seeds": list(seeds), "steps": steps, "every": every,

@@ -30,12 +30,23 @@ def read_toml(path, what) -> dict:
         raise InputError(path, f"invalid TOML ({e})") from None
 
 
+def make_folder(folder):
+    """``mkdir -p`` of an output folder; a place that cannot hold one (a read-only or virtual
+    file system, a path under a file) is one InputError, with nothing made."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError("--out", f"cannot create the folder {folder}: {e.strerror or e}") from None
+    return folder
+
+
 def write_atomic(path, write):
     """``write(tmp)`` into a temporary file beside ``path``, then rename it over ``path``: the
     one way every output and checkpoint of the package is written (the temporary file keeps
     ``path``'s suffix, so writers that add one, such as ``np.savez``, leave it as it is)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=path.suffix)
     os.close(fd)
     REMOVE_ON_INTERRUPT.add(tmp)
@@ -95,7 +106,7 @@ class OutputLock:
         self.path = Path(folder) / ".lock"
 
     def __enter__(self):
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        make_folder(self.path.parent)
         self.f = open(self.path, "w")
         try:
             fcntl.flock(self.f, fcntl.LOCK_EX | fcntl.LOCK_NB)

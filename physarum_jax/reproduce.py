@@ -23,7 +23,7 @@ import numpy as np
 from .arena import load_arena
 from .batch import run_batch
 from .errors import InputError
-from .io import write_json
+from .io import make_folder, write_json
 from .report import json_safe, seed_metrics, write_pictures
 from .stats.metrics import ArenaOptimum, path_metrics
 from .step import Model
@@ -114,7 +114,7 @@ def smoke_version(fig, steps=100, every=50):
 def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
     fig = smoke_version(FIGURES[name]) if smoke else FIGURES[name]
     out = Path(out) / name
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     t0 = time.perf_counter()
     arena = load_arena(arena_path(fig.arena))
     model = Model.build(arena, wall_depth=fig.wall_depth)

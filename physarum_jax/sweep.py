@@ -37,7 +37,7 @@ from tqdm import tqdm
 from .arena import load_arena
 from .batch import group_size_for, run_batch
 from .errors import InputError
-from .io import read_toml, write_json, write_text
+from .io import make_folder, read_toml, write_json, write_text
 from .manifest import environment, file_sha256, input_digests
 from .params import INT_PARAMS, NEVER, check_param_overrides, params_to_dict
 from .report import json_safe, seed_metrics
@@ -165,7 +165,7 @@ def run_sweep(spec_path, out, progress=True, n_devices=None, chunk=None) -> Path
         prev = json.loads(old.read_text())
         if prev.get("spec_hash") != man["spec_hash"] or prev.get("chunk_size") != chunk:
             raise InputError(out, "holds a different sweep (spec or chunk size changed); use a new --out directory")
-    chunks_dir.mkdir(parents=True, exist_ok=True)
+    make_folder(chunks_dir)
     write_json(old, man)
     opt = ArenaOptimum(arena)
     n_chunks = math.ceil(len(rows) / chunk)

@@ -33,7 +33,7 @@ from tqdm import tqdm
 from .arena import load_arena
 from .batch import run_batch
 from .errors import InputError
-from .io import read_toml, write_json
+from .io import make_folder, read_toml, write_json
 from .params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
 from .report import seed_metrics
 from .spec import OPTIONAL, REQUIRED, resolve_file, validate
@@ -160,7 +160,7 @@ def _cmd(args):
     spec = load_tune_spec(args.spec)
     tuner = Tuner(spec)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     tuned, hist = tuner.run(progress=not args.quiet, log=lambda r: print(json.dumps(r), flush=True))
     held = tuner.heldout(tuned)
     result = {"spec": {k: v for k, v in spec.items()}, "history": hist, "tuned": tuned, "heldout": held}

@@ -81,6 +81,8 @@ def test_run_on_moving_ai_map(tmp_path, capsys):
     (["run", "{png}", "--out", ""], "empty string"),
     (["run", "{png}", "--out", "{file}"], "not a folder"),
     (["run", "{png}", "--out", "{file}/sub"], "not a folder"),
+    (["run", "{png}", "--out", "/proc/x", "--steps", "10"], "/proc"),   # a virtual file system (even for root)
+    (["run", "{png}", "--out", "/sys/x", "--steps", "10"], "/sys"),
     (["run", "{png}", "--steps", "x", "--out", "{out}"], "invalid int value"),
     (["run", "{png}", "--bogus", "--out", "{out}"], "unrecognized arguments"),
     (["optimum", str(DATA / "arena.map"), "--start", "1,11"], "give both"),
