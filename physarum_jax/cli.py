@@ -85,7 +85,13 @@ def load_any_arena(path, args):
         if getattr(args, "sidecar", None):
             raise InputError("--sidecar", "is for PNG arenas; a .map takes --population/--density and --param")
         from .movingai import parse_xy
-        s, g = (tuple(int(v) for v in parse_xy(p, f)) for p, f in ((s, "--start"), (g, "--goal")))
+
+        def cell(text, flag):   # a map's query is a cell: integers only
+            xy = parse_xy(text, flag)
+            if any(v != int(v) for v in xy):
+                raise InputError(flag, f"a .map query is a cell, X,Y integers; got {text!r}")
+            return tuple(int(v) for v in xy)
+        s, g = cell(s, "--start"), cell(g, "--goal")
         kw = {k: v for k, v in kw.items() if v is not None}
         r = getattr(args, "source_radius", None)
         if r is not None and not (0 <= r <= 32):

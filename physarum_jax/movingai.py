@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -16,11 +17,13 @@ BLOCKED = set("@OTW")
 
 
 def parse_xy(text, flag):
-    """``"X,Y"`` as two floats; anything else is one InputError naming ``flag``."""
+    """``"X,Y"`` as two finite floats; anything else is one InputError naming ``flag``."""
     try:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
         raise InputError(flag, f"expected X,Y, got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)) or max(abs(x), abs(y)) > 2 ** 31 - 1:
+        raise InputError(flag, f"expected finite X,Y within the 32-bit range, got {text!r}")
     return x, y
 
 

@@ -86,6 +86,8 @@ def test_run_on_moving_ai_map(tmp_path, capsys):
     (["run", "{png}", "--steps", "x", "--out", "{out}"], "invalid int value"),
     (["run", "{png}", "--bogus", "--out", "{out}"], "unrecognized arguments"),
     (["optimum", str(DATA / "arena.map"), "--start", "1,11"], "give both"),
+    (["run", str(DATA / "arena.map"), "--start", "nan,1", "--goal", "44,25", "--out", "{out}"], "expected finite X,Y"),
+    (["run", str(DATA / "arena.map"), "--start", "1.5,11", "--goal", "44,25", "--out", "{out}"], "X,Y integers"),
     (["optimum", str(DATA / "arena.map"), "--start", "-1,0", "--goal", "3,3"], "not a free cell"),
     (["reproduce", "fig1", "--seeds", "0", "--out", "{out}"], "--seeds"),
     (["reproduce", "fig1", "--seeds", "18446744073709551616", "--out", "{out}"], "beyond the 32-bit integer range"),
