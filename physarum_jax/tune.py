@@ -88,6 +88,9 @@ class Tuner:
     def __init__(self, spec):
         self.spec = spec
         self.arena = load_arena(spec["arena"], population=spec.get("population"))
+        if self.arena.n_sources < 2:   # the objective is the path between sources 1 and 2
+            raise InputError(spec["arena"], f"has {self.arena.n_sources} source; tuning needs two (the objective "
+                             "is the path between sources 1 and 2)")
         self.model = Model.build(self.arena)
         self.names = list(spec["tune"])
         self.lo = np.array([spec["tune"][n]["lo"] for n in self.names], np.float32)
@@ -157,6 +160,8 @@ class Tuner:
 
 
 def _cmd(args):
+    from .cli import check_out
+    check_out(args.out)
     spec = load_tune_spec(args.spec)
     tuner = Tuner(spec)
     out = Path(args.out)

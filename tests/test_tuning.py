@@ -125,3 +125,17 @@ def test_tune_spec_values_are_checked(tmp_path, line, match):
     with pytest.raises(InputError) as e:
         load_tune_spec(tmp_path / "s.toml")
     assert str(e.value) == f"{tmp_path / 's.toml'}: {match}"
+
+
+def test_tune_refuses_a_one_source_arena_before_any_work(tmp_path):
+    from PIL import Image
+
+    from physarum_jax.errors import InputError
+    from physarum_jax.testing import GREY_HABITABLE, GREY_SOURCE, GREY_WALL
+    g = np.full((30, 44), GREY_WALL, np.uint8)
+    g[2:-2, 2:-2] = GREY_HABITABLE
+    g[14:16, 5:7] = GREY_SOURCE
+    Image.fromarray(g).save(tmp_path / "one.png")
+    (tmp_path / "s.toml").write_text("arena = 'one.png'\nsteps = 10\n[tune]\nsensor_offset = { lo = 3, hi = 9 }\n")
+    with pytest.raises(InputError, match="has 1 source; tuning needs two"):
+        Tuner(load_tune_spec(tmp_path / "s.toml"))
