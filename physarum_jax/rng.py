@@ -1,7 +1,7 @@
 """Counter-based per-agent random numbers.
 
 One threefry call per step draws a few 32-bit seeds from the step key; every per-agent
-number is then a keyed hash of the agent's persistent id (State.ids), never of its slot, so
+number is then a keyed hash of the agent's persistent id (State.agents.ids), never of its slot, so
 the slot order carries no meaning and a batch may be re-packed into fewer slots between
 chunks (batch.py) without changing any result.  The hash is a bijection of the id for a
 fixed seed, and live ids are distinct (below 2**31, see population.divide), so per-agent
