@@ -158,7 +158,8 @@ _ARENA_SCHEMA = {k: (kind, None, None, OPTIONAL) for k, kind in
                  (("obstacle_mode", "str"), ("coverage", "str"), ("population", "int"), ("density", "float"),
                   ("sources", "list"))}
 _EVENT_SCHEMA = {"step": ("int", None, None, REQUIRED), "remove_sources": ("list", None, None, OPTIONAL),
-                 "wall_repellent": ("float", None, None, OPTIONAL), "obstacle_repellent": ("float", None, None, OPTIONAL)}
+                 "wall_repellent": ("float", None, None, OPTIONAL),
+                 "obstacle_repellent": ("float", None, None, OPTIONAL)}
 
 
 def load_sidecar(path: Path) -> dict:
@@ -179,7 +180,6 @@ def load_arena(path, sidecar=None, *, obstacle_mode=None, coverage=None, populat
     """Load and validate an arena PNG and its sidecar (``<stem>.toml`` beside it, if present).
 
     Keyword arguments override the sidecar (as the CLI flags do)."""
-
     path = Path(path)
     if not path.exists():
         raise InputError(path, "no such file")

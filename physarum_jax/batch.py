@@ -185,9 +185,9 @@ def run_batch(model, params, seeds, steps, every, *, chunk_steps=1000, frames=Tr
     ``first .. first + B - 1`` (and once at the end), stops a group
     early when it returns True (the result then ends at that chunk; a resumed run stops at the
     same chunk).  ``inspect(state, first)``, if given, sees the (device, possibly padded and
-    compacted) batch State after each chunk; it must not change it.  ``compaction``: re-pack into capacity buckets between segments (see
-    :func:`_run_group`); results do not depend on it.  ``BatchResult.timing`` has the seconds
-    spent compiling and running.
+    compacted) batch State after each chunk; it must not change it.  ``compaction``: re-pack
+    into capacity buckets between segments (see :func:`_run_group`); results do not depend on
+    it.  ``BatchResult.timing`` has the seconds spent compiling and running.
     """
     ensure_cache()
 

@@ -39,7 +39,7 @@ def load_checkpoint(path, like_state):
     """Read a checkpoint written by :func:`save_checkpoint`; ``like_state`` gives the tree
     structure, or is a function of the checkpoint's JSON ``extra`` that returns it.
 
-    Run keys are not stored: they are derived from the seeds (see :func:`seed_keys`)."""
+    Run keys are not stored: they are derived from the seeds (rollout.seed_keys)."""
     path = Path(path)
     data = read_npz(path, "checkpoint")
 
@@ -104,7 +104,8 @@ class ChunkStore:
             try:
                 snaps.append(Snapshots(d["t"], d["population"], d["moved"], d["occ"], d["trail"]))
             except KeyError as e:
-                raise InputError(f, f"damaged snapshots (no {e}); rerun with --restart to discard the checkpoint") from None
+                raise InputError(f, f"damaged snapshots (no {e}); rerun with --restart to discard the "
+                                 "checkpoint") from None
         return state, done, snaps
 
     def save_initial(self, sn):

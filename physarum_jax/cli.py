@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .io import OutputLock
+from .errors import INTERRUPTED, InputError
+from .io import OutputLock, check_out
 
 
 def _param_pairs(items):
@@ -58,20 +58,6 @@ def _restart(out, args):
         shutil.rmtree(Path(out) / "checkpoint", ignore_errors=True)
 
 
-def check_out(out):
-    """An output folder that can be made: not empty, not a file, not under a file."""
-    if not str(out).strip():
-        raise InputError("--out", "must name a folder, got an empty string")
-    p = Path(out)
-    for q in [p, *p.parents]:
-        if q.exists():
-            if not q.is_dir():
-                raise InputError("--out", f"{q} exists and is not a folder")
-            if not os.access(q, os.W_OK):
-                raise InputError("--out", f"cannot write under {q}")
-            break
-
-
 def load_any_arena(path, args):
     """An arena from a PNG (+ sidecar) or a Moving AI .map (with --start/--goal cells)."""
     kw = dict(obstacle_mode=getattr(args, "obstacle_mode", None), coverage=getattr(args, "coverage", None),
@@ -116,7 +102,8 @@ def cmd_run(args):
         if v < 1:
             raise InputError(flag, f"must be >= 1, got {v}")
     if args.seeds > MAX_SEEDS:
-        raise InputError("--seeds", f"at most {MAX_SEEDS} in one command, got {args.seeds}; use a sweep spec's seed list")
+        raise InputError("--seeds", f"at most {MAX_SEEDS} in one command, got {args.seeds}; "
+                         "use a sweep spec's seed list")
     if args.every < 0:
         raise InputError("--every", f"must be >= 0 (0: steps/50), got {args.every}")
     if not 0 <= args.seed0 <= 2**31 - 1 - args.seeds:
@@ -533,7 +520,7 @@ def _interrupted(console):
     """One line and exit status 130 at any moment.  From the console command, leave at once
     (``os._exit``): tearing the interpreter down under JAX's running threads can crash it, and
     every output is written atomically, so nothing is left half-written."""
-    print("physarum-jax: interrupted; rerun the same command to resume", file=sys.stderr)
+    print(INTERRUPTED, file=sys.stderr)
     if console:
         sys.stdout.flush()
         sys.stderr.flush()

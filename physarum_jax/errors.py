@@ -19,6 +19,7 @@ class InputError(ValueError):
 # during an extension module's import it can crash the interpreter.  So the handler leaves at
 # once, after removing the temporary files of writes in progress (io.write_atomic), the only
 # files that could be left half-written, and the output folder's lock file (io.OutputLock).
+INTERRUPTED = "physarum-jax: interrupted; rerun the same command to resume"
 REMOVE_ON_INTERRUPT: set = set()   # paths: io.write_atomic's open temporaries, held locks
 
 
@@ -28,6 +29,6 @@ def on_sigint(signum, frame):
             os.unlink(tmp)
         except OSError:
             pass
-    print("physarum-jax: interrupted; rerun the same command to resume", file=sys.stderr, flush=True)
+    print(INTERRUPTED, file=sys.stderr, flush=True)
     sys.stdout.flush()
     os._exit(130)

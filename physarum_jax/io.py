@@ -30,6 +30,20 @@ def read_toml(path, what) -> dict:
         raise InputError(path, f"invalid TOML ({e})") from None
 
 
+def check_out(out):
+    """An output folder that can be made: not empty, not a file, not under a file."""
+    if not str(out).strip():
+        raise InputError("--out", "must name a folder, got an empty string")
+    p = Path(out)
+    for q in [p, *p.parents]:
+        if q.exists():
+            if not q.is_dir():
+                raise InputError("--out", f"{q} exists and is not a folder")
+            if not os.access(q, os.W_OK):
+                raise InputError("--out", f"cannot write under {q}")
+            break
+
+
 def make_folder(folder):
     """``mkdir -p`` of an output folder; a place that cannot hold one (a read-only or virtual
     file system, a path under a file) is one InputError, with nothing made."""

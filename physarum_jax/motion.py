@@ -23,8 +23,8 @@ def claim_sort(cells, prio, contend, n_cells, *, packed=None):
 
     ``packed`` (default: whenever it fits 32 bits): sort one uint32 key, target * C + the
     priority's rank among the C priorities, instead of the (target, priority, index) triple.
-    The order is the same (contenders' priorities are distinct); XLA:CPU sorts one operand about 7x faster
-    than three with a two-key comparator."""
+    The order is the same (contenders' priorities are distinct); XLA:CPU sorts one operand
+    about 7x faster than three with a two-key comparator."""
     c = cells.shape[0]
     target = jnp.where(contend, cells, n_cells)
     if packed is None:

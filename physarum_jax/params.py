@@ -194,8 +194,8 @@ class Static:
             raise InputError("edge", f"unknown lattice edge {self.edge!r}; use 'wall' or 'mirror'")
         if not (isinstance(self.claim_rounds, int) and 1 <= self.claim_rounds <= 8):
             raise InputError("claim_rounds", f"must be an integer in 1..8, got {self.claim_rounds!r}")
-        if self.exposure_box and not (len(self.exposure_box) == 4 and 0 <= self.exposure_box[0] < self.exposure_box[1]
-                                      <= self.height and 0 <= self.exposure_box[2] < self.exposure_box[3] <= self.width):
+        box = self.exposure_box
+        if box and not (len(box) == 4 and 0 <= box[0] < box[1] <= self.height and 0 <= box[2] < box[3] <= self.width):
             raise InputError("exposure_box", f"must be (y0, y1, x0, x1) inside the lattice, got {self.exposure_box!r}")
         for name in ("diffusion_window", "adapt_window", "exposure_window"):
             if getattr(self, name) % 2 != 1:

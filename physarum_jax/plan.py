@@ -170,7 +170,6 @@ def summarise(rows):
 def draw_plans(path, arenas, rows, result, max_panels=16):
     """plans.png: for the first seed of each query, the map with the blob at the readout
     (yellow), the optimal path (blue) and the blob's path (red)."""
-
     panels, seen = [], set()
     for b, r in enumerate(rows):
         if r["query"] in seen or len(panels) >= max_panels:

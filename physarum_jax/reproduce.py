@@ -22,6 +22,7 @@ import numpy as np
 
 from .arena import load_arena
 from .batch import run_batch
+from .cli import MAX_SEEDS
 from .errors import InputError
 from .io import make_folder, write_json
 from .report import json_safe, seed_metrics, write_pictures
@@ -123,7 +124,8 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
     arms = fig.arms or (("main", None),)
     plist, run_seeds = [], []
     for _, factors in arms:
-        p = base if factors is None else dataclasses.replace(base, events=dataclasses.replace(base.events, wall_factor=jnp.asarray(factors, jnp.float32)))
+        wall = None if factors is None else jnp.asarray(factors, jnp.float32)
+        p = base if wall is None else dataclasses.replace(base, events=dataclasses.replace(base.events, wall_factor=wall))
         plist += [p] * len(seed_list)
         run_seeds += seed_list
     full = run_batch(model, plist, run_seeds, fig.steps, fig.every, chunk_steps=1000, field_frames=fig.field,
@@ -181,8 +183,8 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
 
 def _cmd(args):
     seeds = args.seeds if args.seeds is not None else (2 if args.quick else 16)
-    if not 1 <= seeds <= 100_000:
-        raise InputError("--seeds", f"must be in 1..100000, got {seeds}")
+    if not 1 <= seeds <= MAX_SEEDS:
+        raise InputError("--seeds", f"must be in 1..{MAX_SEEDS}, got {seeds}")
     if args.figure != "all" and args.figure not in FIGURES:
         raise InputError("figure", f"unknown figure {args.figure!r}; choose from {', '.join(sorted(FIGURES))}, all")
     names = sorted(FIGURES) if args.figure == "all" else [args.figure]

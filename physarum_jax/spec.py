@@ -3,7 +3,6 @@ problem, naming the file and the key, before any work starts."""
 from __future__ import annotations
 
 import math
-
 from pathlib import Path
 
 from .errors import InputError

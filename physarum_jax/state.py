@@ -38,6 +38,14 @@ def border_walls(wall):
     return np.isin(lab, rim[rim > 0])
 
 
+def obstacle_box(obstacle) -> tuple:
+    """(y0, y1, x0, x1), half-open, of the True px of an (H, W) mask; () if there are none."""
+    ys, xs = np.nonzero(np.asarray(obstacle))
+    if ys.size == 0:
+        return ()
+    return (int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1)
+
+
 def make_geometry(arena, wall_depth=1) -> Geometry:
     wall = arena.wall
     edge = wall_sites(wall, wall_depth)

@@ -6,12 +6,11 @@ import functools
 
 import jax
 from jax import lax
-import numpy as np
 
 from . import field, motion, population, sensing
 from .params import Params, Static, make_params
 from .rng import draws
-from .state import Geometry, State, init_state, make_geometry
+from .state import Geometry, State, init_state, make_geometry, obstacle_box
 
 
 def fusion_boundary(step, on):
@@ -24,14 +23,6 @@ def fusion_boundary(step, on):
     if not on:
         return lambda f, *args: f(*args)
     return lambda f, *args: lax.cond(step >= 0, lambda a: f(*a), lambda a: f(*a), args)
-
-
-def obstacle_box(obstacle) -> tuple:
-    """(y0, y1, x0, x1), half-open, of the True px of an (H, W) mask; () if there are none."""
-    ys, xs = np.nonzero(np.asarray(obstacle))
-    if ys.size == 0:
-        return ()
-    return (int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1)
 
 
 def make_step(static: Static, geom: Geometry):

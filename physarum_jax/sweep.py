@@ -69,7 +69,7 @@ def load_spec(path) -> dict:
     spec["arena"] = resolve_file(path, spec["arena"], "arena")
     if spec["steps"] % spec["every"]:
         raise InputError(path, f"every ({spec['every']}) must divide steps ({spec['steps']})", "every")
-    seeds = spec.get("seeds", 1)
+    seeds = spec["seeds"]
     if isinstance(seeds, list):
         seeds = [check(path, s, "int", "seeds", 0, 2**31 - 1) for s in seeds]
         if not seeds:

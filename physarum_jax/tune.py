@@ -33,7 +33,7 @@ from tqdm import tqdm
 from .arena import load_arena
 from .batch import run_batch
 from .errors import InputError
-from .io import make_folder, read_toml, write_json
+from .io import check_out, make_folder, read_toml, write_json
 from .params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
 from .report import seed_metrics
 from .spec import OPTIONAL, REQUIRED, resolve_file, validate
@@ -160,7 +160,6 @@ class Tuner:
 
 
 def _cmd(args):
-    from .cli import check_out
     check_out(args.out)
     spec = load_tune_spec(args.spec)
     tuner = Tuner(spec)

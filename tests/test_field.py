@@ -54,11 +54,11 @@ def _obstacle_arena():
     return arena_from_masks(k, population=10)
 
 
-BOX = (10, 15, 10, 15)   # the obstacle's box in _obstacle_arena (step.obstacle_box)
+BOX = (10, 15, 10, 15)   # the obstacle's box in _obstacle_arena (state.obstacle_box)
 
 
 def test_obstacle_box_and_cropped_counts_are_exact():
-    from physarum_jax.step import obstacle_box
+    from physarum_jax.state import obstacle_box
     arena = _obstacle_arena()
     assert obstacle_box(arena.obstacle) == BOX and obstacle_box(np.zeros((4, 4), bool)) == ()
     # The cropped exposure count equals the count over the whole lattice, obstacle px by px,

@@ -9,24 +9,31 @@ from physarum_jax.batch import group_size_for, run_batch
 from physarum_jax.checkpoint import load_checkpoint, save_checkpoint
 from physarum_jax.rollout import seed_keys
 from physarum_jax.step import Model
-from physarum_jax.testing import state_field
+from physarum_jax.testing import invariant_violations, state_field
 
 
 def check_invariants(state, geom):
-    alive = np.asarray(state.agents.alive)
-    pos = np.asarray(state.agents.pos).T[alive]
-    h, w = np.asarray(state.occ).shape
-    c = np.floor(pos).astype(int)
-    assert ((c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)).all()
-    flat = c[:, 1] * w + c[:, 0]
-    assert np.unique(flat).size == flat.size, "two agents share a cell"
-    assert np.asarray(geom.passable).reshape(-1)[flat].all(), "agent in a wall"
-    occ = np.zeros(h * w, bool)
-    occ[flat] = True
-    assert np.array_equal(occ.reshape(h, w), np.asarray(state.occ)), "occupancy != positions"
-    assert np.isfinite(np.asarray(state.trail)).all()
-    # Dead slots are really dead: no occupancy of their own, and `moved` only for the living.
-    assert not np.asarray(state.agents.moved)[~alive].any()
+    # The checker the long-run experiment uses (experiments/invariants.py): on the lattice, on
+    # passable cells, one agent per cell, occupancy == positions, finite trail, distinct live
+    # ids below next_id, `moved` only for the living.
+    bad = invariant_violations(state, geom.passable)
+    assert not bad, bad
+
+
+def test_invariant_checker_catches_broken_states(small_model):
+    st = small_model.init(jax.random.key(3))
+    assert invariant_violations(st, small_model.geom.passable) == []
+    occ = np.asarray(st.occ).copy()
+    occ[np.unravel_index(np.flatnonzero(~occ)[0], occ.shape)] = True     # a cell marked with no agent
+    assert any("occupancy" in v for v in invariant_violations(st.replace(occ=occ), small_model.geom.passable))
+    pos = np.asarray(st.agents.pos).copy()
+    pos[:, 1] = pos[:, 0]                                                # two agents in one cell
+    bad = st.replace(agents=st.agents.replace(pos=pos))
+    assert any("share a cell" in v for v in invariant_violations(bad, small_model.geom.passable))
+    moved = np.asarray(st.agents.moved).copy()
+    moved[~np.asarray(st.agents.alive)] = True                           # a dead slot that moved
+    bad = st.replace(agents=st.agents.replace(moved=moved))
+    assert any("dead slot" in v for v in invariant_violations(bad, small_model.geom.passable))
 
 
 def test_invariants_over_rollout(small_model, jstep):
