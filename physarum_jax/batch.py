@@ -10,6 +10,8 @@ one run per device (:func:`group_size_for`).
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 from pathlib import Path
 import time
 import warnings
@@ -22,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .checkpoint import ChunkStore
-from .compile_cache import ensure_cache
+from .compile_cache import compiled, ensure_cache
 from .errors import InputError
 from .params import Params
 from .rollout import Snapshots, make_advance, seed_keys
@@ -82,9 +84,10 @@ def shard_batch(tree, axes, mesh):
 class Batch:
     """Compiled vmapped init and advance for a model, a batch of params and a snapshot plan.
 
-    ``run_init`` and ``run`` compile ahead of time on first use (from JAX's persistent cache
-    when it holds the program, see compile_cache.py) and add the seconds spent compiling and
-    running to ``timing`` (``compile_s``, ``run_s``)."""
+    ``run_init`` and ``run`` compile ahead of time on first use (loaded from the executable
+    store when it holds the program, see compile_cache.py) and add the seconds spent compiling
+    and running to ``timing`` (``compile_s``, ``run_s``); ``init`` and ``advance`` are the
+    same functions jitted, for direct calls."""
 
     model: object
     param_axes: Params
@@ -99,15 +102,20 @@ class Batch:
         m = self.model
         sax = state_axes(self.param_axes)
         # Keys travel as raw uint32 key data (keys()), so that they shard like any array.
-        self.init = jax.jit(jax.vmap(lambda k, p: m.init(jax.random.wrap_key_data(k), p),
-                                     in_axes=(0, self.param_axes), out_axes=sax))
+        self._init = jax.vmap(lambda k, p: m.init(jax.random.wrap_key_data(k), p),
+                              in_axes=(0, self.param_axes), out_axes=sax)
         adv = make_advance(m.step, self.every, self.n_snaps, self.frames, self.field_frames)
-        self.advance = jax.jit(jax.vmap(lambda s, k: adv(s, jax.random.wrap_key_data(k)),
-                                        in_axes=(sax, 0), out_axes=(sax, snapshot_axes())))
+        self._advance = jax.vmap(lambda s, k: adv(s, jax.random.wrap_key_data(k)),
+                                 in_axes=(sax, 0), out_axes=(sax, snapshot_axes()))
+        self.init, self.advance = jax.jit(self._init), jax.jit(self._advance)
         self.state_axes = sax
         self.timing = {} if self.timing is None else self.timing
         self._exe = {}
         self.mesh = mesh_for(self.n_devices) if self.n_devices > 1 else None
+        # What each traced function closes over (compile_cache.executable_key adds the arguments).
+        self._closes_over = {"init": (m.fingerprint, repr(self.param_axes)),
+                             "advance": (m.fingerprint, repr(self.param_axes), self.every, self.n_snaps,
+                                         self.frames, self.field_frames)}
 
     def place(self, tree, axes):
         """``tree`` (a State with ``axes`` = state_axes, or keys with 0) sharded over the mesh;
@@ -119,7 +127,7 @@ class Batch:
                tuple((x.shape, getattr(x, "sharding", None)) for x in jax.tree_util.tree_leaves(args)))
         t0 = time.perf_counter()
         if sig not in self._exe:
-            self._exe[sig] = fn.lower(*args).compile()
+            self._exe[sig] = compiled(fn, args, (name, self._closes_over[name]))
             t1 = time.perf_counter()
             self.timing["compile_s"] = self.timing.get("compile_s", 0.0) + t1 - t0
             t0 = t1
@@ -131,10 +139,10 @@ class Batch:
         return out
 
     def run_init(self, init_keys, params):
-        return self._call("init", self.init, init_keys, params)
+        return self._call("init", self._init, init_keys, params)
 
     def run(self, state, run_keys):
-        return self._call("advance", self.advance, state, run_keys)
+        return self._call("advance", self._advance, state, run_keys)
 
     def keys(self, seeds):
         """(init, run) key data, each (B, 2) uint32 numpy, of rollout.seed_keys."""
@@ -286,14 +294,33 @@ def repack(state: State, capacity: int) -> State:
 COMPACT_STEPS = 250   # ours: steps between compaction decisions (a segment of a chunk)
 
 
+BUCKET_RATIO = math.sqrt(2)   # ours: between capacity buckets (finer fits the blob closer, at a compile each)
+BUCKET_ALIGN = 128            # ours: bucket sizes are multiples of this (XLA:CPU ran odd sizes 1.5x slower)
+
+
+@functools.lru_cache(maxsize=None)
+def buckets(full) -> tuple:
+    """The capacity buckets for ``full`` slots, descending: ``full``, then ``full /
+    BUCKET_RATIO**k`` rounded up to a multiple of BUCKET_ALIGN, down to BUCKET_ALIGN."""
+    out, k = [full], 1
+    while out[-1] > BUCKET_ALIGN:
+        c = min(full, math.ceil(full / BUCKET_RATIO ** k / BUCKET_ALIGN) * BUCKET_ALIGN)
+        if c < out[-1]:
+            out.append(c)
+        k += 1
+    return tuple(out)
+
+
 def capacity_for(n_live, full):
-    """The bucket for ``n_live`` agents: ``full`` halved while the half still holds them with
-    Model.build's headroom for divisions (5 % + 64)."""
+    """The least bucket that holds ``n_live`` agents with Model.build's headroom for divisions
+    (5 % + 64)."""
     need = int(n_live * 1.05) + 64
-    cap = full
-    while cap // 2 >= need:
-        cap //= 2
-    return cap
+    return min((c for c in buckets(full) if c >= need), default=full)
+
+
+def bucket_above(cap, full):
+    """The next bucket up from ``cap`` (``full`` at most)."""
+    return min((c for c in buckets(full) if c > cap), default=full)
 
 
 def _run_group(model, plist, seeds, plan: RunPlan, hooks: Hooks, *, ndev, runners, timing, checkpoint_dir=None,
@@ -418,7 +445,7 @@ class _Group:
             if cap >= full or int(np.max(np.asarray(state.overflow) - np.asarray(start.overflow))) == 0:
                 self.state = state
                 return sn, cap
-            cap = min(full, 2 * cap)   # children lost for want of a slot: redo one bucket up
+            cap = bucket_above(cap, full)   # children lost for want of a slot: redo one bucket up
             start = self.runner(cap).place(repack(start, cap), self.runner(cap).state_axes)
 
     def collect(self) -> BatchResult:

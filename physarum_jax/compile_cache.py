@@ -1,17 +1,34 @@
-"""JAX's persistent compilation cache, on by default: each program is compiled once per machine.
+"""Compile once per machine: JAX's persistent compilation cache, and a store of whole
+executables beside it.
 
-A run compiles one program per capacity bucket (batch.py); with the cache a second identical
-command, or any later chunk or group, loads them instead.  The folder is
-``$PHYSARUM_JAX_CACHE`` if set (``off`` turns the cache off), else
-``$XDG_CACHE_HOME/physarum-jax/xla`` (``~/.cache/physarum-jax/xla``).  A cache folder set by
-the user through JAX's own ``jax_compilation_cache_dir`` is left as it is.
+A run compiles one program per capacity bucket (batch.py).  JAX's cache saves XLA's compile
+but not the tracing and lowering before it, which for our vmapped step cost about 0.7 s per
+program (more than the compile it saves).  So each compiled program is also serialised whole
+(``jax.experimental.serialize_executable``) under a key of everything it was built from:
+this package's source, JAX's version and configuration, the devices, the model and the
+argument signature (:func:`executable_key`).  A second identical command, or any later
+chunk, group or command with the same program, then loads it without tracing.
+
+The folder is ``$PHYSARUM_JAX_CACHE`` if set (``off`` turns both caches off), else
+``$XDG_CACHE_HOME/physarum-jax/xla`` (``~/.cache/physarum-jax/xla``); executables go to its
+``executables/`` subfolder.  A cache folder set by the user through JAX's own
+``jax_compilation_cache_dir`` is left as it is and used the same way.  A damaged or
+unreadable entry is compiled afresh and replaced; with several processes
+(``jax.distributed``) executables are not stored.
 """
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
+import pickle
 from pathlib import Path
 
 import jax
+import jaxlib
+from jax.experimental import serialize_executable
+
+from .io import write_atomic
 
 _DONE = False
 
@@ -44,3 +61,85 @@ def ensure_cache():
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return str(folder)
+
+
+def executable_dir() -> Path | None:
+    """Where whole executables are stored (in XLA's cache folder); None when caching is off."""
+    xla = ensure_cache()
+    return None if not xla else Path(xla) / "executables"
+
+
+@functools.lru_cache(maxsize=1)
+def source_hash() -> str:
+    """sha256 of this package's Python source: any change to the code is a new program."""
+    h = hashlib.sha256()
+    for f in sorted(Path(__file__).parent.rglob("*.py")):
+        h.update(f.relative_to(Path(__file__).parent).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+def _environment():
+    """What beyond our code and arguments decides a program: JAX, its flags, the devices."""
+    config = sorted((k, repr(v)) for k, v in jax.config.values.items() if "cache" not in k and "log" not in k)
+    devices = [(d.platform, d.device_kind, d.id) for d in jax.devices()]
+    return (jax.__version__, jaxlib.__version__, jax.default_backend(), devices, jax.process_count(),
+            os.environ.get("XLA_FLAGS", ""), config)
+
+
+def executable_key(fingerprint, args) -> str:
+    """The store's key of a program built from ``fingerprint`` (a repr-able description of
+    everything the traced function closes over) and called on ``args``."""
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    sig = [(tuple(x.shape), str(x.dtype), str(getattr(x, "sharding", None))) for x in leaves]
+    text = repr((source_hash(), _environment(), fingerprint, str(tree), sig))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+_XLA_HITS = [0]
+
+
+def _count_xla_hits(event, **_):
+    if event == "/jax/compilation_cache/cache_hits":
+        _XLA_HITS[0] += 1
+
+
+jax.monitoring.register_event_listener(_count_xla_hits)
+
+
+def trace_and_lower(fn, args, name):
+    """``fn`` jitted under ``name``, traced and lowered for ``args``."""
+    named = functools.wraps(fn)(lambda *a: fn(*a))
+    named.__name__ = named.__qualname__ = name
+    return jax.jit(named).lower(*args)
+
+
+def compiled(fn, args, fingerprint):
+    """``jax.jit(fn).lower(*args).compile()``, from the store when it holds the program.
+
+    On a miss the program is jitted under a name unique to its entry, so that XLA's cache holds
+    it only if this entry was stored before and lost since: on XLA:CPU an executable loaded from
+    XLA's cache serialises without its kernels (the loaded entry then fails with "Function ...
+    not found"), so such an executable is used but not stored."""
+    folder = executable_dir()
+    if folder is None or jax.process_count() > 1:
+        return jax.jit(fn).lower(*args).compile()
+    key = executable_key(fingerprint, args)
+    path = folder / f"{key}.exe"
+    try:
+        ids, blob = pickle.loads(path.read_bytes())
+        by_id = {d.id: d for d in jax.devices()}
+        return serialize_executable.deserialize_and_load(*blob, execution_devices=[by_id[i] for i in ids])
+    except Exception:   # absent, damaged or from an incompatible runtime: compile afresh
+        pass
+    lowered = trace_and_lower(fn, args, f"physarum_{key[:16]}")
+    hits = _XLA_HITS[0]   # after tracing, which may compile (and hit) small eager programs of its own
+    exe = lowered.compile()
+    if _XLA_HITS[0] != hits:
+        return exe
+    try:   # atomic: a concurrent reader sees the whole entry or none
+        ids = [d.id for d in exe.runtime_executable().local_devices()]   # the program's devices, in order
+        blob = pickle.dumps((ids, serialize_executable.serialize(exe)))
+        write_atomic(path, lambda tmp: Path(tmp).write_bytes(blob))
+    except Exception:
+        pass   # a full or read-only disk costs the next command a compile, not this run
+    return exe

@@ -2,6 +2,8 @@
 
 ``trail``: (H, W) float32, attractant units (negative = repellent).
 """
+import functools
+
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
@@ -25,11 +27,26 @@ def box_sum(x, k, pad_mode="zero"):
     return lax.reduce_window(rows, zero, lax.add, (1, k), (1, 1), ((0, 0), (r, r)))
 
 
-def window_count(occ, k):
+def window_count(occ, k, sliced=False):
     """(H, W) float32: number of agents in the k x k window around each cell (the cell itself included).
 
-    Summed in int32 (exact either way): XLA:CPU's float reduce_window ran 2x slower at k = 11."""
+    Exact in any order.  By default an int32 ``reduce_window`` (XLA:CPU's float one ran 2x
+    slower at k = 11).  ``sliced`` (k * k <= 255): k shifted uint8 slices per axis
+    (:func:`window_reduce`), 2x faster where the result is its own buffer or is read at a
+    few cells (the sums fuse into each reader, so a fused elementwise consumer of the whole
+    lattice pays k times over)."""
+    if sliced and k * k <= 255:
+        return window_reduce(occ.astype(jnp.uint8), k, jnp.add, 0).astype(jnp.float32)
     return box_sum(occ.astype(jnp.int32), k).astype(jnp.float32)
+
+
+def window_reduce(x, k, op, fill):
+    """``op`` (associative, commutative) over the k x k window around each cell of ``x``, as
+    k shifted slices per axis; off the lattice counts as ``fill``.  For exact (integer) ops."""
+    r, (h, w) = k // 2, x.shape
+    x = jnp.pad(x, r, constant_values=fill)
+    rows = functools.reduce(op, [x[i:i + h] for i in range(k)])
+    return functools.reduce(op, [rows[:, j:j + w] for j in range(k)])
 
 
 def diffuse(trail, damping, k=3, edge="wall", wall=None, absorption=0.0):

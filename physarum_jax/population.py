@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from .field import window_count
+from .field import window_count, window_reduce
 from .motion import CLAIMS, cell_of
 from .rng import ID_LIMIT, NO_PRIORITY, agent_bits, priorities, random_directions, streams, to_uniform
 from .state import Agents
@@ -27,9 +27,24 @@ for _m in range(256):
     KTH_BIT[_m, :len(_bits)] = _bits
 
 
-def counts_at(occ, cells, k):
+def plain(f, *args):
+    return f(*args)
+
+
+def at_cells(lattice, x, cells, own=plain, sliced=None):
+    """``lattice(x)`` (an (H, W) window reduction) read at the flat ``cells`` (C,).
+    ``sliced``: the same reduction as shifted slices, which XLA:CPU fuses into the gather,
+    reducing k * k cells per agent against 2k per cell for the whole lattice.  With agents
+    fewer than a fifth of the cells (about 2 / k) that is used; otherwise the lattice, made
+    into a buffer of its own by ``own`` (the step's fusion boundary, step.py)."""
+    if 5 * cells.shape[-1] > x.size:
+        return own(lattice, x).reshape(-1)[cells]
+    return (sliced or lattice)(x).reshape(-1)[cells]
+
+
+def counts_at(occ, cells, k, own=plain):
     """(C,) float32 agents in the k x k window around each flat cell."""
-    return window_count(occ, k).reshape(-1)[cells]
+    return at_cells(lambda o: window_count(o, k, sliced=True), occ, cells, own)
 
 
 def empty_neighbour_masks(occ, passable):
@@ -54,7 +69,7 @@ def pick_empty_neighbour(cells, occ, passable, u):
     return cells + off[k], n > 0
 
 
-def adapt_stage(*, step, agents, next_id, occ, passable, params, draws, window, claim, removal):
+def adapt_stage(*, step, agents, next_id, occ, passable, params, draws, window, claim, removal, own=plain):
     """The step's population adaptation: division every ``division_interval`` steps, then
     removal every ``removal_interval`` (in the sequential order with ``removal="sequential"``,
     from ``draws.removal``).  Returns (agents, next_id, occ, n_lost); an agent removed on the
@@ -62,26 +77,26 @@ def adapt_stage(*, step, agents, next_id, occ, passable, params, draws, window, 
     def div(a):
         agents, next_id, occ = a
         agents, next_id, occ, lost = divide(agents=agents, next_id=next_id, occ=occ, passable=passable,
-                                            params=params, draws=draws, window=window, claim=claim)
+                                            params=params, draws=draws, window=window, claim=claim, own=own)
         return (agents, next_id, occ), lost
 
     (agents, next_id, occ), lost = lax.cond(step % params.division_interval == 0, div,
                                             lambda a: (a, jnp.int32(0)), (agents, next_id, occ))
     order = (lambda: priorities(draws.removal, agents.ids)) if removal == "sequential" else (lambda: None)
     alive, occ = lax.cond(step % params.removal_interval == 0,
-                          lambda a: remove(agents.pos, a[0], a[1], params, window, order()), lambda a: a,
+                          lambda a: remove(agents.pos, a[0], a[1], params, window, order(), own), lambda a: a,
                           (agents.alive, occ))
     return agents.replace(alive=alive, moved=agents.moved & alive), next_id, occ, lost
 
 
-def divide(*, agents, next_id, occ, passable, params, draws, window, claim):
+def divide(*, agents, next_id, occ, passable, params, draws, window, claim, own=plain):
     """Division test (random numbers from ``draws.div_*`` keyed by the parents' ids).  Returns
     (agents, next_id, occ, n_lost)."""
     pos, heading, ids, alive, moved = agents.pos, agents.heading, agents.ids, agents.alive, agents.moved
     h, w = occ.shape
     cap = alive.shape[0]
     cells = cell_of(pos, w)
-    n = counts_at(occ, cells, window)
+    n = counts_at(occ, cells, window, own)
     want = alive & moved & (n >= params.division_min) & (n <= params.division_max)
     target, found = pick_empty_neighbour(cells, occ, passable, to_uniform(agent_bits(draws.div_pick, ids)))
     contend = want & found
@@ -108,15 +123,18 @@ def divide(*, agents, next_id, occ, passable, params, draws, window, claim):
     return Agents(pos=pos, heading=heading, ids=ids, alive=alive, moved=moved), next_id, occ, n_won - n_made
 
 
-def window_min(grid, k):
-    """(H, W) uint32: least value in the k x k window around each cell (off-lattice: max)."""
+def window_min(grid, k, sliced=False):
+    """(H, W) uint32: least value in the k x k window around each cell (off-lattice: max), by
+    separable ``reduce_window`` (faster on the whole lattice) or ``sliced`` (field.window_reduce)."""
+    if sliced:
+        return window_reduce(grid, k, jnp.minimum, NO_PRIORITY)
     r = k // 2
     top = NO_PRIORITY
     rows = lax.reduce_window(grid, top, lax.min, (k, 1), (1, 1), ((r, r), (0, 0)))   # separable
     return lax.reduce_window(rows, top, lax.min, (1, k), (1, 1), ((0, 0), (r, r)))
 
 
-def remove(pos, alive, occ, params, window, prio=None):
+def remove(pos, alive, occ, params, window, prio=None, own=plain):
     """Removal test.  Returns (alive, occ).  An agent survives iff its window count is in
     ``removal_min..removal_max``.
 
@@ -133,18 +151,20 @@ def remove(pos, alive, occ, params, window, prio=None):
     out = lambda c: (c < params.removal_min) | (c > params.removal_max)  # noqa: E731
     if prio is None:
         # Decided per cell (one agent per occupied cell), so the occupancy update is elementwise.
-        n = window_count(occ, window)
+        n = own(lambda o: window_count(o, window, sliced=True), occ)
         keep = ~out(n)
         return alive & keep.reshape(-1)[cells], occ & keep
     top = NO_PRIORITY
 
     def pending(occ, alive, waiting):
-        return waiting & alive & out(window_count(occ, window).reshape(-1)[cells])
+        return waiting & alive & out(counts_at(occ, cells, window, own))
 
     def body(c):
         alive, occ, waiting = c
         grid = jnp.full(h * w + 1, top, jnp.uint32).at[jnp.where(waiting, cells, h * w)].set(prio)[:-1]
-        first = waiting & (window_min(grid.reshape(h, w), window).reshape(-1)[cells] == prio)
+        least = at_cells(lambda g: window_min(g, window), grid.reshape(h, w), cells, own,
+                         lambda g: window_min(g, window, sliced=True))
+        first = waiting & (least == prio)
         alive = alive & ~first
         occ = occ & ~jnp.zeros(h * w + 1, bool).at[jnp.where(first, cells, h * w)].set(True)[:-1].reshape(h, w)
         return alive, occ, pending(occ, alive, waiting & ~first)

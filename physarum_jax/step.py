@@ -3,9 +3,11 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 
 import jax
 from jax import lax
+import numpy as np
 
 from . import field, motion, population, sensing
 from .params import Params, Static, make_params
@@ -43,7 +45,7 @@ def make_step(static: Static, geom: Geometry):
                               p.wall_absorption)
         agents, next_id, occ, lost = population.adapt_stage(
             step=s, agents=agents, next_id=state.next_id, occ=occ, passable=geom.passable, params=p, draws=d,
-            window=static.adapt_window, claim=static.claim, removal=static.removal)
+            window=static.adapt_window, claim=static.claim, removal=static.removal, own=own)
 
         return State(agents=agents, occ=occ, trail=trail, t=s, overflow=state.overflow + lost, next_id=next_id,
                      params=p)
@@ -79,6 +81,16 @@ class Model:
 
     def params(self, overrides=None, src="parameters") -> Params:
         return make_params(self.arena, overrides, src)
+
+    @functools.cached_property
+    def fingerprint(self) -> str:
+        """What the model's programs close over (static config, geometry, initial population),
+        as a digest: the executable store's key (compile_cache.py)."""
+        h = hashlib.sha256(repr((self.static, self.arena.population)).encode())
+        for f in dataclasses.fields(self.geom):
+            x = np.asarray(getattr(self.geom, f.name))
+            h.update(f"{f.name}{x.shape}{x.dtype}".encode() + x.tobytes())
+        return h.hexdigest()
 
     @functools.cached_property
     def step(self):

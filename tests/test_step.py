@@ -290,7 +290,7 @@ def test_compaction_changes_no_result(small_arena, tmp_path):
     m = Model.build(small_arena, capacity=4 * small_arena.population)
     p = m.params()
     caps, on = _capacities(lambda: run_batch(m, p, [3, 4], 300, 50, chunk_steps=100))
-    assert caps[0] == m.static.capacity and min(caps) <= m.static.capacity // 4     # it did compact
+    assert caps[0] == m.static.capacity and min(caps) < m.static.capacity // 3     # it did compact
     off = run_batch(m, p, [3, 4], 300, 50, chunk_steps=300, compaction=False)
     _equal_runs(on, off)
     one = run_batch(m, p, [4], 300, 50, chunk_steps=50)
@@ -305,7 +305,7 @@ def test_compaction_redoes_a_chunk_that_outgrows_its_bucket():
     """A blob that grows past its bucket within a chunk: the chunk is run again at a larger
     one, so children are lost only where they would be at full capacity."""
     from physarum_jax.arena import arena_from_masks
-    from physarum_jax.batch import capacity_for
+    from physarum_jax.batch import bucket_above, buckets, capacity_for
     from physarum_jax.testing import small_kind
     arena = arena_from_masks(small_kind(), "sparse", population=300)     # 1,700 free cells
     m = Model.build(arena, capacity=8 * 300)
@@ -315,7 +315,11 @@ def test_compaction_redoes_a_chunk_that_outgrows_its_bucket():
     _equal_runs(on, off)
     first = capacity_for(300, m.static.capacity)
     assert on.population[0, -1] > first and first in caps and len(set(caps)) >= 3   # outgrew it, redone
-    assert capacity_for(100, 1000) == 250 and capacity_for(0, 1000) == 125 and capacity_for(900, 1000) == 1000
+    # 1000 / sqrt(2)**k rounded up to a multiple of 128: 1000, 768, 512, 384, 256, 128; the least
+    # that holds 1.05 n + 64.
+    assert buckets(1000) == (1000, 768, 512, 384, 256, 128)
+    assert capacity_for(100, 1000) == 256 and capacity_for(0, 1000) == 128 and capacity_for(900, 1000) == 1000
+    assert bucket_above(256, 1000) == 384 and bucket_above(768, 1000) == 1000 and bucket_above(1000, 1000) == 1000
 
 
 def test_compile_cache_folder(monkeypatch, tmp_path):
@@ -327,3 +331,31 @@ def test_compile_cache_folder(monkeypatch, tmp_path):
     monkeypatch.delenv("PHYSARUM_JAX_CACHE")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     assert default_dir() == tmp_path / "physarum-jax" / "xla"
+
+
+def test_executable_store_loads_what_it_stored(small_model, monkeypatch, tmp_path):
+    """A second program with the same inputs is loaded whole from the store (no tracing) and
+    gives the same bits; a damaged entry is compiled afresh; another model is another key."""
+    from physarum_jax import compile_cache
+    monkeypatch.setattr(compile_cache, "executable_dir", lambda: tmp_path / "executables")
+    m = Model.build(small_model.arena, capacity=1301)   # programs no other test compiles
+    first = run_batch(m, m.params(), [5], 70, 35, chunk_steps=70, compaction=False)
+    stored = sorted((tmp_path / "executables").glob("*.exe"))
+    assert len(stored) == 2                                   # init and advance
+    loads, real = [], compile_cache.serialize_executable.deserialize_and_load
+    monkeypatch.setattr(compile_cache.serialize_executable, "deserialize_and_load",
+                        lambda *a, **k: loads.append(1) or real(*a, **k))
+    traced, real_lower = [], compile_cache.trace_and_lower
+    monkeypatch.setattr(compile_cache, "trace_and_lower", lambda *a: traced.append(1) or real_lower(*a))
+    _equal_runs(run_batch(m, m.params(), [5], 70, 35, chunk_steps=70, compaction=False), first)
+    assert len(loads) == 2 and not traced
+    for f in stored:
+        f.write_bytes(b"garbage")
+    _equal_runs(run_batch(m, m.params(), [5], 70, 35, chunk_steps=70, compaction=False), first)
+    assert len(traced) == 2
+    other = Model.build(small_model.arena, wall_depth=2)
+    args = (np.zeros((1, 2), np.uint32),)
+    assert (compile_cache.executable_key(("init", other.fingerprint), args)
+            != compile_cache.executable_key(("init", small_model.fingerprint), args))
+    assert (compile_cache.executable_key(("init", small_model.fingerprint), args)
+            != compile_cache.executable_key(("init", small_model.fingerprint), (np.zeros((2, 2), np.uint32),)))
