@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT.parent / "shared" / "benchmarks" / "movingai"
 
 
-def arena_batches(spec, scale, source_radius):
+def arena_batches(spec, scale, source_radius, islands="wall"):
     """[(label, arenas, queries)] for one arena spec (one compiled geometry each)."""
     from physarum_jax.plan import Query, query_arenas
     kind, _, rest = spec.partition(":")
@@ -48,7 +48,7 @@ def arena_batches(spec, scale, source_radius):
     elif kind == "genmap":
         g, seed, d = rest.split(":")
         path, query = _generated_map(g, int(seed), int(d))
-        return [(spec, query_arenas(path, [query], source_radius, scale=_scale(scale, path)), [query])]
+        return [(spec, query_arenas(path, [query], source_radius, scale=_scale(scale, path), islands=islands), [query])]
     elif kind == "map":
         from physarum_jax.movingai import read_scen
         name, k, seed = rest.split(":")
@@ -56,7 +56,7 @@ def arena_batches(spec, scale, source_radius):
         pick = sorted(np.random.default_rng(int(seed)).choice(len(rows), min(int(k), len(rows)), replace=False))
         queries = [Query(rows[i].start, rows[i].goal, rows[i].bucket, rows[i].optimal) for i in pick]
         path = BENCH / f"{name}.map"
-        return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path)), queries)]
+        return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path), islands=islands), queries)]
     else:
         raise SystemExit(f"planner: unknown arena spec {spec!r}")
     pts = [np.floor(a.source_points()[:2]).astype(int) for a in arenas]
@@ -97,7 +97,7 @@ def _generated_map(kind, seed, d, folder=ROOT / "results" / "planner" / "maps"):
 def evaluate(spec, args, params):
     from physarum_jax.plan import run_plans
     out = []
-    for label, arenas, queries in arena_batches(spec, args.scale, args.source_radius):
+    for label, arenas, queries in arena_batches(spec, args.scale, args.source_radius, args.islands):
         t0 = time.perf_counter()
         rows, res, conv = run_plans(arenas, queries, list(range(args.seeds)), args.max_steps, args.every,
                                     args.until == "converged", params, progress=not args.quiet)
@@ -179,6 +179,8 @@ def main(argv=None):
                     help="plan's presets (plan.PRESETS); --scale and --param override them")
     ap.add_argument("--scale", default=None, help="lattice px per map cell, or auto (movingai.auto_scale)")
     ap.add_argument("--source-radius", type=int, default=3)
+    ap.add_argument("--islands", choices=["wall", "exposure"], default="wall",
+                    help="blocked map cells not joined to the border: wall, or exposure obstacles (Fig. 7)")
     ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--until", choices=["converged", "max-steps"], default="max-steps")
     ap.add_argument("--out")

@@ -190,10 +190,11 @@ def cmd_plan(args):
         free = read_map(path)
         kw["scale"] = auto_scale(free) if scale == "auto" else int(scale)
         queries = read_queries(args, free)
-        arenas = query_arenas(path, queries, r, free=free, **kw)
+        arenas = query_arenas(path, queries, r, free=free, islands=args.islands, **kw)
     else:
-        if args.start or args.goal or args.scen:
-            raise InputError(path, "a PNG arena's own sources are its query; --start/--goal/--scen are for .map files")
+        if args.start or args.goal or args.scen or args.islands != "wall":
+            raise InputError(path, "a PNG arena's own sources are its query and its obstacles are drawn; "
+                                   "--start/--goal/--scen/--islands are for .map files")
         from .arena import load_arena
         a = load_arena(path, **kw)
         if a.n_sources < 2:
@@ -214,7 +215,8 @@ def cmd_plan(args):
         from .params import make_params
         _write_manifest(out, [path, args.scen], params_to_dict(make_params(arenas[0], overrides)), seeds,
                         args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
-                        until=args.until, source_radius=r, preset=args.preset, scale=kw.get("scale", 1))
+                        until=args.until, source_radius=r, preset=args.preset, scale=kw.get("scale", 1),
+                        islands=args.islands)
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, summary.json, plans.png")
 
@@ -384,6 +386,9 @@ def build_parser():
     q.add_argument("--preset", choices=["paper", "planner"], default="paper",
                    help="paper: the appendix's values; planner: walls as field sinks and --scale auto "
                         "(README, Planner)")
+    q.add_argument("--islands", choices=["wall", "exposure"], default="wall",
+                   help="a .map's blocked cells not joined to its border: wall (default), or exposure "
+                        "obstacles that repel once uncovered, as in Fig. 7 (README, Planner)")
     q.add_argument("--population", type=_int, help="initial agents (unset: density 0.8 of the free cells)")
     q.add_argument("--density", type=float, help="initial agents as a fraction of the free cells")
     q.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")

@@ -32,9 +32,8 @@ def window_count(occ, k, sliced=False):
 
     Exact in any order.  By default an int32 ``reduce_window`` (XLA:CPU's float one ran 2x
     slower at k = 11).  ``sliced`` (k * k <= 255): k shifted uint8 slices per axis
-    (:func:`window_reduce`), 2x faster where the result is its own buffer or is read at a
-    few cells (the sums fuse into each reader, so a fused elementwise consumer of the whole
-    lattice pays k times over)."""
+    (:func:`window_reduce`), for reading at a few cells (population.at_cells): the sums then
+    fuse into the gather; a fused consumer of the whole lattice would pay them k times over."""
     if sliced and k * k <= 255:
         return window_reduce(occ.astype(jnp.uint8), k, jnp.add, 0).astype(jnp.float32)
     return box_sum(occ.astype(jnp.int32), k).astype(jnp.float32)

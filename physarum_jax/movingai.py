@@ -9,8 +9,9 @@ import numpy as np
 from scipy import ndimage
 from skimage.morphology import skeletonize
 
-from .arena import HABITABLE, MAX_PIXELS, SOURCE, WALL, arena_from_masks
+from .arena import HABITABLE, MAX_PIXELS, OBSTACLE, SOURCE, WALL, arena_from_masks
 from .errors import InputError
+from .state import border_walls
 
 PASSABLE = set(".GS")
 BLOCKED = set("@OTW")
@@ -122,17 +123,27 @@ def query_disc(free, cell, radius):
     return lab == lab[y, x]
 
 
-def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=None, scale=1, **kw):
+ISLANDS = ("wall", "exposure")
+
+
+def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=None, scale=1, islands="wall", **kw):
     """An arena from a ``.map``: blocked cells become wall; the ``start``/``goal`` cells become
     source discs of radius ``source_radius`` lattice px (:func:`query_disc`), and the path is
     measured from the query cells themselves (``Arena.query``).  ``scale`` k draws each map
     cell as k x k lattice px (the query disc centred on the middle px of its cell), so that a
-    map with corridors a few cells wide gives the model's 9x9 windows room to act."""
+    map with corridors a few cells wide gives the model's 9x9 windows room to act.
+    ``islands="exposure"``: blocked cells not 8-joined to the map's border become exposure
+    obstacles (Fig. 7's mechanism: covered at first, repellent once the blob uncovers them;
+    never free space for the path or the optimum), the rest stay wall."""
     free = read_map(path) if free is None else free
     if not (isinstance(scale, int) and 1 <= scale <= 8):
         raise InputError(path, f"lattice scale must be an integer in 1..8, got {scale!r}")
+    if islands not in ISLANDS:
+        raise InputError(path, f"islands must be one of {ISLANDS}, got {islands!r}")
     fine = np.kron(free, np.ones((scale, scale), bool)) if scale > 1 else free
     kind = np.where(fine, HABITABLE, WALL).astype(np.uint8)
+    if islands == "exposure":
+        kind[~fine & ~border_walls(~fine)] = OBSTACLE
     discs = []
     for name, p in (("start", start), ("goal", goal)):
         if p is None:

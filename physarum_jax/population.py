@@ -27,24 +27,18 @@ for _m in range(256):
     KTH_BIT[_m, :len(_bits)] = _bits
 
 
-def plain(f, *args):
-    return f(*args)
+def at_cells(lattice, sliced, x, cells):
+    """A window reduction of the (H, W) ``x`` read at the flat ``cells`` (C,): ``lattice(x)``
+    (``reduce_window`` over every cell) or, with agents fewer than a fifth of the cells (about
+    2 / k), ``sliced(x)``, the same reduction as shifted slices, which XLA:CPU fuses into the
+    gather: k * k cells per agent against 2k per cell of the whole lattice.  Exact either
+    way (integer sums and minima)."""
+    return (lattice if 5 * cells.shape[-1] > x.size else sliced)(x).reshape(-1)[cells]
 
 
-def at_cells(lattice, x, cells, own=plain, sliced=None):
-    """``lattice(x)`` (an (H, W) window reduction) read at the flat ``cells`` (C,).
-    ``sliced``: the same reduction as shifted slices, which XLA:CPU fuses into the gather,
-    reducing k * k cells per agent against 2k per cell for the whole lattice.  With agents
-    fewer than a fifth of the cells (about 2 / k) that is used; otherwise the lattice, made
-    into a buffer of its own by ``own`` (the step's fusion boundary, step.py)."""
-    if 5 * cells.shape[-1] > x.size:
-        return own(lattice, x).reshape(-1)[cells]
-    return (sliced or lattice)(x).reshape(-1)[cells]
-
-
-def counts_at(occ, cells, k, own=plain):
+def counts_at(occ, cells, k):
     """(C,) float32 agents in the k x k window around each flat cell."""
-    return at_cells(lambda o: window_count(o, k, sliced=True), occ, cells, own)
+    return at_cells(lambda o: window_count(o, k), lambda o: window_count(o, k, sliced=True), occ, cells)
 
 
 def empty_neighbour_masks(occ, passable):
@@ -69,7 +63,7 @@ def pick_empty_neighbour(cells, occ, passable, u):
     return cells + off[k], n > 0
 
 
-def adapt_stage(*, step, agents, next_id, occ, passable, params, draws, window, claim, removal, own=plain):
+def adapt_stage(*, step, agents, next_id, occ, passable, params, draws, window, claim, removal):
     """The step's population adaptation: division every ``division_interval`` steps, then
     removal every ``removal_interval`` (in the sequential order with ``removal="sequential"``,
     from ``draws.removal``).  Returns (agents, next_id, occ, n_lost); an agent removed on the
@@ -77,26 +71,26 @@ def adapt_stage(*, step, agents, next_id, occ, passable, params, draws, window, 
     def div(a):
         agents, next_id, occ = a
         agents, next_id, occ, lost = divide(agents=agents, next_id=next_id, occ=occ, passable=passable,
-                                            params=params, draws=draws, window=window, claim=claim, own=own)
+                                            params=params, draws=draws, window=window, claim=claim)
         return (agents, next_id, occ), lost
 
     (agents, next_id, occ), lost = lax.cond(step % params.division_interval == 0, div,
                                             lambda a: (a, jnp.int32(0)), (agents, next_id, occ))
     order = (lambda: priorities(draws.removal, agents.ids)) if removal == "sequential" else (lambda: None)
     alive, occ = lax.cond(step % params.removal_interval == 0,
-                          lambda a: remove(agents.pos, a[0], a[1], params, window, order(), own), lambda a: a,
+                          lambda a: remove(agents.pos, a[0], a[1], params, window, order()), lambda a: a,
                           (agents.alive, occ))
     return agents.replace(alive=alive, moved=agents.moved & alive), next_id, occ, lost
 
 
-def divide(*, agents, next_id, occ, passable, params, draws, window, claim, own=plain):
+def divide(*, agents, next_id, occ, passable, params, draws, window, claim):
     """Division test (random numbers from ``draws.div_*`` keyed by the parents' ids).  Returns
     (agents, next_id, occ, n_lost)."""
     pos, heading, ids, alive, moved = agents.pos, agents.heading, agents.ids, agents.alive, agents.moved
     h, w = occ.shape
     cap = alive.shape[0]
     cells = cell_of(pos, w)
-    n = counts_at(occ, cells, window, own)
+    n = counts_at(occ, cells, window)
     want = alive & moved & (n >= params.division_min) & (n <= params.division_max)
     target, found = pick_empty_neighbour(cells, occ, passable, to_uniform(agent_bits(draws.div_pick, ids)))
     contend = want & found
@@ -134,7 +128,7 @@ def window_min(grid, k, sliced=False):
     return lax.reduce_window(rows, top, lax.min, (1, k), (1, 1), ((0, 0), (r, r)))
 
 
-def remove(pos, alive, occ, params, window, prio=None, own=plain):
+def remove(pos, alive, occ, params, window, prio=None):
     """Removal test.  Returns (alive, occ).  An agent survives iff its window count is in
     ``removal_min..removal_max``.
 
@@ -151,19 +145,19 @@ def remove(pos, alive, occ, params, window, prio=None, own=plain):
     out = lambda c: (c < params.removal_min) | (c > params.removal_max)  # noqa: E731
     if prio is None:
         # Decided per cell (one agent per occupied cell), so the occupancy update is elementwise.
-        n = own(lambda o: window_count(o, window, sliced=True), occ)
+        n = window_count(occ, window)
         keep = ~out(n)
         return alive & keep.reshape(-1)[cells], occ & keep
     top = NO_PRIORITY
 
     def pending(occ, alive, waiting):
-        return waiting & alive & out(counts_at(occ, cells, window, own))
+        return waiting & alive & out(counts_at(occ, cells, window))
 
     def body(c):
         alive, occ, waiting = c
         grid = jnp.full(h * w + 1, top, jnp.uint32).at[jnp.where(waiting, cells, h * w)].set(prio)[:-1]
-        least = at_cells(lambda g: window_min(g, window), grid.reshape(h, w), cells, own,
-                         lambda g: window_min(g, window, sliced=True))
+        least = at_cells(lambda g: window_min(g, window), lambda g: window_min(g, window, sliced=True),
+                         grid.reshape(h, w), cells)
         first = waiting & (least == prio)
         alive = alive & ~first
         occ = occ & ~jnp.zeros(h * w + 1, bool).at[jnp.where(first, cells, h * w)].set(True)[:-1].reshape(h, w)

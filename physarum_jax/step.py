@@ -45,7 +45,7 @@ def make_step(static: Static, geom: Geometry):
                               p.wall_absorption)
         agents, next_id, occ, lost = population.adapt_stage(
             step=s, agents=agents, next_id=state.next_id, occ=occ, passable=geom.passable, params=p, draws=d,
-            window=static.adapt_window, claim=static.claim, removal=static.removal, own=own)
+            window=static.adapt_window, claim=static.claim, removal=static.removal)
 
         return State(agents=agents, occ=occ, trail=trail, t=s, overflow=state.overflow + lost, next_id=next_id,
                      params=p)

@@ -121,3 +121,29 @@ def test_map_population_is_checked_before_any_work(tmp_path, capsys, flag, value
         assert main(cmd + ["--start", "1,11", "--goal", "44,25", flag, value, "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and msg in err[0] and "arena.map" in err[0] and not out.exists()
+
+
+def test_wall_islands_as_exposure_obstacles(tmp_path, capsys):
+    """--islands exposure: blocked cells 8-joined to the map's border stay wall, the others
+    become exposure obstacles; free space, sources and the optimum do not change."""
+    from physarum_jax.arena import OBSTACLE, WALL
+    from physarum_jax.stats.metrics import ArenaOptimum
+    rows = ["@" * 12] + ["@" + "." * 10 + "@"] * 8 + ["@" * 12]
+    rows[3] = "@..@@......@"                           # an island of 2x2 blocked cells
+    rows[4] = "@..@@......@"
+    rows[6] = "@@@@@@.....@"                           # a spur joined to the border
+    p = tmp_path / "islands.map"
+    p.write_text("type octile\nheight 10\nwidth 12\nmap\n" + "\n".join(rows) + "\n")
+    wall, isl = map_arena(p, (1, 1), (9, 8), source_radius=0), map_arena(p, (1, 1), (9, 8), source_radius=0,
+                                                                         islands="exposure", scale=2)
+    assert (isl.kind == OBSTACLE).sum() == 4 * 4 and isl.obstacle[6:10, 6:10].all()
+    assert (isl.kind == WALL).sum() == 4 * (wall.kind == WALL).sum() - 16
+    assert np.array_equal(isl.free_space, np.kron(wall.free_space, np.ones((2, 2), bool)))
+    assert ArenaOptimum(isl).octile(0, 1) / 2 == pytest.approx(ArenaOptimum(wall).octile(0, 1), rel=1e-12)
+    with pytest.raises(InputError, match="islands"):
+        map_arena(p, (1, 1), (9, 8), islands="pillars")
+    out = tmp_path / "o"
+    png = Path(__file__).parents[1] / "arenas" / "fig1.png"
+    assert main(["plan", str(png), "--islands", "exposure", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--islands" in err[0] and not out.exists()
