@@ -3,6 +3,7 @@ import dataclasses
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from scipy import ndimage
 
 from physarum_jax import field
@@ -136,3 +137,21 @@ def _diffuse_n(x, wall, absorption, n):
     for _ in range(n):
         t = field.diffuse(t, jnp.float32(0.9), 3, "wall", jnp.asarray(border_walls(wall)), jnp.float32(absorption))
     return np.asarray(t)
+
+
+@pytest.mark.parametrize("k", [3, 9, 11, 17])
+def test_sliced_windows_equal_reduce_window(k):
+    """The shifted-slice window sums and minima (read at few agents) equal the lattice
+    ``reduce_window`` ones exactly, off-lattice cells included (17: past uint8, the fallback)."""
+    from physarum_jax.population import at_cells, counts_at, window_min
+    rng = np.random.default_rng(k)
+    occ = jnp.asarray(rng.random((23, 31)) < 0.6)
+    assert np.array_equal(np.asarray(field.window_count(occ, k, sliced=True)), np.asarray(field.window_count(occ, k)))
+    grid = jnp.asarray(rng.integers(0, 2 ** 32, (23, 31), dtype=np.uint64).astype(np.uint32))
+    assert np.array_equal(np.asarray(window_min(grid, k, sliced=True)), np.asarray(window_min(grid, k)))
+    few, many = (jnp.asarray(rng.integers(0, 23 * 31, n).astype(np.int32)) for n in (20, 400))
+    for cells in (few, many):   # one of each branch of at_cells
+        ref = np.asarray(field.window_count(occ, k)).reshape(-1)[np.asarray(cells)]
+        assert np.array_equal(np.asarray(counts_at(occ, cells, k)), ref)
+        least = at_cells(lambda g: window_min(g, k), lambda g: window_min(g, k, sliced=True), grid, cells)
+        assert np.array_equal(np.asarray(least), np.asarray(window_min(grid, k)).reshape(-1)[np.asarray(cells)])
