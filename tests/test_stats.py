@@ -191,3 +191,24 @@ def test_native_metrics_vmap(small_arena, small_run):
     f = jax.jit(jax.vmap(native.make_headline(small_arena)))
     out = f(small_run.occ[:, -1])
     assert out["path_length"].shape == (small_run.occ.shape[0],)
+
+
+def test_arena_optimum_is_kept_per_machine(monkeypatch, tmp_path):
+    """The arena's any-angle optimum is stored once and read back bit for bit, without the
+    visibility graph; a damaged entry is computed afresh."""
+    from physarum_jax.arena import arena_from_masks
+    from physarum_jax.stats import optimum_store
+    from physarum_jax.stats.geodesic import Geodesic
+    from physarum_jax.stats.metrics import ArenaOptimum
+    from physarum_jax.testing import small_kind
+    monkeypatch.setattr(optimum_store, "ensure_cache", lambda: str(tmp_path))
+    arena = arena_from_masks(small_kind(), "small", population=1200)
+    first = ArenaOptimum(arena).pair(0, 1)
+    calls, real = [], Geodesic.shortest
+    monkeypatch.setattr(Geodesic, "shortest", lambda self, a, b: calls.append(1) or real(self, a, b))
+    again = ArenaOptimum(arena).pair(0, 1)
+    assert not calls and again[0] == first[0] and np.array_equal(again[1], first[1])
+    (entry,) = (tmp_path / "optima").glob("*.npz")
+    entry.write_bytes(b"garbage")
+    fresh = ArenaOptimum(arena).pair(0, 1)
+    assert calls == [1] and fresh[0] == first[0] and np.array_equal(fresh[1], first[1])

@@ -14,6 +14,7 @@ from scipy import ndimage
 from scipy.sparse.csgraph import minimum_spanning_tree
 from scipy.spatial.distance import directed_hausdorff
 
+from . import optimum_store
 from .blob import band_width, blob_mask, components, loops, skeleton_length, source_components
 from .geodesic import Geodesic, octile_length, octile_path
 from .thresholds import CONVERGED_TOL, MAX_COVER, MAX_SPREAD, SINGLE_PATH_RADIUS, THIN_WIDTH
@@ -34,7 +35,7 @@ class ArenaOptimum:
     def pair(self, i=0, j=1):
         """(length, polyline) of the optimum between sources i and j (0-based)."""
         if (i, j) not in self._pairs:
-            self._pairs[(i, j)] = self.geo.shortest(self.points[i], self.points[j])
+            self._pairs[(i, j)] = optimum_store.shortest(self.geo, self.points[i], self.points[j])
         return self._pairs[(i, j)]
 
     def octile(self, i=0, j=1):

@@ -1,0 +1,47 @@
+"""The arenas' geodesic optima kept per machine: the any-angle optimum of a 200x260 arena
+takes about 9 s to build (geodesic.py's visibility graph), longer than the 4 x 5,000-step
+run it measures, and it depends only on the free space and the two points.
+
+Entries live in ``optima/`` in the compilation cache's folder (compile_cache.py; ``off``
+turns them off with it), keyed by the package source, the free-space mask, the move radius
+and the points.  A damaged entry is computed afresh and replaced.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..compile_cache import ensure_cache, source_hash
+from ..io import write_atomic
+
+
+def key(free, radius, start, goal) -> str:
+    free = np.ascontiguousarray(free, bool)
+    h = hashlib.sha256(repr((source_hash(), free.shape, radius, tuple(map(float, start)),
+                             tuple(map(float, goal)))).encode())
+    h.update(np.packbits(free).tobytes())
+    return h.hexdigest()
+
+
+def shortest(geo, start, goal):
+    """``geo.shortest(start, goal)`` (a geodesic.Geodesic), from the store when it holds it."""
+    folder = ensure_cache()
+    if not folder:
+        return geo.shortest(start, goal)
+    path = Path(folder) / "optima" / f"{key(geo.free, geo.radius, start, goal)}.npz"
+    try:
+        with np.load(path) as z:
+            length, poly = float(z["length"]), z["poly"]
+        return length, (None if not math.isfinite(length) else poly)
+    except Exception:   # absent or damaged: compute afresh
+        pass
+    length, poly = geo.shortest(start, goal)
+    try:
+        write_atomic(path, lambda tmp: np.savez(tmp, length=length,
+                                                poly=np.zeros((0, 2)) if poly is None else poly))
+    except Exception:
+        pass   # an unwritable cache costs the next command the computation, not this one
+    return length, poly
