@@ -21,7 +21,7 @@ from .errors import InputError
 from .io import save_image
 from .movingai import map_arena, parse_xy, read_map, read_scen
 from .params import make_params
-from .stats.geodesic import octile_length
+from .stats.geodesic import Geodesic, octile_length
 from .stats.metrics import CONVERGED_TOL, ArenaOptimum, frame_summary, path_metrics
 from .step import Model
 from .viz import label, montage
@@ -113,7 +113,12 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
     """Run every (query, seed) as one batch; returns (rows, result, convergence)."""
     model = Model.build(arenas[0])
     plist, run_seeds, opts, pairs, qi = [], [], [], [], []
-    optima = [ArenaOptimum(a) for a in arenas]
+    optima, shared = [], {}
+    for a in arenas:   # the queries of one map share its free space, so one visibility graph
+        key = a.free_space.tobytes() + repr(a.shape).encode()
+        if key not in shared:
+            shared[key] = Geodesic(a.free_space)
+        optima.append(ArenaOptimum(a, shared[key]))
     for k, a in enumerate(arenas):
         p = make_params(a, params, "--param")
         for s in seeds:

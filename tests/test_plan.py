@@ -147,3 +147,17 @@ def test_wall_islands_as_exposure_obstacles(tmp_path, capsys):
     assert main(["plan", str(png), "--islands", "exposure", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--islands" in err[0] and not out.exists()
+
+
+def test_queries_on_one_map_share_one_visibility_graph():
+    """plan's queries share their map's Geodesic; each optimum equals the one computed alone."""
+    from physarum_jax.stats.geodesic import Geodesic
+    from physarum_jax.stats.metrics import ArenaOptimum
+    arenas = query_arenas(MAP, Q, 3)
+    geo = Geodesic(arenas[0].free_space)
+    for a in arenas:
+        shared, alone = ArenaOptimum(a, geo).pair(0, 1), Geodesic(a.free_space).shortest(*a.source_points())
+        assert shared[0] == alone[0] and np.array_equal(shared[1], alone[1])
+    other = map_arena(MAP, (1, 11), (44, 25), scale=2)
+    with pytest.raises(ValueError, match="another free space"):
+        ArenaOptimum(other, geo)

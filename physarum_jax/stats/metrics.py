@@ -23,10 +23,14 @@ from .thresholds import CONVERGED_TOL, MAX_COVER, MAX_SPREAD, SINGLE_PATH_RADIUS
 class ArenaOptimum:
     """Geodesic optimum and clearance map of one arena, computed once and reused."""
 
-    def __init__(self, arena):
+    def __init__(self, arena, geo=None):
+        """``geo``: a Geodesic of this arena's free space to share (plan's queries on one
+        map share one visibility graph); built here if not given."""
         self.arena = arena
         self.points = arena.source_points()
-        self.geo = Geodesic(arena.free_space)
+        if geo is not None and not np.array_equal(geo.free, arena.free_space):
+            raise ValueError("the shared Geodesic is of another free space")
+        self.geo = Geodesic(arena.free_space) if geo is None else geo
         self.free_area = float((arena.free_space | (arena.sources > 0)).sum())   # what a blob can cover
         self._pairs = {}
         # Distance (px) from each cell centre to the nearest non-free cell or the lattice edge.
