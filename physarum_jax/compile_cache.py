@@ -13,8 +13,9 @@ The folder is ``$PHYSARUM_JAX_CACHE`` if set (``off`` turns both caches off), el
 ``$XDG_CACHE_HOME/physarum-jax/xla`` (``~/.cache/physarum-jax/xla``); executables go to its
 ``executables/`` subfolder.  A cache folder set by the user through JAX's own
 ``jax_compilation_cache_dir`` is left as it is and used the same way.  A damaged or
-unreadable entry is compiled afresh and replaced; with several processes
-(``jax.distributed``) executables are not stored.
+unreadable entry is compiled afresh (and stored again only where XLA's cache does not hand
+the program back, see :func:`compiled`); with several processes (``jax.distributed``)
+executables are not stored.
 """
 from __future__ import annotations
 
