@@ -19,6 +19,7 @@ import numpy as np
 from .batch import run_batch
 from .errors import InputError
 from .io import save_image
+from .manifest import array_sha256
 from .movingai import map_arena, parse_xy, read_map, read_scen
 from .params import make_params
 from .stats.geodesic import Geodesic, octile_length
@@ -115,7 +116,7 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
     plist, run_seeds, opts, pairs, qi = [], [], [], [], []
     optima, shared = [], {}
     for a in arenas:   # the queries of one map share its free space, so one visibility graph
-        key = a.free_space.tobytes() + repr(a.shape).encode()
+        key = array_sha256(a.free_space)
         if key not in shared:
             shared[key] = Geodesic(a.free_space)
         optima.append(ArenaOptimum(a, shared[key]))

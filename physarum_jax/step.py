@@ -3,13 +3,12 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
 
 import jax
 from jax import lax
-import numpy as np
 
 from . import field, motion, population, sensing
+from .manifest import array_sha256
 from .params import Params, Static, make_params
 from .rng import draws
 from .state import Geometry, State, init_state, make_geometry, obstacle_box
@@ -84,13 +83,10 @@ class Model:
 
     @functools.cached_property
     def fingerprint(self) -> str:
-        """What the model's programs close over (static config, geometry, initial population),
-        as a digest: the executable store's key (compile_cache.py)."""
-        h = hashlib.sha256(repr((self.static, self.arena.population)).encode())
-        for f in dataclasses.fields(self.geom):
-            x = np.asarray(getattr(self.geom, f.name))
-            h.update(f"{f.name}{x.shape}{x.dtype}".encode() + x.tobytes())
-        return h.hexdigest()
+        """What the model's programs close over (static config, initial population, a digest of
+        the geometry): part of the executable store's key (compile_cache.py)."""
+        geometry = array_sha256(*(getattr(self.geom, f.name) for f in dataclasses.fields(self.geom)))
+        return repr((self.static, self.arena.population, geometry))
 
     @functools.cached_property
     def step(self):

@@ -16,14 +16,12 @@ import numpy as np
 
 from ..compile_cache import ensure_cache, source_hash
 from ..io import write_atomic
+from ..manifest import array_sha256
 
 
 def key(free, radius, start, goal) -> str:
-    free = np.ascontiguousarray(free, bool)
-    h = hashlib.sha256(repr((source_hash(), free.shape, radius, tuple(map(float, start)),
-                             tuple(map(float, goal)))).encode())
-    h.update(np.packbits(free).tobytes())
-    return h.hexdigest()
+    text = repr((source_hash(), array_sha256(free), radius, tuple(map(float, start)), tuple(map(float, goal))))
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def shortest(geo, start, goal):
