@@ -94,13 +94,14 @@ def _generated_map(kind, seed, d, folder=ROOT / "results" / "planner" / "maps"):
     return path, Query(pts[0], pts[1])
 
 
-def evaluate(spec, args, params):
+def evaluate(spec, args, params, static):
     from physarum_jax.plan import run_plans
     out = []
     for label, arenas, queries in arena_batches(spec, args.scale, args.source_radius, args.islands):
         t0 = time.perf_counter()
         rows, res, conv = run_plans(arenas, queries, list(range(args.seeds)), args.max_steps, args.every,
-                                    args.until == "converged", params, progress=not args.quiet)
+                                    args.until == "converged", params, progress=not args.quiet,
+                                    static=static)
         wall = time.perf_counter() - t0
         if args.pictures:
             _pictures(Path(args.pictures), label, arenas, rows, res, conv)
@@ -182,6 +183,9 @@ def main(argv=None):
     ap.add_argument("--islands", choices=["wall", "exposure"], default="wall",
                     help="blocked map cells not joined to the border: wall, or exposure obstacles (Fig. 7)")
     ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--occlusion", type=int, default=None,
+                    help="Static.occlusion_samples: sensors do not see through walls (0: they do, Jones); "
+                         "default: the preset's")
     ap.add_argument("--until", choices=["converged", "max-steps"], default="max-steps")
     ap.add_argument("--out")
     ap.add_argument("--quiet", action="store_true")
@@ -196,9 +200,10 @@ def main(argv=None):
     preset = PRESETS[args.preset]
     args.scale = args.scale or str(preset["scale"])
     params = {**preset["params"], **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
+    static = {**preset["static"], **({} if args.occlusion is None else {"occlusion_samples": args.occlusion})}
     rows, table = [], {}
     for spec in args.arenas.split(","):
-        got = evaluate(spec, args, params)
+        got = evaluate(spec, args, params, static)
         rows += got
         table[spec] = summary(got)
         print(json.dumps({"arena": spec, **table[spec]}), flush=True)

@@ -51,6 +51,11 @@ def _timing(res):
     return {k: round(float(v), 3) for k, v in getattr(res, "timing", {}).items()}
 
 
+def _check_occlusion(n):
+    if n is not None and not 0 <= n <= 64:
+        raise InputError("--occlusion", f"must be 0..64 samples per ray (0: sensors see through walls), got {n}")
+
+
 def _restart(out, args):
     """``--restart``: discard the folder's checkpoint before running."""
     if getattr(args, "restart", False):
@@ -115,7 +120,10 @@ def cmd_run(args):
     every = args.every or max(1, args.steps // 50)
     if args.steps % every:
         raise InputError("--every", f"{every} does not divide --steps {args.steps}")
-    model = Model.build(arena, claim=args.claim)
+    _check_occlusion(args.occlusion)
+    if args.occlusion and args.engine == "sequential":
+        raise InputError("--occlusion", "the sequential engine is Jones's update, whose sensors see through walls")
+    model = Model.build(arena, claim=args.claim, occlusion_samples=args.occlusion)
     overrides = _param_pairs(args.param)
     params = model.params(overrides, "--param")
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
@@ -202,12 +210,15 @@ def cmd_plan(args):
         pts = np.floor(a.source_points()).astype(int)
         queries, arenas = [Query(tuple(pts[0].tolist()), tuple(pts[1].tolist()))], [a]
     overrides = {**preset["params"], **_param_pairs(args.param)}
+    _check_occlusion(args.occlusion)
+    static = {**preset["static"], **({} if args.occlusion is None else {"occlusion_samples": args.occlusion})}
     out = Path(args.out)
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
     with OutputLock(out):
         _restart(out, args)
         rows, res, _ = run_plans(arenas, queries, seeds, args.max_steps, args.every, args.until == "converged",
-                                 overrides, progress=not args.quiet, checkpoint_dir=out / "checkpoint")
+                                 overrides, progress=not args.quiet, checkpoint_dir=out / "checkpoint",
+                                 static=static)
         summary = summarise(rows)
         write_json(out / "plans.json", json_safe(rows))
         write_json(out / "summary.json", json_safe(summary))
@@ -216,7 +227,7 @@ def cmd_plan(args):
         _write_manifest(out, [path, args.scen], params_to_dict(make_params(arenas[0], overrides)), seeds,
                         args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
                         until=args.until, source_radius=r, preset=args.preset, scale=kw.get("scale", 1),
-                        islands=args.islands)
+                        islands=args.islands, occlusion_samples=static.get("occlusion_samples", 0))
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, summary.json, plans.png")
 
@@ -346,6 +357,9 @@ def build_parser():
     r.add_argument("--sidecar", help="sidecar TOML (default: the PNG's <stem>.toml)")
     r.add_argument("--claim", choices=["scatter", "sort"], default="scatter",
                    help="claim kernel of the parallel engine (identical winners)")
+    r.add_argument("--occlusion", type=_int, default=0, metavar="N",
+                   help="sensors do not see through walls, each ray sampled at N points (default 0: they "
+                        "do, as Jones's; README, Model notes)")
     r.add_argument("--engine", choices=["parallel", "sequential"], default="parallel",
                    help="parallel: the JAX model (vmapped seeds); sequential: Jones's one-agent-at-a-time "
                         "update (reference.py, compiled by numba; seeds in parallel processes, no checkpoints)")
@@ -389,6 +403,9 @@ def build_parser():
     q.add_argument("--islands", choices=["wall", "exposure"], default="wall",
                    help="a .map's blocked cells not joined to its border: wall (default), or exposure "
                         "obstacles that repel once uncovered, as in Fig. 7 (README, Planner)")
+    q.add_argument("--occlusion", type=_int, default=None, metavar="N",
+                   help="sensors do not see through walls, each ray sampled at N points (0: they do, as "
+                        "Jones's); default: the preset's")
     q.add_argument("--population", type=_int, help="initial agents (unset: density 0.8 of the free cells)")
     q.add_argument("--density", type=float, help="initial agents as a fraction of the free cells")
     q.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")

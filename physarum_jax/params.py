@@ -182,6 +182,8 @@ class Static:
                                   # mirrored ("mirror": zero flux, sensors read the edge cell)
     exposure_box: tuple = ()      # (y0, y1, x0, x1), half-open: the box round the arena's exposure-mode
                                   # obstacle px, where alone their window is counted; () = none
+    occlusion_samples: int = 0    # ours: sensors do not see through walls, sampled at this many points
+                                  # per ray (sensing.sensor_cells); 0 = Jones (they see through)
     fusion_boundaries: bool = True   # CPU tactic: gather indices in buffers of their own (step.py);
                                      # Model.build turns it on only on the CPU backend
 
@@ -194,6 +196,8 @@ class Static:
             raise InputError("edge", f"unknown lattice edge {self.edge!r}; use 'wall' or 'mirror'")
         if not (isinstance(self.claim_rounds, int) and 1 <= self.claim_rounds <= 8):
             raise InputError("claim_rounds", f"must be an integer in 1..8, got {self.claim_rounds!r}")
+        if not (isinstance(self.occlusion_samples, int) and 0 <= self.occlusion_samples <= 64):
+            raise InputError("occlusion_samples", f"must be an integer in 0..64, got {self.occlusion_samples!r}")
         box = self.exposure_box
         if box and not (len(box) == 4 and 0 <= box[0] < box[1] <= self.height and 0 <= box[2] < box[3] <= self.width):
             raise InputError("exposure_box", f"must be (y0, y1, x0, x1) inside the lattice, got {self.exposure_box!r}")

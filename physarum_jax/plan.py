@@ -43,8 +43,8 @@ class Query:
 # walls as field sinks and maps drawn at the automatic lattice scale.  ``reproduce`` always
 # uses the paper's values.
 PRESETS = {
-    "paper": {"params": {}, "scale": 1},
-    "planner": {"params": {"wall_absorption": 1.0}, "scale": "auto"},
+    "paper": {"params": {}, "static": {}, "scale": 1},
+    "planner": {"params": {"wall_absorption": 1.0}, "static": {}, "scale": "auto"},
 }
 
 
@@ -110,9 +110,10 @@ def query_arenas(path, queries, source_radius, free=None, **kw):
 
 
 def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, params=None, progress=True,
-              checkpoint_dir=None, chunk_steps=None, window=WINDOW):
-    """Run every (query, seed) as one batch; returns (rows, result, convergence)."""
-    model = Model.build(arenas[0])
+              checkpoint_dir=None, chunk_steps=None, window=WINDOW, static=None):
+    """Run every (query, seed) as one batch; returns (rows, result, convergence).
+    ``static``: :class:`Static` fields for the model (``occlusion_samples``, ...)."""
+    model = Model.build(arenas[0], **(static or {}))
     plist, run_seeds, opts, pairs, qi = [], [], [], [], []
     optima, shared = [], {}
     for a in arenas:   # the queries of one map share its free space, so one visibility graph

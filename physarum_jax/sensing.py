@@ -5,10 +5,9 @@ Positions and headings are component-major (2, C) arrays: row 0 is x (columns), 
 heading - angle.  Rotations use the angle-addition formula with the traced SA/RA, so no
 per-agent trigonometry is needed.  A sensor beyond the lattice reads 0, the trail of the wall
 that the lattice edge stands for (``Static.edge = "wall"``), or the nearest edge cell
-(``"mirror"``).
+(``"mirror"``).  With ``Static.occlusion_samples`` a sensor does not see through walls: it
+reads the first impassable px on its ray instead (Jones's sensors see through them).
 """
-import functools
-
 import jax.numpy as jnp
 
 from .rng import agent_bits, to_uniform
@@ -30,16 +29,32 @@ def cell_at(x, y, shape, edge="wall"):
     return jnp.where((cx == ix) & (cy == iy), cy * w + cx, h * w)
 
 
-def sensor_cells(pos, heading, params, shape, edge="wall"):
-    """(3, C) int32 flat cells under the FL, F and FR sensors of each agent (see :func:`cell_at`)."""
+def sensor_cells(pos, heading, params, shape, edge="wall", passable=None, samples=0):
+    """(3, C) int32 flat cells under the FL, F and FR sensors of each agent (see :func:`cell_at`).
+
+    ``samples`` (static) >= 2 with ``passable`` ((H, W) bool): the ray from the agent to each
+    sensor is sampled at ``samples - 1`` points spaced ``sensor_offset / samples`` apart, and
+    the sensor reads the cell of the first impassable sample (wall, solid obstacle, or off the
+    lattice with ``edge="wall"``), if any: the sensor sees the wall, not what lies behind it.
+    A wall thinner than the spacing can slip between samples only where the ray crosses it
+    diagonally; spacing 1 px catches every wall a px thick met straight on."""
     sa = jnp.deg2rad(params.sensor_angle)
     c, s = jnp.cos(sa), jnp.sin(sa)
     so = params.sensor_offset
     x, y, dx, dy = pos[0], pos[1], heading[0], heading[1]
     lx, ly = dx * c + dy * s, dy * c - dx * s      # heading - SA
     rx, ry = dx * c - dy * s, dx * s + dy * c      # heading + SA
-    return jnp.stack([cell_at(x + so * lx, y + so * ly, shape, edge), cell_at(x + so * dx, y + so * dy, shape, edge),
-                      cell_at(x + so * rx, y + so * ry, shape, edge)])
+    free = None if passable is None or samples < 2 else passable.reshape(-1)
+    out = []
+    for vx, vy in ((lx, ly), (dx, dy), (rx, ry)):
+        cell = cell_at(x + so * vx, y + so * vy, shape, edge)
+        if free is not None:
+            for j in range(samples - 1, 0, -1):    # far to near, so the nearest hit is kept
+                t = so * (j / samples)
+                near = cell_at(x + t * vx, y + t * vy, shape, edge)
+                cell = jnp.where(free.at[near].get(mode="fill", fill_value=False), cell, near)
+        out.append(cell)
+    return jnp.stack(out)
 
 
 def read_sensors(trail, cells):
@@ -63,11 +78,14 @@ def turn(fl, f, fr, u_rule, u_side, params):
     return jnp.where((f > fl) & (f > fr), 0, jnp.where((f < fl) & (f < fr), weakest, other))
 
 
-def sensory_stage(*, trail, agents, params, draws, edge, own):
+def sensory_stage(*, trail, agents, params, draws, edge, own, passable=None, occlusion=0):
     """The step's sensory stage: the agents with new headings from the three sensors, the
     rule's random numbers from ``draws.rule`` and ``draws.side``.  The sensor cells and the
-    uniforms go through ``own`` (the step's fusion boundary, see step.py)."""
-    cells = own(functools.partial(sensor_cells, shape=trail.shape, edge=edge), agents.pos, agents.heading, params)
+    uniforms go through ``own`` (the step's fusion boundary, see step.py).  ``occlusion``
+    (static, Static.occlusion_samples): see :func:`sensor_cells`."""
+    cells = own(lambda pos, heading, prm, *free: sensor_cells(pos, heading, prm, trail.shape, edge, *free,
+                                                              samples=occlusion),
+                agents.pos, agents.heading, params, *((passable,) if occlusion >= 2 else ()))
     u_rule, u_side = own(lambda a, b, i: (to_uniform(agent_bits(a, i)), to_uniform(agent_bits(b, i))),
                          draws.rule, draws.side, agents.ids)
     return agents.replace(heading=sense(trail, cells, agents.heading, u_rule, u_side, params))

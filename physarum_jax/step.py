@@ -39,7 +39,8 @@ def make_step(static: Static, geom: Geometry):
             agents=state.agents, occ=state.occ, passable=geom.passable, step_size=p.step_size, draws=d,
             claim=static.claim, rounds=static.claim_rounds, own=own)
         trail = own(field.deposit, trail, entered, p.deposit)
-        agents = sensing.sensory_stage(trail=trail, agents=agents, params=p, draws=d, edge=static.edge, own=own)
+        agents = sensing.sensory_stage(trail=trail, agents=agents, params=p, draws=d, edge=static.edge, own=own,
+                                       passable=geom.passable, occlusion=static.occlusion_samples)
         trail = field.diffuse(trail, p.damping, static.diffusion_window, static.edge, geom.absorbing,
                               p.wall_absorption)
         agents, next_id, occ, lost = population.adapt_stage(

@@ -58,3 +58,32 @@ def test_sensor_off_lattice_reads_wall_or_edge():
     # On the lattice both read the same cell.
     pos = jnp.array([[1.5], [5.5]])
     assert float(read_sensors(trail, sensor_cells(pos, east, P, trail.shape))[1][0]) == float(trail[5, 8])
+
+
+def test_occluded_sensor_reads_the_wall_not_behind_it():
+    """A one-px wall between an agent and its F sensor: with occlusion F reads the wall px,
+    without it the trail behind; sensors with a clear ray read the same either way."""
+    trail = np.zeros((40, 40), np.float32)
+    trail[20, 27], trail[20, 24], trail[13, 20], trail[27, 20] = 9.0, -1.0, 5.0, 2.0
+    passable = np.ones((40, 40), bool)
+    passable[15:26, 24] = False                     # a wall column at x = 24, rows 15..25
+    pos, east = jnp.array([[20.5], [20.5]], jnp.float32), jnp.array([[1.0], [0.0]])
+    seen = read_sensors(jnp.asarray(trail), sensor_cells(pos, east, P, trail.shape))
+    hid = read_sensors(jnp.asarray(trail), sensor_cells(pos, east, P, trail.shape, passable=jnp.asarray(passable),
+                                                        samples=7))
+    assert [float(v[0]) for v in seen] == [5.0, 9.0, 2.0]
+    assert [float(v[0]) for v in hid] == [5.0, -1.0, 2.0]
+
+
+def test_occlusion_changes_nothing_without_walls():
+    """With every px passable no ray is blocked (the lattice is convex), so the sensor cells
+    equal the unoccluded ones, off-lattice sensors included."""
+    rng = np.random.default_rng(0)
+    pos = jnp.asarray(rng.uniform(0, 30, (2, 500)), jnp.float32)
+    ang = rng.uniform(0, 2 * np.pi, 500)
+    heading = jnp.asarray(np.stack([np.cos(ang), np.sin(ang)]), jnp.float32)
+    free = jnp.ones((30, 30), bool)
+    for edge in ("wall", "mirror"):
+        want = np.asarray(sensor_cells(pos, heading, P, (30, 30), edge))
+        got = np.asarray(sensor_cells(pos, heading, P, (30, 30), edge, passable=free, samples=14))
+        assert np.array_equal(want, got)

@@ -359,3 +359,26 @@ def test_executable_store_loads_what_it_stored(small_model, monkeypatch, tmp_pat
             != compile_cache.executable_key(("init", small_model.fingerprint), args))
     assert (compile_cache.executable_key(("init", small_model.fingerprint), args)
             != compile_cache.executable_key(("init", small_model.fingerprint), (np.zeros((2, 2), np.uint32),)))
+
+
+def test_occlusion_changes_only_agents_near_walls(small_arena):
+    """One step from the same state and key with and without sensor occlusion: the motor stage
+    is the same, and the new headings differ only for agents within a sensor offset of an
+    impassable px (or the lattice edge); near the pillar some do differ."""
+    from scipy import ndimage
+    plain, occl = Model.build(small_arena), Model.build(small_arena, occlusion_samples=7)
+    st, step = plain.init(jax.random.key(1)), jax.jit(plain.step)
+    for t in range(30):     # a developed field first
+        st = step(st, jax.random.key(100 + t))
+    key = jax.random.key(2)
+    a, b = step(st, key), jax.jit(occl.step)(st, key)
+    check_invariants(b, occl.geom)
+    assert np.array_equal(np.asarray(a.agents.pos), np.asarray(b.agents.pos))
+    clear = ndimage.distance_transform_edt(np.pad(np.asarray(plain.geom.passable), 1))[1:-1, 1:-1]
+    pos = np.asarray(a.agents.pos)
+    live = np.asarray(a.agents.alive)
+    cx, cy = np.floor(pos).astype(int)
+    far = live & (clear[np.clip(cy, 0, clear.shape[0] - 1), np.clip(cx, 0, clear.shape[1] - 1)] > 7 + 2)
+    same = np.all(np.asarray(a.agents.heading) == np.asarray(b.agents.heading), axis=0)
+    assert far.sum() > 50 and same[far].all()
+    assert (~same[live & ~far]).sum() > 10
