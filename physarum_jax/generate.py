@@ -6,7 +6,9 @@ OBSTACLE, SOURCE) with a wall margin, and two source discs far apart in free spa
 - ``rooms``: two or three rooms side by side, separated by walls with one or two doors each;
 - ``pillars``: an open arena with wall pillars (rectangles and discs) between the sources;
 - ``corridors``: a network of straight corridors 8-40 px wide carved out of wall;
-- ``obstacles``: an open arena with a field of small obstacles (exposure mode, as Fig. 7).
+- ``obstacles``: an open arena with a field of small obstacles (exposure mode, as Fig. 7);
+- ``maze``: a perfect maze (one route between any two cells) of corridors 14-30 px wide
+  behind walls 1-3 px thick, the geometry where sensors 7 px ahead read across a wall.
 
 Every random choice comes from ``numpy.random.default_rng(seed)``, so (kind, seed, shape)
 fixes the arena.
@@ -18,7 +20,7 @@ from scipy import ndimage
 
 from .arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
 
-KINDS = ("rooms", "pillars", "corridors", "obstacles")
+KINDS = ("rooms", "pillars", "corridors", "obstacles", "maze")
 MARGIN = 8          # wall px around the arena
 SOURCE_RADIUS = 3   # px
 
@@ -79,7 +81,44 @@ def _obstacles(rng, h, w):
     return k
 
 
-_DRAW = {"rooms": _rooms, "pillars": _pillars, "corridors": _corridors, "obstacles": _obstacles}
+def _maze(rng, h, w):
+    """Cells of pitch cw + t on a grid, carved by a randomised depth-first search."""
+    cw, t = int(rng.integers(14, 31)), int(rng.integers(1, 4))
+    pitch = cw + t
+    nx, ny = (w - 2 * MARGIN - t) // pitch, (h - 2 * MARGIN - t) // pitch
+    k = np.full((h, w), WALL, np.uint8)
+    x0, y0 = (w - nx * pitch - t) // 2 + t, (h - ny * pitch - t) // 2 + t   # the maze centred
+
+    def carve(i, j, di=0, dj=0):   # cell (i, j), and the passage towards (i + di, j + dj)
+        ys, xs = y0 + i * pitch, x0 + j * pitch
+        k[ys:ys + cw, xs:xs + cw] = HABITABLE
+        if di or dj:
+            k[ys + di * cw:ys + di * cw + (t if di else cw), xs + dj * cw:xs + dj * cw + (t if dj else cw)] = HABITABLE
+
+    seen = np.zeros((ny, nx), bool)
+    stack = [(int(rng.integers(ny)), int(rng.integers(nx)))]
+    seen[stack[0]] = True
+    carve(*stack[0])
+    while stack:
+        i, j = stack[-1]
+        nxt = [(di, dj) for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1))
+               if 0 <= i + di < ny and 0 <= j + dj < nx and not seen[i + di, j + dj]]
+        if not nxt:
+            stack.pop()
+            continue
+        di, dj = nxt[int(rng.integers(len(nxt)))]
+        # The passage px lie between the cells: on the side of the lower-indexed one.
+        if di > 0 or dj > 0:
+            carve(i, j, di, dj)
+        else:
+            carve(i + di, j + dj, -di, -dj)
+        seen[i + di, j + dj] = True
+        carve(i + di, j + dj)
+        stack.append((i + di, j + dj))
+    return k
+
+
+_DRAW = {"rooms": _rooms, "pillars": _pillars, "corridors": _corridors, "obstacles": _obstacles, "maze": _maze}
 
 
 def generate(kind: str, seed: int, shape=(160, 240)) -> np.ndarray:

@@ -1,0 +1,29 @@
+"""The seeded arena generator: determinism, a wall margin, two sources joined by free space,
+and the maze's defining property (one route between any two cells)."""
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from physarum_jax.arena import HABITABLE, SOURCE, WALL
+from physarum_jax.generate import KINDS, MARGIN, generate
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_generated_arenas_are_seeded_walled_and_joined(kind):
+    for seed in range(3):
+        k = generate(kind, seed)
+        assert np.array_equal(k, generate(kind, seed))
+        assert (k[:MARGIN] == WALL).all() and (k[:, -MARGIN:] == WALL).all()
+        assert ndimage.label(k == SOURCE, np.ones((3, 3), bool))[1] == 2
+        lab, _ = ndimage.label(np.isin(k, (HABITABLE, SOURCE)))
+        assert len(np.unique(lab[k == SOURCE])) == 1, "the sources lie in one free region"
+    assert not np.array_equal(generate(kind, 0), generate(kind, 1))
+
+
+def test_maze_is_perfect():
+    """A perfect maze has no loop, so no wall is an island: every wall px is 8-joined to the
+    margin (a loop in the passages would enclose one)."""
+    for seed in range(4):
+        k = generate("maze", seed)
+        assert ndimage.label(k == WALL, np.ones((3, 3), bool))[1] == 1
+        assert (k == HABITABLE).mean() > 0.4
