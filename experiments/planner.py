@@ -186,6 +186,8 @@ def main(argv=None):
     ap.add_argument("--occlusion", type=int, default=None,
                     help="Static.occlusion_samples: sensors do not see through walls (0: they do, Jones); "
                          "default: the preset's")
+    ap.add_argument("--occluders", choices=["all", "edge"], default=None,
+                    help="Static.occluders: what blocks a sensor's view with occlusion on; default: the preset's")
     ap.add_argument("--until", choices=["converged", "max-steps"], default="max-steps")
     ap.add_argument("--out")
     ap.add_argument("--quiet", action="store_true")
@@ -200,7 +202,8 @@ def main(argv=None):
     preset = PRESETS[args.preset]
     args.scale = args.scale or str(preset["scale"])
     params = {**preset["params"], **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
-    static = {**preset["static"], **({} if args.occlusion is None else {"occlusion_samples": args.occlusion})}
+    static = {**preset["static"], **{k: v for k, v in (("occlusion_samples", args.occlusion),
+                                                        ("occluders", args.occluders)) if v is not None}}
     rows, table = [], {}
     for spec in args.arenas.split(","):
         got = evaluate(spec, args, params, static)

@@ -123,7 +123,7 @@ def cmd_run(args):
     _check_occlusion(args.occlusion)
     if args.occlusion and args.engine == "sequential":
         raise InputError("--occlusion", "the sequential engine is Jones's update, whose sensors see through walls")
-    model = Model.build(arena, claim=args.claim, occlusion_samples=args.occlusion)
+    model = Model.build(arena, claim=args.claim, occlusion_samples=args.occlusion, occluders=args.occluders)
     overrides = _param_pairs(args.param)
     params = model.params(overrides, "--param")
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
@@ -211,7 +211,8 @@ def cmd_plan(args):
         queries, arenas = [Query(tuple(pts[0].tolist()), tuple(pts[1].tolist()))], [a]
     overrides = {**preset["params"], **_param_pairs(args.param)}
     _check_occlusion(args.occlusion)
-    static = {**preset["static"], **({} if args.occlusion is None else {"occlusion_samples": args.occlusion})}
+    static = {**preset["static"], **{k: v for k, v in (("occlusion_samples", args.occlusion),
+                                                        ("occluders", args.occluders)) if v is not None}}
     out = Path(args.out)
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
     with OutputLock(out):
@@ -227,7 +228,8 @@ def cmd_plan(args):
         _write_manifest(out, [path, args.scen], params_to_dict(make_params(arenas[0], overrides)), seeds,
                         args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
                         until=args.until, source_radius=r, preset=args.preset, scale=kw.get("scale", 1),
-                        islands=args.islands, occlusion_samples=static.get("occlusion_samples", 0))
+                        islands=args.islands, occlusion_samples=static.get("occlusion_samples", 0),
+                        occluders=static.get("occluders", "all"))
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, summary.json, plans.png")
 
@@ -360,6 +362,9 @@ def build_parser():
     r.add_argument("--occlusion", type=_int, default=0, metavar="N",
                    help="sensors do not see through walls, each ray sampled at N points (default 0: they "
                         "do, as Jones's; README, Model notes)")
+    r.add_argument("--occluders", choices=["all", "edge"], default="all",
+                   help="with --occlusion: every impassable px blocks a sensor's view (default), or only "
+                        "walls joined to the lattice edge")
     r.add_argument("--engine", choices=["parallel", "sequential"], default="parallel",
                    help="parallel: the JAX model (vmapped seeds); sequential: Jones's one-agent-at-a-time "
                         "update (reference.py, compiled by numba; seeds in parallel processes, no checkpoints)")
@@ -406,6 +411,9 @@ def build_parser():
     q.add_argument("--occlusion", type=_int, default=None, metavar="N",
                    help="sensors do not see through walls, each ray sampled at N points (0: they do, as "
                         "Jones's); default: the preset's")
+    q.add_argument("--occluders", choices=["all", "edge"], default=None,
+                   help="with --occlusion: every impassable px blocks a sensor's view, or only walls "
+                        "joined to the lattice edge; default: the preset's")
     q.add_argument("--population", type=_int, help="initial agents (unset: density 0.8 of the free cells)")
     q.add_argument("--density", type=float, help="initial agents as a fraction of the free cells")
     q.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")

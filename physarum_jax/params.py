@@ -184,6 +184,8 @@ class Static:
                                   # obstacle px, where alone their window is counted; () = none
     occlusion_samples: int = 0    # ours: sensors do not see through walls, sampled at this many points
                                   # per ray (sensing.sensor_cells); 0 = Jones (they see through)
+    occluders: str = "all"        # ours: what blocks a sensor's view with occlusion on: "all" impassable
+                                  # px, or "edge" walls, those joined to the lattice edge (Geometry.absorbing)
     fusion_boundaries: bool = True   # CPU tactic: gather indices in buffers of their own (step.py);
                                      # Model.build turns it on only on the CPU backend
 
@@ -192,6 +194,8 @@ class Static:
             raise InputError("claim", f"unknown claim kernel {self.claim!r}; use 'scatter' or 'sort'")
         if self.removal not in ("sequential", "parallel"):
             raise InputError("removal", f"unknown removal order {self.removal!r}; use 'sequential' or 'parallel'")
+        if self.occluders not in ("all", "edge"):
+            raise InputError("occluders", f"unknown occluders {self.occluders!r}; use 'all' or 'edge'")
         if self.edge not in ("wall", "mirror"):
             raise InputError("edge", f"unknown lattice edge {self.edge!r}; use 'wall' or 'mirror'")
         if not (isinstance(self.claim_rounds, int) and 1 <= self.claim_rounds <= 8):

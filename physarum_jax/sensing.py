@@ -29,13 +29,14 @@ def cell_at(x, y, shape, edge="wall"):
     return jnp.where((cx == ix) & (cy == iy), cy * w + cx, h * w)
 
 
-def sensor_cells(pos, heading, params, shape, edge="wall", passable=None, samples=0):
+def sensor_cells(pos, heading, params, shape, edge="wall", clear=None, samples=0):
     """(3, C) int32 flat cells under the FL, F and FR sensors of each agent (see :func:`cell_at`).
 
-    ``samples`` (static) >= 2 with ``passable`` ((H, W) bool): the ray from the agent to each
-    sensor is sampled at ``samples - 1`` points spaced ``sensor_offset / samples`` apart, and
-    the sensor reads the cell of the first impassable sample (wall, solid obstacle, or off the
-    lattice with ``edge="wall"``), if any: the sensor sees the wall, not what lies behind it.
+    ``samples`` (static) >= 2 with ``clear`` ((H, W) bool, False where a px blocks the view):
+    the ray from the agent to each sensor is sampled at ``samples - 1`` points spaced
+    ``sensor_offset / samples`` apart, and the sensor reads the cell of the first blocking
+    sample (or off the lattice with ``edge="wall"``), if any: the sensor sees the wall, not
+    what lies behind it.
     A wall thinner than the spacing can slip between samples only where the ray crosses it
     diagonally; spacing 1 px catches every wall a px thick met straight on."""
     sa = jnp.deg2rad(params.sensor_angle)
@@ -44,7 +45,7 @@ def sensor_cells(pos, heading, params, shape, edge="wall", passable=None, sample
     x, y, dx, dy = pos[0], pos[1], heading[0], heading[1]
     lx, ly = dx * c + dy * s, dy * c - dx * s      # heading - SA
     rx, ry = dx * c - dy * s, dx * s + dy * c      # heading + SA
-    free = None if passable is None or samples < 2 else passable.reshape(-1)
+    free = None if clear is None or samples < 2 else clear.reshape(-1)
     out = []
     for vx, vy in ((lx, ly), (dx, dy), (rx, ry)):
         cell = cell_at(x + so * vx, y + so * vy, shape, edge)
@@ -78,14 +79,15 @@ def turn(fl, f, fr, u_rule, u_side, params):
     return jnp.where((f > fl) & (f > fr), 0, jnp.where((f < fl) & (f < fr), weakest, other))
 
 
-def sensory_stage(*, trail, agents, params, draws, edge, own, passable=None, occlusion=0):
+def sensory_stage(*, trail, agents, params, draws, edge, own, clear=None, occlusion=0):
     """The step's sensory stage: the agents with new headings from the three sensors, the
     rule's random numbers from ``draws.rule`` and ``draws.side``.  The sensor cells and the
     uniforms go through ``own`` (the step's fusion boundary, see step.py).  ``occlusion``
-    (static, Static.occlusion_samples): see :func:`sensor_cells`."""
+    (static, Static.occlusion_samples) and ``clear`` (the px that do not block a sensor's
+    view): see :func:`sensor_cells`."""
     cells = own(lambda pos, heading, prm, *free: sensor_cells(pos, heading, prm, trail.shape, edge, *free,
                                                               samples=occlusion),
-                agents.pos, agents.heading, params, *((passable,) if occlusion >= 2 else ()))
+                agents.pos, agents.heading, params, *((clear,) if occlusion >= 2 else ()))
     u_rule, u_side = own(lambda a, b, i: (to_uniform(agent_bits(a, i)), to_uniform(agent_bits(b, i))),
                          draws.rule, draws.side, agents.ids)
     return agents.replace(heading=sense(trail, cells, agents.heading, u_rule, u_side, params))

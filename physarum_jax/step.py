@@ -26,6 +26,12 @@ def fusion_boundary(step, on):
     return lambda f, *args: lax.cond(step >= 0, lambda a: f(*a), lambda a: f(*a), args)
 
 
+def see_through(geom: Geometry, occluders: str):
+    """(H, W) bool: the px a sensor sees through with occlusion on (Static.occluders): every
+    passable px ("all"), or every px but the walls joined to the lattice edge ("edge")."""
+    return geom.passable if occluders == "all" else ~geom.absorbing
+
+
 def make_step(static: Static, geom: Geometry):
     """Return the pure ``step(state, key) -> state`` for one arena."""
 
@@ -40,7 +46,7 @@ def make_step(static: Static, geom: Geometry):
             claim=static.claim, rounds=static.claim_rounds, own=own)
         trail = own(field.deposit, trail, entered, p.deposit)
         agents = sensing.sensory_stage(trail=trail, agents=agents, params=p, draws=d, edge=static.edge, own=own,
-                                       passable=geom.passable, occlusion=static.occlusion_samples)
+                                       clear=see_through(geom, static.occluders), occlusion=static.occlusion_samples)
         trail = field.diffuse(trail, p.damping, static.diffusion_window, static.edge, geom.absorbing,
                               p.wall_absorption)
         agents, next_id, occ, lost = population.adapt_stage(

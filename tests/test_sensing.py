@@ -69,7 +69,7 @@ def test_occluded_sensor_reads_the_wall_not_behind_it():
     passable[15:26, 24] = False                     # a wall column at x = 24, rows 15..25
     pos, east = jnp.array([[20.5], [20.5]], jnp.float32), jnp.array([[1.0], [0.0]])
     seen = read_sensors(jnp.asarray(trail), sensor_cells(pos, east, P, trail.shape))
-    hid = read_sensors(jnp.asarray(trail), sensor_cells(pos, east, P, trail.shape, passable=jnp.asarray(passable),
+    hid = read_sensors(jnp.asarray(trail), sensor_cells(pos, east, P, trail.shape, clear=jnp.asarray(passable),
                                                         samples=7))
     assert [float(v[0]) for v in seen] == [5.0, 9.0, 2.0]
     assert [float(v[0]) for v in hid] == [5.0, -1.0, 2.0]
@@ -85,5 +85,5 @@ def test_occlusion_changes_nothing_without_walls():
     free = jnp.ones((30, 30), bool)
     for edge in ("wall", "mirror"):
         want = np.asarray(sensor_cells(pos, heading, P, (30, 30), edge))
-        got = np.asarray(sensor_cells(pos, heading, P, (30, 30), edge, passable=free, samples=14))
+        got = np.asarray(sensor_cells(pos, heading, P, (30, 30), edge, clear=free, samples=14))
         assert np.array_equal(want, got)

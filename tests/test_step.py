@@ -382,3 +382,19 @@ def test_occlusion_changes_only_agents_near_walls(small_arena):
     same = np.all(np.asarray(a.agents.heading) == np.asarray(b.agents.heading), axis=0)
     assert far.sum() > 50 and same[far].all()
     assert (~same[live & ~far]).sum() > 10
+
+
+def test_edge_occluders_are_the_walls_joined_to_the_lattice_edge():
+    """``occluders="edge"``: a wall joined to the border blocks a sensor's view, a wall island
+    (a pillar) does not; ``"all"``: both do (every impassable px)."""
+    from physarum_jax.arena import HABITABLE, SOURCE, WALL, arena_from_masks
+    from physarum_jax.step import see_through
+    k = np.full((30, 40), HABITABLE, np.uint8)
+    k[0, :] = k[-1, :] = k[:, 0] = k[:, -1] = WALL
+    k[:12, 20] = WALL                 # joined to the top wall
+    k[18:22, 10:13] = WALL            # an island
+    k[25, 3], k[25, 36] = SOURCE, SOURCE
+    geom = Model.build(arena_from_masks(k, population=300)).geom
+    edge, every = np.asarray(see_through(geom, "edge")), np.asarray(see_through(geom, "all"))
+    assert not edge[5, 20] and edge[19, 11] and not every[5, 20] and not every[19, 11]
+    assert edge[15, 15] and every[15, 15]
