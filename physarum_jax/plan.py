@@ -40,11 +40,13 @@ class Query:
 
 # Named parameter sets for ``plan --preset``: "paper" is the appendix (params.PAPER_DEFAULTS)
 # at lattice scale 1; "planner" is what the planner's training set chose (README, Planner):
-# walls as field sinks and maps drawn at the automatic lattice scale.  ``reproduce`` always
-# uses the paper's values.
+# walls joined to the lattice edge as field sinks that sensors do not see through (rays
+# sampled every px at the paper's offset), and maps drawn at the automatic lattice scale.
+# ``reproduce`` always uses the paper's values.
 PRESETS = {
     "paper": {"params": {}, "static": {}, "scale": 1},
-    "planner": {"params": {"wall_absorption": 1.0}, "static": {}, "scale": "auto"},
+    "planner": {"params": {"wall_absorption": 1.0}, "static": {"occlusion_samples": 7, "occluders": "edge"},
+                "scale": "auto"},
 }
 
 
