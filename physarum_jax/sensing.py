@@ -39,23 +39,32 @@ def sensor_cells(pos, heading, params, shape, edge="wall", clear=None, samples=0
     what lies behind it.
     A wall thinner than the spacing can slip between samples only where the ray crosses it
     diagonally; spacing 1 px catches every wall a px thick met straight on."""
+    rays = ray_cells(pos, heading, params, shape, edge, samples if clear is not None else 0)
+    return rays[:, -1] if clear is None or samples < 2 else first_blocked(rays, clear)
+
+
+def ray_cells(pos, heading, params, shape, edge="wall", samples=0):
+    """(3, max(samples, 1), C) int32: for FL, F and FR, the cells of the points ``sensor_offset
+    * j / samples`` along each agent's ray, j = 1 .. samples (the last is the sensor's)."""
     sa = jnp.deg2rad(params.sensor_angle)
     c, s = jnp.cos(sa), jnp.sin(sa)
     so = params.sensor_offset
     x, y, dx, dy = pos[0], pos[1], heading[0], heading[1]
     lx, ly = dx * c + dy * s, dy * c - dx * s      # heading - SA
     rx, ry = dx * c - dy * s, dx * s + dy * c      # heading + SA
-    free = None if clear is None or samples < 2 else clear.reshape(-1)
-    out = []
-    for vx, vy in ((lx, ly), (dx, dy), (rx, ry)):
-        cell = cell_at(x + so * vx, y + so * vy, shape, edge)
-        if free is not None:
-            for j in range(samples - 1, 0, -1):    # far to near, so the nearest hit is kept
-                t = so * (j / samples)
-                near = cell_at(x + t * vx, y + t * vy, shape, edge)
-                cell = jnp.where(free.at[near].get(mode="fill", fill_value=False), cell, near)
-        out.append(cell)
-    return jnp.stack(out)
+    n = max(samples, 1)
+    t = [so * (j / n) for j in range(1, n)] + [so]
+    return jnp.stack([jnp.stack([cell_at(x + tj * vx, y + tj * vy, shape, edge) for tj in t])
+                      for vx, vy in ((lx, ly), (dx, dy), (rx, ry))])
+
+
+def first_blocked(rays, clear):
+    """(3, C): along each ray of :func:`ray_cells`, the first cell that is not ``clear`` (off
+    the lattice is not), else the sensor's own cell (the last)."""
+    blocked = ~clear.reshape(-1).at[rays].get(mode="fill", fill_value=False)
+    blocked = blocked.at[:, -1].set(True)
+    k = jnp.argmax(blocked, axis=1)
+    return jnp.take_along_axis(rays, k[:, None], axis=1)[:, 0]
 
 
 def read_sensors(trail, cells):
@@ -85,9 +94,10 @@ def sensory_stage(*, trail, agents, params, draws, edge, own, clear=None, occlus
     uniforms go through ``own`` (the step's fusion boundary, see step.py).  ``occlusion``
     (static, Static.occlusion_samples) and ``clear`` (the px that do not block a sensor's
     view): see :func:`sensor_cells`."""
-    cells = own(lambda pos, heading, prm, *free: sensor_cells(pos, heading, prm, trail.shape, edge, *free,
-                                                              samples=occlusion),
-                agents.pos, agents.heading, params, *((clear,) if occlusion >= 2 else ()))
+    n = occlusion if occlusion >= 2 else 0
+    cells = own(lambda pos, heading, prm: ray_cells(pos, heading, prm, trail.shape, edge, n),
+                agents.pos, agents.heading, params)
+    cells = own(first_blocked, cells, clear) if n else cells[:, -1]
     u_rule, u_side = own(lambda a, b, i: (to_uniform(agent_bits(a, i)), to_uniform(agent_bits(b, i))),
                          draws.rule, draws.side, agents.ids)
     return agents.replace(heading=sense(trail, cells, agents.heading, u_rule, u_side, params))

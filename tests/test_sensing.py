@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from physarum_jax.params import make_params
-from physarum_jax.sensing import read_sensors, sense, sensor_cells, turn
+from physarum_jax.sensing import ray_cells, read_sensors, sense, sensor_cells, turn
 
 P = make_params()
 
@@ -87,3 +87,25 @@ def test_occlusion_changes_nothing_without_walls():
         want = np.asarray(sensor_cells(pos, heading, P, (30, 30), edge))
         got = np.asarray(sensor_cells(pos, heading, P, (30, 30), edge, clear=free, samples=14))
         assert np.array_equal(want, got)
+
+
+def test_occluded_cells_match_a_loop_over_the_ray():
+    """Random walls, positions and headings: each sensor's cell is the first blocked sample
+    of its ray (or the sensor's own cell), as a plain loop over the samples finds it."""
+    rng = np.random.default_rng(1)
+    h, w, n = 24, 30, 7
+    clear = rng.random((h, w)) > 0.15
+    pos = rng.uniform(-2, 32, (2, 300)).astype(np.float32)
+    ang = rng.uniform(0, 2 * np.pi, 300)
+    heading = np.stack([np.cos(ang), np.sin(ang)]).astype(np.float32)
+    got = np.asarray(sensor_cells(jnp.asarray(pos), jnp.asarray(heading), P, (h, w), clear=jnp.asarray(clear),
+                                  samples=n))
+    plain = np.asarray(sensor_cells(jnp.asarray(pos), jnp.asarray(heading), P, (h, w)))
+    rays = np.asarray(ray_cells(jnp.asarray(pos), jnp.asarray(heading), P, (h, w), samples=n))
+    assert np.array_equal(rays[:, -1], plain)
+    flat = np.append(clear.reshape(-1), False)      # cell h * w: off the lattice, blocks
+    for s in range(3):
+        for a in range(300):
+            want = next((c for c in rays[s, :-1, a] if not flat[c]), rays[s, -1, a])
+            assert got[s, a] == want
+    assert (got != plain).any()
