@@ -144,7 +144,8 @@ def summary(rows):
     ratios = [r["length_ratio"] for r in rows if r["path_found"]]
     conv = [r for r in rows if r["converged_step"] is not None]
     held = [r["holds_at_twice"] for r in conv if r["holds_at_twice"] is not None]
-    return {"runs": len(rows), "path_found": float(np.mean(found)),
+    single = [bool(r["reading"] and r["reading"]["single_path"]) for r in rows]
+    return {"runs": len(rows), "path_found": float(np.mean(found)), "single_path": float(np.mean(single)),
             "median_ratio": float(np.median(ratios)) if ratios else None,
             "converged": len(conv) / len(rows),
             "median_converged_step": float(np.median([r["converged_step"] for r in conv])) if conv else None,

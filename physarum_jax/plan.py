@@ -150,7 +150,11 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
                "optimal_path": None if opt_path is None else (np.asarray(opt_path, float) / unit).tolist(),
                "converged_step": None if c is None else int(res.t[c]), "steps_run": int(res.t[-1]),
                "readout_step": None if ro is None else int(res.t[ro]),
-               "path_found": False, "path_length": None, "length_ratio": None, "path": None}
+               "path_found": False, "path_length": None, "length_ratio": None, "path": None,
+               # The blob's reading (metrics.frame_summary) at the readout, and at the last
+               # snapshot: whether a found path is a single path or a network, and its spread.
+               "reading": None if ro is None else _reading(conv.rows[b][ro]),
+               "final_reading": _reading(conv.rows[b][-1])}
         if ro is not None:
             m = path_metrics(res.occ[b, ro], opt, with_path=True)
             row.update(path_found=bool(m["path_found"]),
@@ -159,6 +163,13 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
                        path=None if m["path"] is None else (np.asarray(m["path"], float) / unit).tolist())
         rows.append(row)
     return rows, res, conv
+
+
+READING = ("connected", "width", "spread", "cover", "n_loops", "single_path", "population")
+
+
+def _reading(summary):
+    return {k: summary[k] for k in READING}
 
 
 def summarise(rows):
