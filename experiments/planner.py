@@ -178,7 +178,7 @@ def main(argv=None):
     ap.add_argument("--every", type=int, default=100)
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--preset", choices=["paper", "planner"], default="paper",
-                    help="plan's presets (plan.PRESETS); --scale and --param override them")
+                    help="plan's presets (plan.PRESETS); --scale, --param, --occlusion and --occluders override them")
     ap.add_argument("--scale", default=None, help="lattice px per map cell, or auto (movingai.auto_scale)")
     ap.add_argument("--source-radius", type=int, default=3)
     ap.add_argument("--islands", choices=["wall", "exposure"], default="wall",

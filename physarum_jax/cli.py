@@ -403,8 +403,8 @@ def build_parser():
                    help="lattice px per map cell: a .map drawn k x k px per cell (lengths still in map "
                         "cells), or auto (from the map's corridor width); default: the preset's (paper: 1)")
     q.add_argument("--preset", choices=["paper", "planner"], default="paper",
-                   help="paper: the appendix's values; planner: walls as field sinks and --scale auto "
-                        "(README, Planner)")
+                   help="paper: the appendix's values; planner: walls as field sinks that sensors do not "
+                        "see through, and --scale auto (README, Planner)")
     q.add_argument("--islands", choices=["wall", "exposure"], default="wall",
                    help="a .map's blocked cells not joined to its border: wall (default), or exposure "
                         "obstacles that repel once uncovered, as in Fig. 7 (README, Planner)")
