@@ -6,7 +6,8 @@ heading - angle.  Rotations use the angle-addition formula with the traced SA/RA
 per-agent trigonometry is needed.  A sensor beyond the lattice reads 0, the trail of the wall
 that the lattice edge stands for (``Static.edge = "wall"``), or the nearest edge cell
 (``"mirror"``).  With ``Static.occlusion_samples`` a sensor does not see through walls: it
-reads the first impassable px on its ray instead (Jones's sensors see through them).
+reads the first blocking px on its ray instead (``Static.occluders``; Jones's sensors see
+through walls).
 """
 import jax.numpy as jnp
 
@@ -59,8 +60,8 @@ def ray_cells(pos, heading, params, shape, edge="wall", samples=0):
 
 
 def first_blocked(rays, clear):
-    """(3, C): along each ray of :func:`ray_cells`, the first cell that is not ``clear`` (off
-    the lattice is not), else the sensor's own cell (the last)."""
+    """(3, C): along each ray of :func:`ray_cells`, the first cell that is not ``clear`` (a
+    cell off the lattice counts as blocking), else the sensor's own cell (the last)."""
     blocked = ~clear.reshape(-1).at[rays].get(mode="fill", fill_value=False)
     blocked = blocked.at[:, -1].set(True)
     k = jnp.argmax(blocked, axis=1)
