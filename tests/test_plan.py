@@ -103,6 +103,8 @@ def test_planner_preset_draws_the_map_at_its_auto_scale(tmp_path):
         outs[preset] = json.loads((out / "plans.json").read_text())[0]
         man = json.loads((out / "manifest.json").read_text())
         assert man["preset"] == preset and man["scale"] == (2 if preset == "planner" else 1)
+        assert (man["occlusion_samples"], man["occluders"]) == ((7, "edge") if preset == "planner" else (0, "all"))
+        assert set(outs[preset]["final_reading"]) >= {"connected", "spread", "single_path"}
     assert man["params"]["wall_absorption"] == 1.0
     assert outs["planner"]["scale"] == 2 and outs["paper"]["scale"] == 1
     assert outs["planner"]["octile_optimum"] == pytest.approx(outs["paper"]["octile_optimum"], rel=1e-12)
