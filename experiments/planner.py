@@ -199,12 +199,11 @@ def main(argv=None):
         return None
     if not args.arenas:
         ap.error("--arenas is required")
-    from physarum_jax.plan import PRESETS
+    from physarum_jax.plan import PRESETS, preset_static
     preset = PRESETS[args.preset]
     args.scale = args.scale or str(preset["scale"])
     params = {**preset["params"], **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
-    static = {**preset["static"], **{k: v for k, v in (("occlusion_samples", args.occlusion),
-                                                        ("occluders", args.occluders)) if v is not None}}
+    static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
     rows, table = [], {}
     for spec in args.arenas.split(","):
         got = evaluate(spec, args, params, static)

@@ -52,8 +52,10 @@ def _timing(res):
 
 
 def _check_occlusion(n):
-    if n is not None and not 0 <= n <= 64:
-        raise InputError("--occlusion", f"must be 0..64 samples per ray (0: sensors see through walls), got {n}")
+    from .params import MAX_OCCLUSION_SAMPLES
+    if n is not None and not 0 <= n <= MAX_OCCLUSION_SAMPLES:
+        raise InputError("--occlusion", f"must be 0..{MAX_OCCLUSION_SAMPLES} samples per ray (0: sensors see "
+                                        f"through walls), got {n}")
 
 
 def _restart(out, args):
@@ -184,7 +186,7 @@ def cmd_plan(args):
         raise InputError("--source-radius", f"must be in 0..32 px, got {r}")
     path = Path(args.arena)
     kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
-    from .plan import PRESETS
+    from .plan import PRESETS, preset_static
     preset = PRESETS[args.preset]
     scale = args.scale if args.scale is not None else str(preset["scale"])
     if scale != "auto" and not (scale.isdigit() and 1 <= int(scale) <= 8):
@@ -211,8 +213,7 @@ def cmd_plan(args):
         queries, arenas = [Query(tuple(pts[0].tolist()), tuple(pts[1].tolist()))], [a]
     overrides = {**preset["params"], **_param_pairs(args.param)}
     _check_occlusion(args.occlusion)
-    static = {**preset["static"], **{k: v for k, v in (("occlusion_samples", args.occlusion),
-                                                        ("occluders", args.occluders)) if v is not None}}
+    static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
     out = Path(args.out)
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
     with OutputLock(out):
@@ -228,8 +229,7 @@ def cmd_plan(args):
         _write_manifest(out, [path, args.scen], params_to_dict(make_params(arenas[0], overrides)), seeds,
                         args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
                         until=args.until, source_radius=r, preset=args.preset, scale=kw.get("scale", 1),
-                        islands=args.islands, occlusion_samples=static.get("occlusion_samples", 0),
-                        occluders=static.get("occluders", "all"))
+                        islands=args.islands, **static)
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, summary.json, plans.png")
 

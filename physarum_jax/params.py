@@ -16,6 +16,7 @@ from .errors import InputError
 from .manifest import array_sha256
 
 NEVER = np.iinfo(np.int32).max  # step at which a never-happening event happens
+MAX_OCCLUSION_SAMPLES = 64      # ours: the most samples per sensor ray (Static.occlusion_samples)
 
 # name: (default, paper reference, valid range (lo, hi) inclusive)
 PAPER_DEFAULTS = {
@@ -200,8 +201,9 @@ class Static:
             raise InputError("edge", f"unknown lattice edge {self.edge!r}; use 'wall' or 'mirror'")
         if not (isinstance(self.claim_rounds, int) and 1 <= self.claim_rounds <= 8):
             raise InputError("claim_rounds", f"must be an integer in 1..8, got {self.claim_rounds!r}")
-        if not (isinstance(self.occlusion_samples, int) and 0 <= self.occlusion_samples <= 64):
-            raise InputError("occlusion_samples", f"must be an integer in 0..64, got {self.occlusion_samples!r}")
+        if not (isinstance(self.occlusion_samples, int) and 0 <= self.occlusion_samples <= MAX_OCCLUSION_SAMPLES):
+            raise InputError("occlusion_samples", f"must be an integer in 0..{MAX_OCCLUSION_SAMPLES}, "
+                             f"got {self.occlusion_samples!r}")
         box = self.exposure_box
         if box and not (len(box) == 4 and 0 <= box[0] < box[1] <= self.height and 0 <= box[2] < box[3] <= self.width):
             raise InputError("exposure_box", f"must be (y0, y1, x0, x1) inside the lattice, got {self.exposure_box!r}")

@@ -21,7 +21,7 @@ from .errors import InputError
 from .io import save_image
 from .manifest import array_sha256
 from .movingai import map_arena, parse_xy, read_map, read_scen
-from .params import make_params
+from .params import Static, make_params
 from .stats.geodesic import Geodesic, octile_length
 from .stats.metrics import CONVERGED_TOL, ArenaOptimum, frame_summary, path_metrics
 from .step import Model
@@ -48,6 +48,17 @@ PRESETS = {
     "planner": {"params": {"wall_absorption": 1.0}, "static": {"occlusion_samples": 7, "occluders": "edge"},
                 "scale": "auto"},
 }
+
+
+PRESET_STATIC = ("occlusion_samples", "occluders")   # the Static options a preset sets
+
+
+def preset_static(preset, **given) -> dict:
+    """Every Static option of PRESET_STATIC for ``preset`` (a PRESETS entry): ``given`` where
+    not None, else the preset's, else Static's default; what the model is built with and the
+    manifest records."""
+    defaults = {f.name: f.default for f in dataclasses.fields(Static)}
+    return {k: given[k] if given.get(k) is not None else preset["static"].get(k, defaults[k]) for k in PRESET_STATIC}
 
 
 class Convergence:

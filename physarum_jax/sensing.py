@@ -30,7 +30,11 @@ def cell_at(x, y, shape, edge="wall"):
     return jnp.where((cx == ix) & (cy == iy), cy * w + cx, h * w)
 
 
-def sensor_cells(pos, heading, params, shape, edge="wall", clear=None, samples=0):
+def _plain(f, *args):
+    return f(*args)
+
+
+def sensor_cells(pos, heading, params, shape, edge="wall", clear=None, samples=0, own=_plain):
     """(3, C) int32 flat cells under the FL, F and FR sensors of each agent (see :func:`cell_at`).
 
     ``samples`` (static) >= 2 with ``clear`` ((H, W) bool, False where a px blocks the view):
@@ -39,9 +43,13 @@ def sensor_cells(pos, heading, params, shape, edge="wall", clear=None, samples=0
     sample (or off the lattice with ``edge="wall"``), if any: the sensor sees the wall, not
     what lies behind it.
     A wall thinner than the spacing can slip between samples only where the ray crosses it
-    diagonally; spacing 1 px catches every wall a px thick met straight on."""
-    rays = ray_cells(pos, heading, params, shape, edge, samples if clear is not None else 0)
-    return rays[:, -1] if clear is None or samples < 2 else first_blocked(rays, clear)
+    diagonally; spacing 1 px catches every wall a px thick met straight on.
+
+    ``own(f, *args)``: the step's fusion boundary (step.py); the ray cells and the occluded
+    choice each go through it."""
+    n = samples if clear is not None and samples >= 2 else 0
+    rays = own(lambda p, h, prm: ray_cells(p, h, prm, shape, edge, n), pos, heading, params)
+    return own(first_blocked, rays, clear) if n else rays[:, -1]
 
 
 def ray_cells(pos, heading, params, shape, edge="wall", samples=0):
@@ -95,10 +103,7 @@ def sensory_stage(*, trail, agents, params, draws, edge, own, clear=None, occlus
     uniforms go through ``own`` (the step's fusion boundary, see step.py).  ``occlusion``
     (static, Static.occlusion_samples) and ``clear`` (the px that do not block a sensor's
     view): see :func:`sensor_cells`."""
-    n = occlusion if occlusion >= 2 else 0
-    cells = own(lambda pos, heading, prm: ray_cells(pos, heading, prm, trail.shape, edge, n),
-                agents.pos, agents.heading, params)
-    cells = own(first_blocked, cells, clear) if n else cells[:, -1]
+    cells = sensor_cells(agents.pos, agents.heading, params, trail.shape, edge, clear, occlusion, own)
     u_rule, u_side = own(lambda a, b, i: (to_uniform(agent_bits(a, i)), to_uniform(agent_bits(b, i))),
                          draws.rule, draws.side, agents.ids)
     return agents.replace(heading=sense(trail, cells, agents.heading, u_rule, u_side, params))
