@@ -10,9 +10,10 @@ Arena specs:
 - ``fig:NAME``: a figure arena of the paper (its first two sources);
 - ``map:NAME:K:SEED``: K scenarios of ../shared/benchmarks/movingai/NAME.map.scen with
   optimal length >= 100, sampled with numpy's default_rng(SEED), all K in one vmapped batch;
-- ``genmap:KIND:SEED:D``: a generated arena reduced D-fold into a Moving AI map (a cell is
-  free iff most of its D x D block is free; obstacles become blocked cells), its sources'
-  centres as the query: narrow-corridor maps for a training set that no benchmark map is in.
+- ``genmap:KIND:SEED:D[:HxW]``: a generated arena (160x240 px unless HxW) reduced D-fold into
+  a Moving AI map (a cell is free iff most of its D x D block is free; obstacles become
+  blocked cells), its sources' centres as the query: narrow-corridor maps for a training set
+  that no benchmark map is in, and with HxW maps the size of the benchmark's.
 
 For every (arena, query, seed): ``path_found`` and ``length_ratio`` at the readout (plan.py's
 rule), ``converged_step``, the population at the start and the end (a blob that never shrank
@@ -46,16 +47,13 @@ def arena_batches(spec, scale, source_radius, islands="wall"):
         from physarum_jax.reproduce import FIGURES, arena_path
         arenas = [load_arena(arena_path(FIGURES[rest].arena))]
     elif kind == "genmap":
-        g, seed, d = rest.split(":")
-        path, query = _generated_map(g, int(seed), int(d))
+        g, seed, d, *shape = rest.split(":")
+        shape = tuple(int(v) for v in shape[0].split("x")) if shape else (160, 240)
+        path, query = _generated_map(g, int(seed), int(d), shape)
         return [(spec, query_arenas(path, [query], source_radius, scale=_scale(scale, path), islands=islands), [query])]
     elif kind == "map":
-        from physarum_jax.movingai import read_scen
         name, k, seed = rest.split(":")
-        rows = [r for r in read_scen(BENCH / f"{name}.map.scen") if r.optimal >= 100]
-        pick = sorted(np.random.default_rng(int(seed)).choice(len(rows), min(int(k), len(rows)), replace=False))
-        queries = [Query(rows[i].start, rows[i].goal, rows[i].bucket, rows[i].optimal) for i in pick]
-        path = BENCH / f"{name}.map"
+        path, queries = sample_queries(name, int(k), int(seed))
         return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path), islands=islands), queries)]
     else:
         raise SystemExit(f"planner: unknown arena spec {spec!r}")
@@ -63,18 +61,28 @@ def arena_batches(spec, scale, source_radius, islands="wall"):
     return [(spec, arenas, [Query(tuple(p[0].tolist()), tuple(p[1].tolist())) for p in pts])]
 
 
+def sample_queries(name, k, seed):
+    """(map path, K Queries) of ``NAME.map.scen`` among the rows with optimal length >= 100,
+    sampled with numpy's default_rng(seed)."""
+    from physarum_jax.movingai import read_scen
+    from physarum_jax.plan import Query
+    rows = [r for r in read_scen(BENCH / f"{name}.map.scen") if r.optimal >= 100]
+    pick = sorted(np.random.default_rng(seed).choice(len(rows), min(k, len(rows)), replace=False))
+    return BENCH / f"{name}.map", [Query(rows[i].start, rows[i].goal, rows[i].bucket, rows[i].optimal) for i in pick]
+
+
 def _scale(scale, path):
     from physarum_jax.movingai import auto_scale, read_map
     return auto_scale(read_map(path)) if scale == "auto" else int(scale)
 
 
-def _generated_map(kind, seed, d, folder=ROOT / "results" / "planner" / "maps"):
-    """Write ``genmap`` KIND:SEED:D as a .map file; returns (path, Query)."""
+def _generated_map(kind, seed, d, shape=(160, 240), folder=ROOT / "results" / "planner" / "maps"):
+    """Write ``genmap`` KIND:SEED:D[:HxW] as a .map file; returns (path, Query)."""
     from scipy import ndimage
     from physarum_jax.arena import HABITABLE, SOURCE
     from physarum_jax.generate import generate
     from physarum_jax.plan import Query
-    k = generate(kind, seed)
+    k = generate(kind, seed, shape)
     h, w = k.shape[0] // d, k.shape[1] // d
     free = np.isin(k, (HABITABLE, SOURCE))[:h * d, :w * d].reshape(h, d, w, d).mean((1, 3)) > 0.5
     lab, _ = ndimage.label(free)
@@ -88,7 +96,8 @@ def _generated_map(kind, seed, d, folder=ROOT / "results" / "planner" / "maps"):
     big = lab == lab[pts[0][1], pts[0][0]]
     free &= big                                             # the sources' own component only
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{kind}_{seed}_d{d}.map"
+    size = "" if shape == (160, 240) else f"_{shape[0]}x{shape[1]}"
+    path = folder / f"{kind}_{seed}_d{d}{size}.map"
     rows = ["".join("." if f else "@" for f in row) for row in free]
     path.write_text(f"type octile\nheight {h}\nwidth {w}\nmap\n" + "\n".join(rows) + "\n")
     return path, Query(pts[0], pts[1])
@@ -145,11 +154,14 @@ def summary(rows):
     conv = [r for r in rows if r["converged_step"] is not None]
     held = [r["holds_at_twice"] for r in conv if r["holds_at_twice"] is not None]
     single = [bool(r["reading"] and r["reading"]["single_path"]) for r in rows]
+    pruned = [r["single_path_step"] for r in rows if r.get("single_path_step") is not None]
     return {"runs": len(rows), "path_found": float(np.mean(found)), "single_path": float(np.mean(single)),
             "median_ratio": float(np.median(ratios)) if ratios else None,
             "converged": len(conv) / len(rows),
             "median_converged_step": float(np.median([r["converged_step"] for r in conv])) if conv else None,
             "holds_at_twice": float(np.mean(held)) if held else None, "holds_checked": len(held),
+            "single_path_ever": len(pruned) / len(rows),
+            "median_single_path_step": float(np.median(pruned)) if pruned else None,
             "end_over_start_population": float(np.median([r["population_end"] / r["population_start"]
                                                           for r in rows]))}
 

@@ -161,6 +161,8 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
                "optimal_path": None if opt_path is None else (np.asarray(opt_path, float) / unit).tolist(),
                "converged_step": None if c is None else int(res.t[c]), "steps_run": int(res.t[-1]),
                "readout_step": None if ro is None else int(res.t[ro]),
+               # The first snapshot whose blob is a single path: pruned of loops and dead ends.
+               "single_path_step": next((int(res.t[i]) for i, r in enumerate(conv.rows[b]) if r["single_path"]), None),
                "path_found": False, "path_length": None, "length_ratio": None, "path": None,
                # The blob's reading (metrics.frame_summary) at the readout, and at the last
                # snapshot: whether a found path is a single path or a network, and its spread.

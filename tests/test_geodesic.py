@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from physarum_jax.movingai import read_map, read_scen
-from physarum_jax.stats.geodesic import FreeSpace, Geodesic, octile_length, octile_path
+from physarum_jax.stats.geodesic import FreeSpace, Geodesic, octile_length, octile_path, route_reach
 
 DATA = Path(__file__).parent / "data"
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "benchmarks"
@@ -139,3 +139,18 @@ def test_all_benchmark_scenarios():
         fs = FreeSpace(read_map(SHARED / "anyangle" / f"{name}.map"))
         for s, g, ref in _anyangle_rows(name):
             assert ref - 1e-6 <= fs.shortest(s, g)[0] <= ref * 1.001
+
+
+def test_route_reach_is_the_longest_dead_end():
+    """A corridor with two dead-end branches off its route: the reach is the longer branch,
+    measured from the route; a free cell beyond a corner counts by its octile distance."""
+    free = np.zeros((20, 30), bool)
+    free[2, 1:29] = True                 # the route, (1, 2) -> (28, 2)
+    free[3:10, 8] = True                 # a dead end 7 cells long
+    free[3:15, 20] = True                # one 12 cells long
+    free[14, 21:24] = True               # ... turning right for 3 more
+    assert route_reach(free, (1, 2), (28, 2)) == 15
+    assert route_reach(free, (1, 2), (8, 9)) == 12 + 12 + 3   # from (8, 2): along to x=20, down, right
+    free[5, 1] = True                    # unreachable cell: not in the component
+    assert route_reach(free, (1, 2), (28, 2)) == 15
+    assert math.isinf(route_reach(free, (1, 2), (1, 5)))

@@ -39,8 +39,8 @@ def test_two_queries_in_one_batch_equal_single_query_runs():
     for k in range(2):
         one, r1, _ = run_plans(arenas[k:k + 1], Q[k:k + 1], [0], 300, 50, until_converged=False, progress=False)
         assert np.array_equal(res.occ[k], r1.occ[0])
-        assert {x: both[k][x] for x in ("path_found", "length_ratio", "readout_step")} == \
-               {x: one[0][x] for x in ("path_found", "length_ratio", "readout_step")}
+        assert {x: both[k][x] for x in ("path_found", "length_ratio", "readout_step", "single_path_step")} == \
+               {x: one[0][x] for x in ("path_found", "length_ratio", "readout_step", "single_path_step")}
     assert not np.array_equal(res.occ[0, -1], res.occ[1, -1])   # the queries differ
 
 

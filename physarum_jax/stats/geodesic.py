@@ -87,6 +87,21 @@ def octile_length(free, start_cell, goal_cell):
     return float(octile_distances(free, start_cell)[r, c])
 
 
+def route_reach(free, start_cell, goal_cell):
+    """Octile distance from the optimal route between two cells (col, row) (every cell on some
+    octile shortest path) to the free cell of their component furthest from it; inf if they
+    are disconnected.  How far a dead end can reach from the path: a shrinking blob keeps
+    each dead end's band until its tip has withdrawn to the route (README, Planner)."""
+    free = np.asarray(free, bool)
+    ds, dg = octile_distances(free, start_cell), octile_distances(free, goal_cell)
+    best = ds[goal_cell[1], goal_cell[0]]
+    if not np.isfinite(best):
+        return math.inf
+    route = np.isfinite(ds) & (np.abs(ds + dg - best) <= 1e-9 * max(best, 1.0))
+    d = csgraph.dijkstra(_octile_graph(free), indices=np.flatnonzero(route), min_only=True)
+    return float(d.reshape(free.shape)[np.isfinite(ds)].max())
+
+
 def octile_path(free, start_cell, goal_cell):
     """(length, (n, 2) polyline of cell centres (x, y)) for the octile optimum; (inf, None) if none."""
     free = np.asarray(free, bool)
