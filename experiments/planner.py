@@ -72,8 +72,9 @@ def sample_queries(name, k, seed):
 
 
 def _scale(scale, path):
-    from physarum_jax.movingai import auto_scale, read_map
-    return auto_scale(read_map(path)) if scale == "auto" else int(scale)
+    from physarum_jax.movingai import auto_scale, parse_scale, read_map
+    scale = parse_scale(scale)
+    return auto_scale(read_map(path)) if scale == "auto" else scale
 
 
 def _generated_map(kind, seed, d, shape=(160, 240), folder=ROOT / "results" / "planner" / "maps"):
@@ -116,12 +117,18 @@ def evaluate(spec, args, params, static):
             _pictures(Path(args.pictures), label, arenas, rows, res, conv)
         for b, r in enumerate(rows):
             c = conv.converged[b]
-            twice = None
+            twice = ratio_twice = None
             if c is not None and args.until == "max-steps":
                 k2 = int(np.searchsorted(res.t, 2 * res.t[c]))
-                twice = bool(conv.rows[b][k2]["path_found"]) if k2 < len(res.t) else None
+                if k2 < len(res.t):
+                    twice = bool(conv.rows[b][k2]["path_found"])
+                    ratio_twice = conv.rows[b][k2]["octile_ratio"] if twice else None
+            # Octile ratios (the stopping rule's own) at the convergence and at twice its step:
+            # how much the path still straightens after the rule has stopped it.
             r.update(arena=label, population_start=int(res.population[b, 0]),
-                     population_end=int(res.population[b, -1]), holds_at_twice=twice, wall_s=wall)
+                     population_end=int(res.population[b, -1]), holds_at_twice=twice,
+                     octile_ratio_converged=None if c is None else conv.rows[b][c]["octile_ratio"],
+                     octile_ratio_at_twice=ratio_twice, wall_s=wall)
             r.pop("path", None)
             out.append(r)
     return out
@@ -191,7 +198,7 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--preset", choices=["paper", "planner"], default="paper",
                     help="plan's presets (plan.PRESETS); --scale, --param, --occlusion and --occluders override them")
-    ap.add_argument("--scale", default=None, help="lattice px per map cell, or auto (movingai.auto_scale)")
+    ap.add_argument("--scale", default=None, help="lattice px per map cell (k or 1/n), or auto (movingai.auto_scale)")
     ap.add_argument("--source-radius", type=int, default=3)
     ap.add_argument("--islands", choices=["wall", "exposure"], default="wall",
                     help="blocked map cells not joined to the border: wall, or exposure obstacles (Fig. 7)")

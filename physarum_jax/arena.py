@@ -48,8 +48,12 @@ class Arena:
     events: tuple = ()          # validated event dicts, sorted by step
     sidecar: str | None = None
     query: tuple | None = None  # ((x, y) cell per source): point queries, measured from these cells
-    scale: int = 1              # lattice px per map cell (a .map drawn at k x k px per cell); the
-                                # query cells are map cells, lengths on the lattice are scale x map
+    scale: float = 1            # lattice px per map cell (a .map drawn at k x k px per cell, or with
+                                # 1/n, n x n cells per px); the query cells are map cells, lengths
+                                # on the lattice are scale x map
+    reference: np.ndarray | None = None   # (H_map, W_map) bool: the map's free cells where the
+                                          # lattice is coarser than the map (scale < 1); the
+                                          # optimum is measured on them, not on the lattice
 
     @property
     def shape(self):
@@ -89,9 +93,16 @@ class Arena:
     def source_points(self):
         """(S, 2) float64 (x, y) continuous points, one per source: the centre of the query
         cell for point queries, else of the source pixel nearest the component's centroid."""
-        if self.query is not None:
+        if self.query is not None and self.scale >= 1:
             k = self.scale
             return np.array([((x + 0.5) * k, (y + 0.5) * k) for x, y in self.query], float)
+        if self.query is not None:   # coarser than the map: the source px nearest the query point
+            pts = []
+            for k, (x, y) in enumerate(self.query, 1):
+                ys, xs = np.nonzero(self.sources == k)
+                i = np.argmin((xs + 0.5 - (x + 0.5) * self.scale) ** 2 + (ys + 0.5 - (y + 0.5) * self.scale) ** 2)
+                pts.append((xs[i] + 0.5, ys[i] + 0.5))
+            return np.array(pts, float)
         pts = []
         for k in range(1, self.n_sources + 1):
             ys, xs = np.nonzero(self.sources == k)

@@ -188,17 +188,16 @@ def cmd_plan(args):
     kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
     from .plan import PRESETS, preset_static
     preset = PRESETS[args.preset]
-    scale = args.scale if args.scale is not None else str(preset["scale"])
-    if scale != "auto" and not (scale.isdigit() and 1 <= int(scale) <= 8):
-        raise InputError("--scale", f"must be auto or 1..8 lattice px per map cell, got {scale!r}")
-    if scale != "1" and not str(path).endswith(".map"):
+    from .movingai import parse_scale
+    scale = parse_scale(args.scale if args.scale is not None else str(preset["scale"]))
+    if scale != 1 and not str(path).endswith(".map"):
         if args.scale is not None:
             raise InputError("--scale", "is for .map arenas; draw a PNG arena at the size you want")
-        scale = "1"
+        scale = 1
     if str(path).endswith(".map"):
         from .movingai import auto_scale, read_map
         free = read_map(path)
-        kw["scale"] = auto_scale(free) if scale == "auto" else int(scale)
+        kw["scale"] = auto_scale(free) if scale == "auto" else scale
         queries = read_queries(args, free)
         arenas = query_arenas(path, queries, r, free=free, islands=args.islands, **kw)
     else:
@@ -400,8 +399,9 @@ def build_parser():
                    help="stop when every run's path has converged (default) or run to --max-steps")
     q.add_argument("--source-radius", type=_int, default=3, help="px radius of the query source discs ")
     q.add_argument("--scale", default=None,
-                   help="lattice px per map cell: a .map drawn k x k px per cell (lengths still in map "
-                        "cells), or auto (from the map's corridor width); default: the preset's (paper: 1)")
+                   help="lattice px per map cell: a .map drawn k x k px per cell, or 1/n: n x n cells per "
+                        "px (lengths still in map cells, the optimum measured on the map), or auto (from "
+                        "the map's corridor width); default: the preset's (paper: 1)")
     q.add_argument("--preset", choices=["paper", "planner"], default="paper",
                    help="paper: the appendix's values; planner: walls as field sinks that sensors do not "
                         "see through, and --scale auto (README, Planner)")

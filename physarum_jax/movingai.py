@@ -126,21 +126,77 @@ def query_disc(free, cell, radius):
 ISLANDS = ("wall", "exposure")
 
 
+MAX_COARSEN = 4   # the coarsest lattice scale: one px per 4 x 4 map cells
+
+
+def parse_scale(text, flag="--scale"):
+    """``auto``, an integer k in 1..8 (k x k lattice px per map cell) or ``1/n`` with n in
+    2..MAX_COARSEN (n x n map cells per px); anything else is one InputError naming ``flag``."""
+    t = str(text).strip()
+    if t == "auto":
+        return t
+    if t.isdigit() and 1 <= int(t) <= 8:
+        return int(t)
+    num, _, den = t.partition("/")
+    if num == "1" and den.isdigit() and 2 <= int(den) <= MAX_COARSEN:
+        return 1 / int(den)
+    raise InputError(flag, f"must be auto, 1..8 lattice px per map cell, or 1/n with n in 2..{MAX_COARSEN} "
+                           f"map cells per px, got {text!r}")
+
+
+def scale_label(scale) -> str:
+    """The command-line spelling of a lattice scale (``2``, ``1/2``)."""
+    return str(int(scale)) if scale >= 1 else f"1/{round(1 / scale)}"
+
+
+def coarsen(free, n):
+    """(ceil(H/n), ceil(W/n)) bool: a px is free iff all n x n map cells under it are free (cells
+    beyond the map count as blocked), so walls never vanish; narrow passages may close."""
+    h, w = -(-free.shape[0] // n), -(-free.shape[1] // n)
+    pad = np.zeros((h * n, w * n), bool)
+    pad[:free.shape[0], :free.shape[1]] = free
+    return pad.reshape(h, n, w, n).all((1, 3))
+
+
+def _coarse_cell(fine, x, y, n):
+    """The free px of the coarse lattice ``fine`` nearest query cell (x, y)'s centre, among the
+    px over that cell and their 8 neighbours; None if none is free."""
+    px, py = (x + 0.5) / n, (y + 0.5) / n
+    best = None
+    for cy in range(int(py) - 1, int(py) + 2):
+        for cx in range(int(px) - 1, int(px) + 2):
+            if 0 <= cy < fine.shape[0] and 0 <= cx < fine.shape[1] and fine[cy, cx]:
+                d = (cx + 0.5 - px) ** 2 + (cy + 0.5 - py) ** 2
+                if best is None or d < best[0]:
+                    best = (d, cx, cy)
+    return None if best is None else best[1:]
+
+
 def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=None, scale=1, islands="wall", **kw):
     """An arena from a ``.map``: blocked cells become wall; the ``start``/``goal`` cells become
     source discs of radius ``source_radius`` lattice px (:func:`query_disc`), and the path is
     measured from the query cells themselves (``Arena.query``).  ``scale`` k draws each map
     cell as k x k lattice px (the query disc centred on the middle px of its cell), so that a
-    map with corridors a few cells wide gives the model's 9x9 windows room to act.
+    map with corridors a few cells wide gives the model's 9x9 windows room to act; ``scale``
+    1/n draws n x n map cells as one px (:func:`coarsen`), so that a large map with wide
+    corridors is drawn at the size of the paper's arenas, and the optimum is still measured
+    on the map itself (``Arena.reference``).
     ``islands="exposure"``: blocked cells not 8-joined to the map's border become exposure
     obstacles (Fig. 7's mechanism: covered at first, repellent once the blob uncovers them;
     never free space for the path or the optimum), the rest stay wall."""
     free = read_map(path) if free is None else free
-    if not (isinstance(scale, int) and 1 <= scale <= 8):
-        raise InputError(path, f"lattice scale must be an integer in 1..8, got {scale!r}")
+    coarse = isinstance(scale, float) and round(1 / scale) in range(2, MAX_COARSEN + 1) \
+        and math.isclose(scale * round(1 / scale), 1.0)
+    if not (coarse or (isinstance(scale, int) and 1 <= scale <= 8)):
+        raise InputError(path, f"lattice scale must be an integer in 1..8 or 1/n with n in 2..{MAX_COARSEN}, "
+                               f"got {scale!r}")
     if islands not in ISLANDS:
         raise InputError(path, f"islands must be one of {ISLANDS}, got {islands!r}")
-    fine = np.kron(free, np.ones((scale, scale), bool)) if scale > 1 else free
+    n = round(1 / scale) if coarse else 1
+    if coarse:
+        fine = coarsen(free, n)
+    else:
+        fine = np.kron(free, np.ones((scale, scale), bool)) if scale > 1 else free
     kind = np.where(fine, HABITABLE, WALL).astype(np.uint8)
     if islands == "exposure":
         kind[~fine & ~border_walls(~fine)] = OBSTACLE
@@ -153,14 +209,27 @@ def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=Non
             raise InputError(path, f"{name} (x={x}, y={y}) is off the map ({free.shape[1]}x{free.shape[0]})")
         if not free[y, x]:
             raise InputError(path, f"{name} (x={x}, y={y}) is a blocked cell")
-        d = query_disc(fine, (x * scale + scale // 2, y * scale + scale // 2), source_radius)
+        if coarse:
+            c = _coarse_cell(fine, x, y, n)
+            if c is None:
+                raise InputError(path, f"{name} (x={x}, y={y}) has no free px near it at lattice scale 1/{n} "
+                                       f"(every {n}x{n} block round it holds a blocked cell); use a larger scale")
+        else:
+            c = (x * scale + scale // 2, y * scale + scale // 2)
+        d = query_disc(fine, c, source_radius)
         if not ndimage.binary_dilation(d, np.ones((3, 3), bool))[fine & ~d].any():
             raise InputError(path, f"{name} (x={x}, y={y}) has no free cell around its source")
         discs.append(d)
     if len(discs) == 2 and (ndimage.binary_dilation(discs[0], np.ones((3, 3), bool)) & discs[1]).any():
         raise InputError(path, f"start {tuple(start)} and goal {tuple(goal)} are too close: their source discs "
                                f"(radius {source_radius}) touch and would merge into one source")
+    if coarse and len(discs) == 2:
+        lab, _ = ndimage.label(fine)
+        if lab[discs[0]].max() != lab[discs[1]].max():
+            raise InputError(path, f"at lattice scale 1/{n} start {tuple(start)} and goal {tuple(goal)} are not "
+                                   f"connected: a passage narrower than {n} cells closes; use a larger scale")
     for d in discs:
         kind[d] = SOURCE
     query = (tuple(start), tuple(goal)) if len(discs) == 2 else None
-    return dataclasses.replace(arena_from_masks(kind, str(path), **kw), query=query, scale=scale)
+    return dataclasses.replace(arena_from_masks(kind, str(path), **kw), query=query, scale=scale,
+                               reference=free.copy() if coarse else None)

@@ -130,9 +130,10 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
     plist, run_seeds, opts, pairs, qi = [], [], [], [], []
     optima, shared = [], {}
     for a in arenas:   # the queries of one map share its free space, so one visibility graph
-        key = array_sha256(a.free_space)
+        measured = a.free_space if a.reference is None else a.reference   # as ArenaOptimum measures
+        key = array_sha256(measured)
         if key not in shared:
-            shared[key] = Geodesic(a.free_space)
+            shared[key] = Geodesic(measured)
         optima.append(ArenaOptimum(a, shared[key]))
     for k, a in enumerate(arenas):
         p = make_params(a, params, "--param")

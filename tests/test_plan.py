@@ -10,6 +10,7 @@ from physarum_jax.cli import main
 from physarum_jax.errors import InputError
 from physarum_jax.movingai import map_arena, read_map
 from physarum_jax.plan import Query, query_arenas, run_plans
+from physarum_jax.stats.geodesic import octile_length
 
 MAP = Path(__file__).parent / "data" / "arena.map"   # Moving AI arena.map (49x49), see data/PROVENANCE.md
 Q = [Query((1, 11), (44, 25)), Query((1, 39), (47, 14))]
@@ -86,6 +87,49 @@ def test_lattice_scale_measures_in_map_cells():
     assert np.kron(free, np.ones((3, 3), bool))[three.sources > 0].all()
     with pytest.raises(InputError, match="lattice scale"):
         map_arena(MAP, (1, 11), (44, 25), scale=0)
+
+
+def test_coarse_lattice_scale_measures_on_the_map():
+    """--scale 1/2: n x n map cells per px, a px free only if all its cells are (walls never
+    vanish); the optimum is the map's own, in lattice px (map length / 2), on the host and in
+    the native metrics; the source points lie on their discs; a query whose passage closes at
+    the coarser scale is refused in one line."""
+    import jax
+
+    from physarum_jax.movingai import coarsen, parse_scale
+    from physarum_jax.stats import native
+    from physarum_jax.stats.metrics import ArenaOptimum, frame_summary
+    free = read_map(MAP)
+    one, half = map_arena(MAP, (1, 11), (44, 25)), map_arena(MAP, (1, 11), (44, 25), scale=0.5)
+    assert half.shape == (25, 25) and half.scale == 0.5 and np.array_equal(half.reference, free)
+    assert np.array_equal(half.free_space | (half.sources > 0), coarsen(free, 2))
+    o1, oh = ArenaOptimum(one), ArenaOptimum(half)
+    assert oh.pair(0, 1)[0] == pytest.approx(o1.pair(0, 1)[0] / 2, rel=1e-12)
+    assert oh.octile(0, 1) == pytest.approx(o1.octile(0, 1) / 2, rel=1e-12)
+    pts = np.floor(half.source_points()).astype(int)
+    assert all(half.sources[y, x] == k for k, (x, y) in enumerate(pts, 1))
+    # A blob filling the coarse free space: same reading on the host and in jit, spread
+    # against the map's optimum.
+    occ = (half.free_space | (half.sources > 0)).astype(np.int32)
+    h = jax.jit(native.make_headline(half, max_cover=1.0, thin_width=1e9, max_spread=1e9))(occ)
+    fs = frame_summary(occ, oh, thin_width=1e9, max_spread=1e9, max_cover=1.0)
+    assert bool(h["connected"]) and fs["connected"]
+    assert float(h["spread"]) == pytest.approx(fs["spread"], rel=1e-5)
+    assert float(h["octile_ratio"]) == pytest.approx(fs["octile_ratio"], rel=1e-5)
+    # One-cell wall: kept.  A passage one cell wide: closed at 1/2, so its query is refused.
+    wall = np.ones((8, 8), bool)
+    wall[:, 3] = False
+    assert not coarsen(wall, 2)[:, 1].any()
+    gap = np.zeros((12, 12), bool)
+    gap[1:5, 1:11] = gap[7:11, 1:11] = True
+    gap[5:7, 5] = True                                        # a door 1 cell wide
+    assert np.isfinite(octile_length(gap, (2, 2), (2, 9)))
+    with pytest.raises(InputError, match="not connected"):
+        map_arena("gap.map", (2, 2), (2, 9), free=gap, scale=0.5, source_radius=1)
+    assert parse_scale("1/2") == 0.5 and parse_scale("auto") == "auto" and parse_scale("3") == 3
+    for bad in ("1/5", "2/3", "0", "9", "0.5", "x"):
+        with pytest.raises(InputError, match="--scale"):
+            parse_scale(bad)
 
 
 def test_planner_preset_draws_the_map_at_its_auto_scale(tmp_path):

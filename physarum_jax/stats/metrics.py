@@ -28,9 +28,12 @@ class ArenaOptimum:
         map share one visibility graph); built here if not given."""
         self.arena = arena
         self.points = arena.source_points()
-        if geo is not None and not np.array_equal(geo.free, arena.free_space):
+        # A map drawn coarser than its cells (scale < 1) is measured on the map itself: the
+        # optimum between the query cells' centres, in lattice px (map length x scale).
+        measured = arena.free_space if arena.reference is None else arena.reference
+        if geo is not None and not np.array_equal(geo.free, measured):
             raise ValueError("the shared Geodesic is of another free space")
-        self.geo = Geodesic(arena.free_space) if geo is None else geo
+        self.geo = Geodesic(measured) if geo is None else geo
         self.free_area = float((arena.free_space | (arena.sources > 0)).sum())   # what a blob can cover
         self._pairs = {}
         # Distance (px) from each cell centre to the nearest non-free cell or the lattice edge.
@@ -39,18 +42,27 @@ class ArenaOptimum:
     def pair(self, i=0, j=1):
         """(length, polyline) of the optimum between sources i and j (0-based)."""
         if (i, j) not in self._pairs:
-            self._pairs[(i, j)] = optimum_store.shortest(self.geo, self.points[i], self.points[j])
+            if self.arena.reference is None:
+                self._pairs[(i, j)] = optimum_store.shortest(self.geo, self.points[i], self.points[j])
+            else:
+                s = self.arena.scale
+                (ax, ay), (bx, by) = self.arena.query[i], self.arena.query[j]
+                length, poly = optimum_store.shortest(self.geo, (ax + 0.5, ay + 0.5), (bx + 0.5, by + 0.5))
+                self._pairs[(i, j)] = (length * s, None if poly is None else np.asarray(poly) * s)
         return self._pairs[(i, j)]
 
     def octile(self, i=0, j=1):
         """Octile optimum between the cells holding sources i and j, in lattice px; a map drawn
-        at a lattice scale k is measured on the map itself (its cells), times k."""
+        at a lattice scale k (or 1/n) is measured on the map itself (its cells), times k."""
         key = ("octile", i, j)
         if key not in self._pairs:
             k = self.arena.scale
-            a, b = (tuple(int(v) for v in np.floor(self.points[m] / k)) for m in (i, j))
-            free = self.arena.free_space[k // 2::k, k // 2::k] if k > 1 else self.arena.free_space
-            self._pairs[key] = k * octile_length(free, a, b)
+            if self.arena.reference is not None:
+                self._pairs[key] = k * octile_length(self.arena.reference, *(self.arena.query[m] for m in (i, j)))
+            else:
+                a, b = (tuple(int(v) for v in np.floor(self.points[m] / k)) for m in (i, j))
+                free = self.arena.free_space[k // 2::k, k // 2::k] if k > 1 else self.arena.free_space
+                self._pairs[key] = k * octile_length(free, a, b)
         return self._pairs[key]
 
     def mst_length(self, which=None):
