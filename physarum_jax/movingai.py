@@ -144,11 +144,6 @@ def parse_scale(text, flag="--scale"):
                            f"map cells per px, got {text!r}")
 
 
-def scale_label(scale) -> str:
-    """The command-line spelling of a lattice scale (``2``, ``1/2``)."""
-    return str(int(scale)) if scale >= 1 else f"1/{round(1 / scale)}"
-
-
 def coarsen(free, n):
     """(ceil(H/n), ceil(W/n)) bool: a px is free iff all n x n map cells under it are free (cells
     beyond the map count as blocked), so walls never vanish; narrow passages may close."""
