@@ -97,7 +97,16 @@ def main(argv=None):
     ap.add_argument("--scale", type=int, default=1, help="with --reach: lattice px per map cell")
     ap.add_argument("--speed", type=float, default=None, help="with --reach: tip speed, px/step")
     args = ap.parse_args(argv)
+    if not (9 <= args.width <= 128 and 20 <= args.length <= 1024):
+        ap.error("--width must be in 9..128 px and --length in 20..1024 px")
+    if args.steps < args.every or args.steps % args.every or args.seeds < 1:
+        ap.error("--steps must be a positive multiple of --every, and --seeds at least 1")
     if args.reach:
+        parts = args.reach.split(":")
+        if len(parts) != 3 or not (parts[1].isdigit() and parts[2].isdigit()):
+            ap.error(f"--reach expects NAME:K:SEED, got {args.reach!r}")
+        if args.speed is not None and not args.speed > 0:
+            ap.error("--speed must be positive")
         if args.speed is None:
             ap.error("--reach needs --speed (px/step, as measured by this script's T arena)")
         rows = reach_table(args.reach, args.scale, args.speed)
@@ -155,4 +164,10 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+    from physarum_jax.errors import InputError
+    try:
+        main()
+    except InputError as e:   # bad map or scenario file: one line, as the CLI does
+        print(f"dead_ends.py: error: {e}", file=sys.stderr)
+        sys.exit(2)

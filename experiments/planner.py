@@ -239,4 +239,10 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+    from physarum_jax.errors import InputError
+    try:
+        main()
+    except InputError as e:   # bad map, scenario or query: one line, as the CLI does
+        print(f"planner.py: error: {e}", file=sys.stderr)
+        sys.exit(2)
