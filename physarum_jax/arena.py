@@ -84,6 +84,12 @@ class Arena:
         return (self.kind == HABITABLE) | (self.kind == SOURCE)
 
     @property
+    def measured_space(self):
+        """The free cells the optimum is measured on: the map's own (``reference``) where the
+        lattice is coarser than the map, else the lattice's free space."""
+        return self.free_space if self.reference is None else self.reference
+
+    @property
     def coverable(self):
         """Cells the initial blob is scattered over."""
         if self.coverage == "all":

@@ -126,22 +126,23 @@ def query_disc(free, cell, radius):
 ISLANDS = ("wall", "exposure")
 
 
+MAX_REFINE = 8    # the finest lattice scale: 8 x 8 px per map cell
 MAX_COARSEN = 4   # the coarsest lattice scale: one px per 4 x 4 map cells
 
 
 def parse_scale(text, flag="--scale"):
-    """``auto``, an integer k in 1..8 (k x k lattice px per map cell) or ``1/n`` with n in
+    """``auto``, an integer k in 1..MAX_REFINE (k x k lattice px per map cell) or ``1/n`` with n in
     2..MAX_COARSEN (n x n map cells per px); anything else is one InputError naming ``flag``."""
     t = str(text).strip()
     if t == "auto":
         return t
-    if t.isdigit() and 1 <= int(t) <= 8:
+    if t.isdigit() and 1 <= int(t) <= MAX_REFINE:
         return int(t)
     num, _, den = t.partition("/")
     if num == "1" and den.isdigit() and 2 <= int(den) <= MAX_COARSEN:
         return 1 / int(den)
-    raise InputError(flag, f"must be auto, 1..8 lattice px per map cell, or 1/n with n in 2..{MAX_COARSEN} "
-                           f"map cells per px, got {text!r}")
+    raise InputError(flag, f"must be auto, 1..{MAX_REFINE} lattice px per map cell, or 1/n with n in "
+                           f"2..{MAX_COARSEN} map cells per px, got {text!r}")
 
 
 def coarsen(free, n):
@@ -182,9 +183,9 @@ def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=Non
     free = read_map(path) if free is None else free
     coarse = isinstance(scale, float) and round(1 / scale) in range(2, MAX_COARSEN + 1) \
         and math.isclose(scale * round(1 / scale), 1.0)
-    if not (coarse or (isinstance(scale, int) and 1 <= scale <= 8)):
-        raise InputError(path, f"lattice scale must be an integer in 1..8 or 1/n with n in 2..{MAX_COARSEN}, "
-                               f"got {scale!r}")
+    if not (coarse or (isinstance(scale, int) and 1 <= scale <= MAX_REFINE)):
+        raise InputError(path, f"lattice scale must be an integer in 1..{MAX_REFINE} or 1/n with n in "
+                               f"2..{MAX_COARSEN}, got {scale!r}")
     if islands not in ISLANDS:
         raise InputError(path, f"islands must be one of {ISLANDS}, got {islands!r}")
     n = round(1 / scale) if coarse else 1

@@ -130,10 +130,9 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
     plist, run_seeds, opts, pairs, qi = [], [], [], [], []
     optima, shared = [], {}
     for a in arenas:   # the queries of one map share its free space, so one visibility graph
-        measured = a.free_space if a.reference is None else a.reference   # as ArenaOptimum measures
-        key = array_sha256(measured)
+        key = array_sha256(a.measured_space)
         if key not in shared:
-            shared[key] = Geodesic(measured)
+            shared[key] = Geodesic(a.measured_space)
         optima.append(ArenaOptimum(a, shared[key]))
     for k, a in enumerate(arenas):
         p = make_params(a, params, "--param")

@@ -30,10 +30,9 @@ class ArenaOptimum:
         self.points = arena.source_points()
         # A map drawn coarser than its cells (scale < 1) is measured on the map itself: the
         # optimum between the query cells' centres, in lattice px (map length x scale).
-        measured = arena.free_space if arena.reference is None else arena.reference
-        if geo is not None and not np.array_equal(geo.free, measured):
+        if geo is not None and not np.array_equal(geo.free, arena.measured_space):
             raise ValueError("the shared Geodesic is of another free space")
-        self.geo = Geodesic(measured) if geo is None else geo
+        self.geo = Geodesic(arena.measured_space) if geo is None else geo
         self.free_area = float((arena.free_space | (arena.sources > 0)).sum())   # what a blob can cover
         self._pairs = {}
         # Distance (px) from each cell centre to the nearest non-free cell or the lattice edge.
@@ -58,7 +57,7 @@ class ArenaOptimum:
         if key not in self._pairs:
             k = self.arena.scale
             if self.arena.reference is not None:
-                self._pairs[key] = k * octile_length(self.arena.reference, *(self.arena.query[m] for m in (i, j)))
+                self._pairs[key] = reference_octile(self.arena, i, j)
             else:
                 a, b = (tuple(int(v) for v in np.floor(self.points[m] / k)) for m in (i, j))
                 free = self.arena.free_space[k // 2::k, k // 2::k] if k > 1 else self.arena.free_space
@@ -74,6 +73,13 @@ class ArenaOptimum:
             for b in range(a + 1, n):
                 d[a, b] = self.pair(which[a], which[b])[0]
         return float(minimum_spanning_tree(d).sum())
+
+
+def reference_octile(arena, i=0, j=1):
+    """Octile optimum (lattice px) between the query cells of sources i and j of an arena drawn
+    coarser than its map (``Arena.reference``): measured on the map, times the scale.  Shared
+    by the host reading and the native one (native.make_headline)."""
+    return arena.scale * octile_length(arena.reference, arena.query[i], arena.query[j])
 
 
 def _densify(poly, step=0.5):
