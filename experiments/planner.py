@@ -10,10 +10,12 @@ Arena specs:
 - ``fig:NAME``: a figure arena of the paper (its first two sources);
 - ``map:NAME:K:SEED``: K scenarios of ../shared/benchmarks/movingai/NAME.map.scen with
   optimal length >= 100, sampled with numpy's default_rng(SEED), all K in one vmapped batch;
-- ``genmap:KIND:SEED:D[:HxW]``: a generated arena (160x240 px unless HxW) reduced D-fold into
-  a Moving AI map (a cell is free iff most of its D x D block is free; obstacles become
+- ``genmap:KIND:SEED:D[:HxW[:qK]]``: a generated arena (160x240 px unless HxW) reduced D-fold
+  into a Moving AI map (a cell is free iff most of its D x D block is free; obstacles become
   blocked cells), its sources' centres as the query: narrow-corridor maps for a training set
-  that no benchmark map is in, and with HxW maps the size of the benchmark's.
+  that no benchmark map is in, and with HxW maps the size of the benchmark's.  With ``qK``
+  the query is instead K queries sampled as the benchmark's scenarios are
+  (:func:`sample_map_queries`): queries of every length, not only end to end.
 
 For every (arena, query, seed): ``path_found`` and ``length_ratio`` at the readout (plan.py's
 rule), ``converged_step``, the population at the start and the end (a blob that never shrank
@@ -34,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT.parent / "shared" / "benchmarks" / "movingai"
 
 
-def arena_batches(spec, scale, source_radius, islands="wall"):
+def arena_batches(spec, scale, source_radius, islands="auto"):
     """[(label, arenas, queries)] for one arena spec (one compiled geometry each)."""
     from physarum_jax.plan import Query, query_arenas
     kind, _, rest = spec.partition(":")
@@ -47,10 +49,15 @@ def arena_batches(spec, scale, source_radius, islands="wall"):
         from physarum_jax.reproduce import FIGURES, arena_path
         arenas = [load_arena(arena_path(FIGURES[rest].arena))]
     elif kind == "genmap":
-        g, seed, d, *shape = rest.split(":")
-        shape = tuple(int(v) for v in shape[0].split("x")) if shape else (160, 240)
+        g, seed, d, *more = rest.split(":")
+        shape = tuple(int(v) for v in more[0].split("x")) if more else (160, 240)
         path, query = _generated_map(g, int(seed), int(d), shape)
-        return [(spec, query_arenas(path, [query], source_radius, scale=_scale(scale, path), islands=islands), [query])]
+        if len(more) > 1:
+            from physarum_jax.movingai import read_map
+            queries = sample_map_queries(read_map(path), int(more[1].lstrip("q")), int(seed))
+        else:
+            queries = [query]
+        return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path), islands=islands), queries)]
     elif kind == "map":
         name, k, seed = rest.split(":")
         path, queries = sample_queries(name, int(k), int(seed))
@@ -69,6 +76,36 @@ def sample_queries(name, k, seed):
     rows = [r for r in read_scen(BENCH / f"{name}.map.scen") if r.optimal >= 100]
     pick = sorted(np.random.default_rng(seed).choice(len(rows), min(k, len(rows)), replace=False))
     return BENCH / f"{name}.map", [Query(rows[i].start, rows[i].goal, rows[i].bucket, rows[i].optimal) for i in pick]
+
+
+def sample_map_queries(free, k, seed, min_optimal=100, tol=2.0):
+    """K Queries on a map drawn the way Moving AI's scenario files are: a random free start,
+    an octile optimal length uniform between ``min_optimal`` and the furthest cell reachable
+    from that start, and a random goal within ``tol`` of that length (the .scen files hold 10
+    queries per 4-cell bucket of optimal length, so lengths are near uniform; we keep those
+    >= 100 as for the benchmark's own).  numpy's default_rng(seed); starts whose furthest
+    cell is nearer than ``min_optimal`` are drawn again."""
+    from physarum_jax.plan import Query
+    from physarum_jax.stats.geodesic import octile_distances
+    rng = np.random.default_rng(seed)
+    ys, xs = np.nonzero(free)
+    out = []
+    for _ in range(100 * k):
+        if len(out) == k:
+            break
+        i = int(rng.integers(xs.size))
+        d = octile_distances(free, (int(xs[i]), int(ys[i])))
+        far = float(d[np.isfinite(d)].max())
+        if far < min_optimal:
+            continue
+        length = rng.uniform(min_optimal, far)
+        gy, gx = np.nonzero(np.abs(d - length) <= tol)
+        j = int(rng.integers(gx.size))
+        opt = float(d[gy[j], gx[j]])
+        out.append(Query((int(xs[i]), int(ys[i])), (int(gx[j]), int(gy[j])), int(opt // 4), opt))
+    if len(out) < k:
+        raise SystemExit(f"planner: could not draw {k} queries of optimal length >= {min_optimal}")
+    return out
 
 
 def _scale(scale, path):
@@ -200,8 +237,9 @@ def main(argv=None):
                     help="plan's presets (plan.PRESETS); --scale, --param, --occlusion and --occluders override them")
     ap.add_argument("--scale", default=None, help="lattice px per map cell (k or 1/n), or auto (movingai.auto_scale)")
     ap.add_argument("--source-radius", type=int, default=3)
-    ap.add_argument("--islands", choices=["wall", "exposure"], default="wall",
-                    help="blocked map cells not joined to the border: wall, or exposure obstacles (Fig. 7)")
+    ap.add_argument("--islands", choices=["wall", "exposure", "auto"], default=None,
+                    help="blocked map cells not joined to the border: wall, exposure obstacles (Fig. 7), or "
+                         "auto (exposure at a scale 1/n, else wall); default: the preset's")
     ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--occlusion", type=int, default=None,
                     help="Static.occlusion_samples: sensors do not see through walls (0: they do, Jones); "
@@ -221,6 +259,7 @@ def main(argv=None):
     from physarum_jax.plan import PRESETS, preset_static
     preset = PRESETS[args.preset]
     args.scale = args.scale or str(preset["scale"])
+    args.islands = args.islands or preset["islands"]
     params = {**preset["params"], **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
     static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
     rows, table = [], {}

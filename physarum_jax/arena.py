@@ -97,15 +97,18 @@ class Arena:
         return self.free_space
 
     def source_points(self):
-        """(S, 2) float64 (x, y) continuous points, one per source: the centre of the query
-        cell for point queries, else of the source pixel nearest the component's centroid."""
+        """(S, 2) float64 (x, y) continuous points, one per source: for point queries, in
+        query order, the centre of the query cell (of the source px holding it on a lattice
+        coarser than the map), else of the source pixel nearest the component's centroid."""
         if self.query is not None and self.scale >= 1:
             k = self.scale
             return np.array([((x + 0.5) * k, (y + 0.5) * k) for x, y in self.query], float)
-        if self.query is not None:   # coarser than the map: the source px nearest the query point
+        if self.query is not None:   # coarser than the map: the source px nearest each query point
+            # Query order, as above; source labels follow raster order, not the query's, so
+            # the px is sought among every source px (the discs never touch).
+            ys, xs = np.nonzero(self.sources > 0)
             pts = []
-            for k, (x, y) in enumerate(self.query, 1):
-                ys, xs = np.nonzero(self.sources == k)
+            for x, y in self.query:
                 i = np.argmin((xs + 0.5 - (x + 0.5) * self.scale) ** 2 + (ys + 0.5 - (y + 0.5) * self.scale) ** 2)
                 pts.append((xs[i] + 0.5, ys[i] + 0.5))
             return np.array(pts, float)

@@ -199,9 +199,10 @@ def cmd_plan(args):
         free = read_map(path)
         kw["scale"] = auto_scale(free) if scale == "auto" else scale
         queries = read_queries(args, free)
-        arenas = query_arenas(path, queries, r, free=free, islands=args.islands, **kw)
+        islands = args.islands or preset["islands"]
+        arenas = query_arenas(path, queries, r, free=free, islands=islands, **kw)
     else:
-        if args.start or args.goal or args.scen or args.islands != "wall":
+        if args.start or args.goal or args.scen or args.islands is not None:
             raise InputError(path, "a PNG arena's own sources are its query and its obstacles are drawn; "
                                    "--start/--goal/--scen/--islands are for .map files")
         from .arena import load_arena
@@ -228,7 +229,7 @@ def cmd_plan(args):
         _write_manifest(out, [path, args.scen], params_to_dict(make_params(arenas[0], overrides)), seeds,
                         args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
                         until=args.until, source_radius=r, preset=args.preset, scale=kw.get("scale", 1),
-                        islands=args.islands, **static)
+                        islands=args.islands or preset["islands"], **static)
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, summary.json, plans.png")
 
@@ -405,9 +406,10 @@ def build_parser():
     q.add_argument("--preset", choices=["paper", "planner"], default="paper",
                    help="paper: the appendix's values; planner: walls as field sinks that sensors do not "
                         "see through, and --scale auto (README, Planner)")
-    q.add_argument("--islands", choices=["wall", "exposure"], default="wall",
-                   help="a .map's blocked cells not joined to its border: wall (default), or exposure "
-                        "obstacles that repel once uncovered, as in Fig. 7 (README, Planner)")
+    q.add_argument("--islands", choices=["wall", "exposure", "auto"], default=None,
+                   help="a .map's blocked cells not joined to its border: wall, exposure obstacles that "
+                        "repel once uncovered, as in Fig. 7, or auto (exposure on a map drawn at a scale "
+                        "1/n, else wall); default: the preset's (paper: wall, planner: auto; README, Planner)")
     q.add_argument("--occlusion", type=_int, default=None, metavar="N",
                    help="sensors do not see through walls, each ray sampled at N points (0: they do, as "
                         "Jones's); default: the preset's")

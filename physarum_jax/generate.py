@@ -8,7 +8,9 @@ OBSTACLE, SOURCE) with a wall margin, and two source discs far apart in free spa
 - ``corridors``: a network of straight corridors 8-40 px wide carved out of wall;
 - ``obstacles``: an open arena with a field of small obstacles (exposure mode, as Fig. 7);
 - ``maze``: a perfect maze (one route between any two cells) of corridors 14-30 px wide
-  behind walls 1-3 px thick, the geometry where sensors 7 px ahead read across a wall.
+  behind walls 1-3 px thick, the geometry where sensors 7 px ahead read across a wall;
+- ``blocks``: a street map: rectangular blocks 20-100 px on a side between streets 8-40 px
+  wide (some split by an alley, some left open as squares); a block may touch the border.
 
 Every random choice comes from ``numpy.random.default_rng(seed)``, so (kind, seed, shape)
 fixes the arena.
@@ -20,7 +22,7 @@ from scipy import ndimage
 
 from .arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
 
-KINDS = ("rooms", "pillars", "corridors", "obstacles", "maze")
+KINDS = ("rooms", "pillars", "corridors", "obstacles", "maze", "blocks")
 MARGIN = 8          # wall px around the arena
 SOURCE_RADIUS = 3   # px
 
@@ -118,7 +120,47 @@ def _maze(rng, h, w):
     return k
 
 
-_DRAW = {"rooms": _rooms, "pillars": _pillars, "corridors": _corridors, "obstacles": _obstacles, "maze": _maze}
+def _spans(rng, n):
+    """[(start, end)] of the blocks along an axis of n px: block and street lengths drawn in
+    turn from the margin on, the first street 0-40 px (a block may touch the border wall)."""
+    out, x = [], MARGIN + int(rng.integers(0, 41))
+    while True:
+        b = int(rng.integers(20, 101))
+        if x + b > n - MARGIN:
+            return out
+        out.append((x, x + b))
+        x += b + int(rng.integers(8, 41))
+
+
+def _blocks(rng, h, w):
+    """A grid of blocks, each shrunk by 0-6 px a side (streets of varying width), 15 % left
+    open, 20 % split in two by an alley 8-20 px wide."""
+    k = np.full((h, w), HABITABLE, np.uint8)
+    cols = _spans(rng, w)
+    for y0, y1 in _spans(rng, h):
+        for x0, x1 in cols:
+            if rng.random() < 0.15:
+                continue
+            a, b, c, d = (int(v) for v in rng.integers(0, 7, 4))
+            ya, yb, xa, xb = y0 + a, y1 - b, x0 + c, x1 - d
+            k[ya:yb, xa:xb] = WALL
+            if rng.random() < 0.2:
+                g = int(rng.integers(8, 21))
+                if rng.random() < 0.5 and yb - ya > g + 10:
+                    m = int(rng.integers(ya + 5, yb - g - 4))
+                    k[m:m + g, xa:xb] = HABITABLE
+                elif xb - xa > g + 10:
+                    m = int(rng.integers(xa + 5, xb - g - 4))
+                    k[ya:yb, m:m + g] = HABITABLE
+    # Slits under 8 px (between a shrunk block and the border, or past the last block) become
+    # wall, so every street is 8-40 px wide: free space is a union of 8 x 8 squares.
+    free = k == HABITABLE
+    k[free & ~ndimage.binary_opening(free, np.ones((8, 8), bool))] = WALL
+    return k
+
+
+_DRAW = {"rooms": _rooms, "pillars": _pillars, "corridors": _corridors, "obstacles": _obstacles, "maze": _maze,
+         "blocks": _blocks}
 
 
 def generate(kind: str, seed: int, shape=(160, 240)) -> np.ndarray:

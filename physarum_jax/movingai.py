@@ -95,6 +95,12 @@ SOURCE_RADIUS = 3   # ours: px radius of the source disc of a point query (READM
 # (scale 3 found no more paths than 2 on the training maps it would be chosen for, at 2.25x the cost).
 AUTO_SCALE_WIDTH = 20.0
 AUTO_SCALE_MAX = 2
+# Ours, chosen on the training set in session 10 (README, Planner): a map whose corridors stay
+# >= AUTO_COARSEN_WIDTH px when n x n cells become one px is drawn at 1/n, n at most
+# AUTO_COARSEN_MAX, where the shrinking blob crosses the map in 1/n of the steps with 1/n^2 of
+# the agents (dead ends withdraw at a constant px/step whatever the width, down to 16 px).
+AUTO_COARSEN_WIDTH = 16.0
+AUTO_COARSEN_MAX = 2
 
 
 def corridor_width(free) -> float:
@@ -105,9 +111,14 @@ def corridor_width(free) -> float:
     return float(2 * np.median(d[sk])) if sk.any() else 0.0
 
 
-def auto_scale(free) -> int:
-    """The lattice scale ``--scale auto`` chooses for a map (see AUTO_SCALE_WIDTH)."""
+def auto_scale(free):
+    """The lattice scale ``--scale auto`` chooses for a map: 1/n (a float) for the largest n <=
+    AUTO_COARSEN_MAX with corridor_width / n >= AUTO_COARSEN_WIDTH, else the least integer k <=
+    AUTO_SCALE_MAX with k * corridor_width >= AUTO_SCALE_WIDTH."""
     w = corridor_width(free)
+    for n in range(AUTO_COARSEN_MAX, 1, -1):
+        if w / n >= AUTO_COARSEN_WIDTH:
+            return 1 / n
     k = int(np.ceil(AUTO_SCALE_WIDTH / w)) if w > 0 else AUTO_SCALE_MAX
     return max(1, min(AUTO_SCALE_MAX, k))
 
@@ -123,7 +134,10 @@ def query_disc(free, cell, radius):
     return lab == lab[y, x]
 
 
-ISLANDS = ("wall", "exposure")
+# "auto" (the planner preset's, chosen in session 10; README, Planner): exposure obstacles on a
+# map drawn coarser than its cells, where Fig. 7's shrinking sheet gave the shorter paths, wall
+# otherwise, where exposure lost paths round pillars (session 7).
+ISLANDS = ("wall", "exposure", "auto")
 
 
 MAX_REFINE = 8    # the finest lattice scale: 8 x 8 px per map cell
@@ -179,7 +193,8 @@ def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=Non
     on the map itself (``Arena.reference``).
     ``islands="exposure"``: blocked cells not 8-joined to the map's border become exposure
     obstacles (Fig. 7's mechanism: covered at first, repellent once the blob uncovers them;
-    never free space for the path or the optimum), the rest stay wall."""
+    never free space for the path or the optimum), the rest stay wall; ``"auto"``: exposure
+    at a scale 1/n, else wall (ISLANDS)."""
     free = read_map(path) if free is None else free
     coarse = isinstance(scale, float) and round(1 / scale) in range(2, MAX_COARSEN + 1) \
         and math.isclose(scale * round(1 / scale), 1.0)
@@ -189,6 +204,8 @@ def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=Non
     if islands not in ISLANDS:
         raise InputError(path, f"islands must be one of {ISLANDS}, got {islands!r}")
     n = round(1 / scale) if coarse else 1
+    if islands == "auto":
+        islands = "exposure" if coarse else "wall"
     if coarse:
         fine = coarsen(free, n)
     else:

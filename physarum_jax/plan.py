@@ -41,12 +41,13 @@ class Query:
 # Named parameter sets for ``plan --preset``: "paper" is the appendix (params.PAPER_DEFAULTS)
 # at lattice scale 1; "planner" is what the planner's training set chose (README, Planner):
 # walls joined to the lattice edge as field sinks that sensors do not see through (rays
-# sampled every px at the paper's offset), and maps drawn at the automatic lattice scale.
+# sampled every px at the paper's offset), and maps drawn at the automatic lattice scale, their
+# wall islands exposure obstacles where that scale is coarser than the map (movingai.ISLANDS).
 # ``reproduce`` always uses the paper's values.
 PRESETS = {
-    "paper": {"params": {}, "static": {}, "scale": 1},
+    "paper": {"params": {}, "static": {}, "scale": 1, "islands": "wall"},
     "planner": {"params": {"wall_absorption": 1.0}, "static": {"occlusion_samples": 7, "occluders": "edge"},
-                "scale": "auto"},
+                "scale": "auto", "islands": "auto"},
 }
 
 

@@ -27,3 +27,15 @@ def test_maze_is_perfect():
         k = generate("maze", seed)
         assert ndimage.label(k == WALL, np.ones((3, 3), bool))[1] == 1
         assert (k == HABITABLE).mean() > 0.4
+
+
+def test_blocks_streets_are_at_least_8_px_wide():
+    """The street map's free space is a union of 8 x 8 squares (no slit under 8 px), and it
+    holds wall islands (blocks clear of the border) for the planner's islands option."""
+    for seed in range(3):
+        k = generate("blocks", seed, (200, 280))
+        free = np.isin(k, (HABITABLE, SOURCE))
+        opened = ndimage.binary_opening(free, np.ones((8, 8), bool))
+        assert not (free & ~opened).any()
+        walls, n = ndimage.label(k == WALL, np.ones((3, 3), bool))
+        assert n > 1, "some blocks are islands"

@@ -106,8 +106,14 @@ def test_coarse_lattice_scale_measures_on_the_map():
     o1, oh = ArenaOptimum(one), ArenaOptimum(half)
     assert oh.pair(0, 1)[0] == pytest.approx(o1.pair(0, 1)[0] / 2, rel=1e-12)
     assert oh.octile(0, 1) == pytest.approx(o1.octile(0, 1) / 2, rel=1e-12)
-    pts = np.floor(half.source_points()).astype(int)
-    assert all(half.sources[y, x] == k for k, (x, y) in enumerate(pts, 1))
+    # The source points are the source px at the query points, in query order, whichever
+    # disc the raster order labels first (session 10: the goal's disc read from the start
+    # point put each point on the far side of the other's disc, and ratios fell below 1).
+    for q in (((1, 11), (44, 25)), ((44, 25), (1, 11))):
+        a = map_arena(MAP, *q, scale=0.5)
+        pts = a.source_points()
+        assert np.all(a.sources[tuple(np.floor(pts[:, ::-1]).astype(int).T)] > 0)
+        assert np.abs(pts - (np.array(q) + 0.5) * 0.5).max() <= 1.0
     # A blob filling the coarse free space: same reading on the host and in jit, spread
     # against the map's optimum.
     occ = (half.free_space | (half.sources > 0)).astype(np.int32)
@@ -130,6 +136,23 @@ def test_coarse_lattice_scale_measures_on_the_map():
     for bad in ("1/5", "2/3", "0", "9", "0.5", "x"):
         with pytest.raises(InputError, match="--scale"):
             parse_scale(bad)
+
+
+def test_auto_scale_coarsens_wide_maps_and_auto_islands_follow_the_scale():
+    """--scale auto draws a map whose corridors stay >= AUTO_COARSEN_WIDTH px at 1/2 at 1/2
+    (a float), a narrower one at an integer scale; islands "auto" are exposure obstacles on the
+    coarse lattice and wall at scale >= 1, and walls joined to the border stay wall."""
+    from physarum_jax.arena import OBSTACLE, WALL
+    from physarum_jax.movingai import AUTO_COARSEN_WIDTH, auto_scale, corridor_width
+    free = np.ones((120, 160), bool)
+    free[:2], free[-2:], free[:, :2], free[:, -2:] = False, False, False, False
+    free[50:70, 70:90] = False                                  # a pillar: a wall island
+    assert corridor_width(free) / 2 >= AUTO_COARSEN_WIDTH and auto_scale(free) == 0.5
+    assert auto_scale(read_map(MAP)) == 2
+    half = map_arena("open.map", (10, 60), (150, 60), free=free, scale=auto_scale(free), islands="auto")
+    one = map_arena("open.map", (10, 60), (150, 60), free=free, scale=1, islands="auto")
+    assert (half.kind == OBSTACLE).sum() == 100 and (half.kind[0] == WALL).all()   # the 20x20 pillar at 1/2
+    assert not (one.kind == OBSTACLE).any() and (one.kind[50:70, 70:90] == WALL).all()
 
 
 def test_planner_preset_draws_the_map_at_its_auto_scale(tmp_path):
