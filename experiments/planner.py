@@ -157,7 +157,7 @@ def evaluate(spec, args, params, static):
             twice = ratio_twice = None
             if c is not None and args.until == "max-steps":
                 k2 = int(np.searchsorted(res.t, 2 * res.t[c]))
-                if k2 < len(res.t):
+                if k2 < len(conv.rows[b]):
                     twice = bool(conv.rows[b][k2]["path_found"])
                     ratio_twice = conv.rows[b][k2]["octile_ratio"] if twice else None
             # Octile ratios (the stopping rule's own) at the convergence and at twice its step:
@@ -180,7 +180,7 @@ def _pictures(folder, label, arenas, rows, res, conv, n_panels=8):
     folder.mkdir(parents=True, exist_ok=True)
     for b, r in enumerate(rows):
         a = arenas[r["query"]]
-        idx = np.linspace(0, len(res.t) - 1, n_panels).round().astype(int)
+        idx = np.linspace(0, len(conv.rows[b]) - 1, n_panels).round().astype(int)   # the run's own snapshots
         panels = []
         for i in idx:
             f = conv.rows[b][i]

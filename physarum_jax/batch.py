@@ -163,6 +163,13 @@ class BatchResult:
     trail: np.ndarray            # (B, n, H, W) float32 (empty unless field frames are on)
     state_axes: State = None     # which state leaves carry the batch axis (0) and which not (None)
     timing: dict = dataclasses.field(default_factory=dict)   # compile_s, run_s (wall seconds)
+    # (B,) int: the last step each run was simulated to (a group that ``until`` stopped early
+    # ends before ``t[-1]``; its snapshots after that repeat its last one); None: ``t[-1]``.
+    run_steps: np.ndarray = None
+
+    def steps_run(self, b):
+        """The last step run ``b`` was simulated to."""
+        return int(self.t[-1] if self.run_steps is None else self.run_steps[b])
 
 
 def divisor_at_most(n, k):
@@ -467,15 +474,27 @@ class _Group:
 
 
 def _concat(parts) -> BatchResult:
-    """Results of consecutive groups as one; every state leaf but ``t`` gets the batch axis."""
+    """Results of consecutive groups as one; every state leaf but ``t`` gets the batch axis.
+    Groups that ``until`` stopped early are padded to the longest with their last snapshot
+    (a run that has stopped stays as it was), and ``run_steps`` records where each stopped."""
     def batched(r):
         return jax.tree_util.tree_map(lambda x, ax: x if ax == 0 else np.broadcast_to(x, (len(r.seeds),) + np.shape(x)),
                                       r.state, r.state_axes, is_leaf=lambda x: x is None)
     state = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *map(batched, parts))
     axes = jax.tree_util.tree_map(lambda _: 0, parts[0].state_axes, is_leaf=lambda x: x is None)
-    cat = lambda f: np.concatenate([getattr(r, f) for r in parts])
-    return BatchResult([s for r in parts for s in r.seeds], state.replace(t=parts[0].state.t), parts[0].t,
-                       cat("population"), cat("moved"), cat("occ"), cat("trail"), axes.replace(t=None))
+    longest = max(parts, key=lambda r: len(r.t))
+    n = len(longest.t)
+
+    def pad(a):   # (B, k, ...) -> (B, n, ...), repeating snapshot k - 1; empty frames stay empty
+        if a.shape[1] in (0, n):
+            return a
+        return np.concatenate([a, np.repeat(a[:, -1:], n - a.shape[1], axis=1)], axis=1)
+
+    cat = lambda f: np.concatenate([pad(getattr(r, f)) for r in parts])
+    steps = np.concatenate([np.full(len(r.seeds), int(r.t[-1])) for r in parts])
+    return BatchResult([s for r in parts for s in r.seeds], state.replace(t=longest.state.t), longest.t,
+                       cat("population"), cat("moved"), cat("occ"), cat("trail"), axes.replace(t=None),
+                       run_steps=steps)
 
 
 def _bt(x, b):

@@ -151,9 +151,9 @@ def cmd_run(args):
                             until=None if conv is None else conv.update, compaction=args.compaction == "on")
         rows = seed_metrics(res, opt)
         if args.until == "converged":
-            for r, c in zip(rows, conv.converged):
-                # The stopping rule's converged_step (plan's), and where the batch stopped.
-                r.update(converged_step=None if c is None else int(res.t[c]), steps_run=int(res.t[-1]))
+            for b, (r, c) in enumerate(zip(rows, conv.converged)):
+                # The stopping rule's converged_step (plan's), and where the run stopped.
+                r.update(converged_step=None if c is None else int(res.t[c]), steps_run=res.steps_run(b))
         write_pictures(out, arena, res)
         write_metrics(out, rows)
         _write_manifest(out, arena_inputs(arena), params_to_dict(params), seeds, args.steps,

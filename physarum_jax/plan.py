@@ -160,7 +160,7 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
         row = {"query": k, "seed": int(s), "start": list(q.start), "goal": list(q.goal), "bucket": q.bucket,
                "scale": unit, "octile_optimum": opt.octile(0, 1) / unit, "optimal_length": opt_len / unit,
                "optimal_path": None if opt_path is None else (np.asarray(opt_path, float) / unit).tolist(),
-               "converged_step": None if c is None else int(res.t[c]), "steps_run": int(res.t[-1]),
+               "converged_step": None if c is None else int(res.t[c]), "steps_run": res.steps_run(b),
                "readout_step": None if ro is None else int(res.t[ro]),
                # The first snapshot whose blob is a single path: pruned of loops and dead ends.
                "single_path_step": next((int(res.t[i]) for i, r in enumerate(conv.rows[b]) if r["single_path"]), None),

@@ -301,6 +301,23 @@ def test_compaction_changes_no_result(small_arena, tmp_path):
     _equal_runs(run_batch(m, p, [3, 4], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path), on)
 
 
+def test_groups_stopped_at_different_chunks_join_into_one_result(small_arena):
+    """``until`` stops each group of a batch on its own: one group after its first chunk, the
+    other at the end.  The result spans the longest; the early group's snapshots after its stop
+    repeat its last one, ``steps_run`` says where each stopped, and the late group's run equals
+    the same run made alone (session 10: unequal groups failed to concatenate)."""
+    m = Model.build(small_arena)
+    p = m.params()
+    res = run_batch(m, p, [3, 4], 300, 50, chunk_steps=100, group_size=1,
+                    until=lambda t, occ, first: first == 0 and t[-1] >= 100)
+    assert res.occ.shape[:2] == (2, 7) and list(res.t) == [0, 50, 100, 150, 200, 250, 300]
+    assert [res.steps_run(0), res.steps_run(1)] == [100, 300]
+    assert all(np.array_equal(res.occ[0, k], res.occ[0, 2]) for k in range(3, 7))
+    assert (res.population[0, 2:] == res.population[0, 2]).all()
+    alone = run_batch(m, p, [4], 300, 50, chunk_steps=100)
+    assert np.array_equal(alone.occ[0], res.occ[1]) and alone.steps_run(0) == 300
+
+
 def test_compaction_redoes_a_chunk_that_outgrows_its_bucket():
     """A blob that grows past its bucket within a chunk: the chunk is run again at a larger
     one, so children are lost only where they would be at full capacity."""
