@@ -20,7 +20,8 @@ Arena specs:
 For every (arena, query, seed): ``path_found`` and ``length_ratio`` at the readout (plan.py's
 rule), ``converged_step``, the population at the start and the end (a blob that never shrank
 shows here), and, with ``--until max-steps``, whether the path still holds (a thin network,
-metrics.frame_summary) at twice the converged step.  Prints a summary per arena and overall;
+metrics.frame_summary) at twice the converged step; ``series`` holds each snapshot's
+population, path found and octile ratio.  Prints a summary per arena and overall;
 writes every row to JSON.  Choose settings on a training set; report them on a test set.
 """
 from __future__ import annotations
@@ -165,7 +166,12 @@ def evaluate(spec, args, params, static):
             r.update(arena=label, population_start=int(res.population[b, 0]),
                      population_end=int(res.population[b, -1]), holds_at_twice=twice,
                      octile_ratio_converged=None if c is None else conv.rows[b][c]["octile_ratio"],
-                     octile_ratio_at_twice=ratio_twice, wall_s=wall)
+                     octile_ratio_at_twice=ratio_twice, wall_s=wall,
+                     # Per snapshot (the run's own): to study stopping rules offline.
+                     series={"t": [int(v) for v in res.t[:len(conv.rows[b])]],
+                             "population": [int(f["population"]) for f in conv.rows[b]],
+                             "path_found": [bool(f["path_found"]) for f in conv.rows[b]],
+                             "octile_ratio": [f["octile_ratio"] if f["path_found"] else None for f in conv.rows[b]]})
             r.pop("path", None)
             out.append(r)
     return out
