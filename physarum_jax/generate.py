@@ -153,7 +153,7 @@ def _blocks(rng, h, w):
                     m = int(rng.integers(xa + 5, xb - g - 4))
                     k[ya:yb, m:m + g] = HABITABLE
     # Slits under 8 px (between a shrunk block and the border, or past the last block) become
-    # wall, so every street is 8-40 px wide: free space is a union of 8 x 8 squares.
+    # wall, so no street is narrower than 8 px: free space is a union of 8 x 8 squares.
     free = k == HABITABLE
     k[free & ~ndimage.binary_opening(free, np.ones((8, 8), bool))] = WALL
     return k
