@@ -188,6 +188,7 @@ def cmd_plan(args):
     kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
     from .plan import PRESETS, preset_static
     preset = PRESETS[args.preset]
+    islands = args.islands or preset["islands"]
     from .movingai import parse_scale
     scale = parse_scale(args.scale if args.scale is not None else str(preset["scale"]))
     if scale != 1 and not str(path).endswith(".map"):
@@ -199,7 +200,6 @@ def cmd_plan(args):
         free = read_map(path)
         kw["scale"] = auto_scale(free) if scale == "auto" else scale
         queries = read_queries(args, free)
-        islands = args.islands or preset["islands"]
         arenas = query_arenas(path, queries, r, free=free, islands=islands, **kw)
     else:
         if args.start or args.goal or args.scen or args.islands is not None:
@@ -229,7 +229,7 @@ def cmd_plan(args):
         _write_manifest(out, [path, args.scen], params_to_dict(make_params(arenas[0], overrides)), seeds,
                         args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
                         until=args.until, source_radius=r, preset=args.preset, scale=kw.get("scale", 1),
-                        islands=args.islands or preset["islands"], **static)
+                        islands=islands, **static)
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, summary.json, plans.png")
 

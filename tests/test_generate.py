@@ -37,5 +37,4 @@ def test_blocks_streets_are_at_least_8_px_wide():
         free = np.isin(k, (HABITABLE, SOURCE))
         opened = ndimage.binary_opening(free, np.ones((8, 8), bool))
         assert not (free & ~opened).any()
-        walls, n = ndimage.label(k == WALL, np.ones((3, 3), bool))
-        assert n > 1, "some blocks are islands"
+        assert ndimage.label(k == WALL, np.ones((3, 3), bool))[1] > 1, "some blocks are islands"

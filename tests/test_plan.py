@@ -139,8 +139,8 @@ def test_coarse_lattice_scale_measures_on_the_map():
 
 
 def test_auto_scale_coarsens_wide_maps_and_auto_islands_follow_the_scale():
-    """--scale auto draws a map whose corridors stay >= AUTO_COARSEN_WIDTH px at 1/2 at 1/2
-    (a float), a narrower one at an integer scale; islands "auto" are exposure obstacles on the
+    """--scale auto draws a map whose corridors stay >= AUTO_COARSEN_WIDTH px at 1/2 at that
+    scale (a float), a narrower one at an integer scale; islands "auto" are exposure obstacles on the
     coarse lattice and wall at scale >= 1, and walls joined to the border stay wall."""
     from physarum_jax.arena import OBSTACLE, WALL
     from physarum_jax.movingai import AUTO_COARSEN_WIDTH, auto_scale, corridor_width
