@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT.parent / "shared" / "benchmarks" / "movingai"
 
 
-def arena_batches(spec, scale, source_radius, islands="auto"):
+def arena_batches(spec, scale, source_radius, islands="auto", exposure_min_width=0.0):
     """[(label, arenas, queries)] for one arena spec (one compiled geometry each)."""
     from physarum_jax.plan import Query, query_arenas
     kind, _, rest = spec.partition(":")
@@ -58,11 +58,13 @@ def arena_batches(spec, scale, source_radius, islands="auto"):
             queries = sample_map_queries(read_map(path), int(more[1].lstrip("q")), int(seed))
         else:
             queries = [query]
-        return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path), islands=islands), queries)]
+        return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path), islands=islands,
+                                          exposure_min_width=exposure_min_width), queries)]
     elif kind == "map":
         name, k, seed = rest.split(":")
         path, queries = sample_queries(name, int(k), int(seed))
-        return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path), islands=islands), queries)]
+        return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path), islands=islands,
+                                          exposure_min_width=exposure_min_width), queries)]
     else:
         raise SystemExit(f"planner: unknown arena spec {spec!r}")
     pts = [np.floor(a.source_points()[:2]).astype(int) for a in arenas]
@@ -145,7 +147,8 @@ def _generated_map(kind, seed, d, shape=(160, 240), folder=ROOT / "results" / "p
 def evaluate(spec, args, params, static):
     from physarum_jax.plan import run_plans
     out = []
-    for label, arenas, queries in arena_batches(spec, args.scale, args.source_radius, args.islands):
+    for label, arenas, queries in arena_batches(spec, args.scale, args.source_radius, args.islands,
+                                                 args.exposure_min_width):
         t0 = time.perf_counter()
         rows, res, conv = run_plans(arenas, queries, list(range(args.seeds)), args.max_steps, args.every,
                                     args.until == "converged", params, progress=not args.quiet,
@@ -163,7 +166,12 @@ def evaluate(spec, args, params, static):
                     ratio_twice = conv.rows[b][k2]["octile_ratio"] if twice else None
             # Octile ratios (the stopping rule's own) at the convergence and at twice its step:
             # how much the path still straightens after the rule has stopped it.
+            a = arenas[r["query"]]
             r.update(arena=label, population_start=int(res.population[b, 0]),
+                     # At the last snapshot: do the sources join if the blob may cross exposure
+                     # obstacles?  True where the readout's connected is False tells a band that
+                     # lies over an obstacle it never uncovered from a band that broke.
+                     connected_over_obstacles=_joined_over_obstacles(res.occ[b, len(conv.rows[b]) - 1], a),
                      population_end=int(res.population[b, -1]), holds_at_twice=twice,
                      octile_ratio_converged=None if c is None else conv.rows[b][c]["octile_ratio"],
                      octile_ratio_at_twice=ratio_twice, wall_s=wall,
@@ -175,6 +183,13 @@ def evaluate(spec, args, params, static):
             r.pop("path", None)
             out.append(r)
     return out
+
+
+def _joined_over_obstacles(occ, arena):
+    from physarum_jax.stats.blob import close, components, source_components
+    lab, _ = components((close(occ) & (arena.free_space | arena.obstacle)) | (arena.sources > 0))
+    c = source_components(lab, arena)[:2]
+    return bool(c[0] > 0 and c[0] == c[1])
 
 
 def _pictures(folder, label, arenas, rows, res, conv, n_panels=8):
@@ -246,6 +261,8 @@ def main(argv=None):
     ap.add_argument("--islands", choices=["wall", "exposure", "auto"], default=None,
                     help="blocked map cells not joined to the border: wall, exposure obstacles (Fig. 7), or "
                          "auto (exposure at a scale 1/n, else wall); default: the preset's")
+    ap.add_argument("--exposure-min-width", type=float, default=0.0,
+                    help="with exposure islands: islands thinner than this (lattice px) stay wall")
     ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--occlusion", type=int, default=None,
                     help="Static.occlusion_samples: sensors do not see through walls (0: they do, Jones); "

@@ -11,6 +11,9 @@ OBSTACLE, SOURCE) with a wall margin, and two source discs far apart in free spa
   behind walls 1-3 px thick, the geometry where sensors 7 px ahead read across a wall;
 - ``blocks``: a street map: rectangular blocks 20-100 px on a side between streets 8-40 px
   wide (some split by an alley, some left open as squares); a block may touch the border.
+- ``city``: an old-town map: buildings scattered over open ground at one street angle of the
+  map (some turned) and one size for the map, as solid slabs, rows of houses or perimeter
+  blocks round a courtyard, with gaps down to 4 px between them; most ground stays open.
 
 Every random choice comes from ``numpy.random.default_rng(seed)``, so (kind, seed, shape)
 fixes the arena.
@@ -22,7 +25,7 @@ from scipy import ndimage
 
 from .arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
 
-KINDS = ("rooms", "pillars", "corridors", "obstacles", "maze", "blocks")
+KINDS = ("rooms", "pillars", "corridors", "obstacles", "maze", "blocks", "city")
 MARGIN = 8          # wall px around the arena
 SOURCE_RADIUS = 3   # px
 
@@ -159,8 +162,55 @@ def _blocks(rng, h, w):
     return k
 
 
+def _rotated_rect(shape, cx, cy, a, b, theta):
+    """(H, W) bool: the rectangle of half-sides a (along theta) and b about (cx, cy)."""
+    yy, xx = np.ogrid[:shape[0], :shape[1]]
+    c, s = np.cos(theta), np.sin(theta)
+    u, v = (xx - cx) * c + (yy - cy) * s, -(xx - cx) * s + (yy - cy) * c
+    return (np.abs(u) <= a) & (np.abs(v) <= b)
+
+
+def _city(rng, h, w):
+    """Buildings placed at random until 15-25 % of the ground is built, at a street angle for
+    the map (30 % turned at random) and a size factor f in [0.5, 1] for the map: 35 % solid
+    slabs (8-30 x 12-90 px times f), 40 % rows of 3-6 houses (10-30 px times f) 4-10 px apart,
+    25 % perimeter blocks (walls 8-14 px round a courtyard, 40 % with a gateway).  Gaps under
+    4 px are filled."""
+    k = np.full((h, w), HABITABLE, np.uint8)
+    street, f = rng.uniform(0, np.pi / 2), rng.uniform(0.5, 1.0)
+    target = rng.uniform(0.15, 0.25)
+    for _ in range(2000):
+        if (k == WALL).mean() >= target:
+            break
+        theta = street if rng.random() < 0.7 else rng.uniform(0, np.pi)
+        theta += rng.uniform(-0.05, 0.05)
+        cx, cy = rng.uniform(0, w), rng.uniform(0, h)
+        r = rng.random()
+        if r < 0.35:
+            k[_rotated_rect((h, w), cx, cy, f * rng.uniform(6, 45), f * rng.uniform(4, 15), theta)] = WALL
+        elif r < 0.75:
+            n, a, b, gap = int(rng.integers(3, 7)), f * rng.uniform(5, 15), f * rng.uniform(5, 14), rng.uniform(4, 10)
+            for i in range(n):
+                off = (i - (n - 1) / 2) * (2 * a + gap)
+                k[_rotated_rect((h, w), cx + off * np.cos(theta), cy + off * np.sin(theta), a, b, theta)] = WALL
+        else:
+            a, b, t = f * rng.uniform(25, 60), f * rng.uniform(20, 45), rng.uniform(8, 14)
+            ring = (_rotated_rect((h, w), cx, cy, a, b, theta)
+                    & ~_rotated_rect((h, w), cx, cy, a - t, b - t, theta))
+            if rng.random() < 0.4:   # a gateway through one long side
+                g = rng.uniform(6, 12)
+                gate = _rotated_rect((h, w), cx - (b - t / 2) * np.sin(theta), cy + (b - t / 2) * np.cos(theta),
+                                     g / 2, t, theta)
+                ring &= ~gate
+            k[ring] = WALL
+    k[:MARGIN], k[-MARGIN:], k[:, :MARGIN], k[:, -MARGIN:] = WALL, WALL, WALL, WALL   # slits at the margin too
+    free = k == HABITABLE
+    k[free & ~ndimage.binary_opening(free, np.ones((4, 4), bool))] = WALL
+    return k
+
+
 _DRAW = {"rooms": _rooms, "pillars": _pillars, "corridors": _corridors, "obstacles": _obstacles, "maze": _maze,
-         "blocks": _blocks}
+         "blocks": _blocks, "city": _city}
 
 
 def generate(kind: str, seed: int, shape=(160, 240)) -> np.ndarray:

@@ -182,7 +182,19 @@ def _coarse_cell(fine, x, y, n):
     return None if best is None else best[1:]
 
 
-def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=None, scale=1, islands="wall", **kw):
+def thick_islands(islands, min_width):
+    """(H, W) bool: the 8-connected components of ``islands`` at least ``min_width`` px thick
+    (twice the largest Euclidean distance from one of its px to a px outside it)."""
+    if min_width <= 0 or not islands.any():
+        return islands
+    lab, n = ndimage.label(islands, structure=np.ones((3, 3), bool))
+    depth = ndimage.maximum(ndimage.distance_transform_edt(islands), lab, np.arange(1, n + 1))
+    keep = np.concatenate([[False], 2 * np.asarray(depth) >= min_width])
+    return keep[lab]
+
+
+def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=None, scale=1, islands="wall",
+              exposure_min_width=0.0, **kw):
     """An arena from a ``.map``: blocked cells become wall; the ``start``/``goal`` cells become
     source discs of radius ``source_radius`` lattice px (:func:`query_disc`), and the path is
     measured from the query cells themselves (``Arena.query``).  ``scale`` k draws each map
@@ -194,7 +206,9 @@ def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=Non
     ``islands="exposure"``: blocked cells not 8-joined to the map's border become exposure
     obstacles (Fig. 7's mechanism: covered at first, repellent once the blob uncovers them;
     never free space for the path or the optimum), the rest stay wall; ``"auto"``: exposure
-    at a scale 1/n, else wall (ISLANDS)."""
+    at a scale 1/n, else wall (ISLANDS).  ``exposure_min_width`` (lattice px): islands thinner
+    than this (twice their largest inscribed radius) stay wall even then, since a band lying on
+    an island less than an uncover window wide never uncovers it (:func:`thick_islands`)."""
     free = read_map(path) if free is None else free
     coarse = isinstance(scale, float) and round(1 / scale) in range(2, MAX_COARSEN + 1) \
         and math.isclose(scale * round(1 / scale), 1.0)
@@ -212,7 +226,7 @@ def map_arena(path, start=None, goal=None, source_radius=SOURCE_RADIUS, free=Non
         fine = np.kron(free, np.ones((scale, scale), bool)) if scale > 1 else free
     kind = np.where(fine, HABITABLE, WALL).astype(np.uint8)
     if islands == "exposure":
-        kind[~fine & ~border_walls(~fine)] = OBSTACLE
+        kind[thick_islands(~fine & ~border_walls(~fine), exposure_min_width)] = OBSTACLE
     discs = []
     for name, p in (("start", start), ("goal", goal)):
         if p is None:

@@ -38,3 +38,14 @@ def test_blocks_streets_are_at_least_8_px_wide():
         opened = ndimage.binary_opening(free, np.ones((8, 8), bool))
         assert not (free & ~opened).any()
         assert ndimage.label(k == WALL, np.ones((3, 3), bool))[1] > 1, "some blocks are islands"
+
+
+def test_city_is_mostly_open_ground_with_building_islands_and_4_px_gaps():
+    """The old-town map: 60-90 % open ground, free space a union of 4 x 4 squares (no gap
+    under 4 px), and buildings clear of the border (islands, for the planner's islands)."""
+    for seed in range(3):
+        k = generate("city", seed, (200, 280))
+        free = np.isin(k, (HABITABLE, SOURCE))
+        assert 0.6 < free.mean() < 0.9
+        assert not (free & ~ndimage.binary_opening(free, np.ones((4, 4), bool))).any()
+        assert ndimage.label(k == WALL, np.ones((3, 3), bool))[1] > 3, "buildings stand apart"

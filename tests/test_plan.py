@@ -155,6 +155,22 @@ def test_auto_scale_coarsens_wide_maps_and_auto_islands_follow_the_scale():
     assert not (one.kind == OBSTACLE).any() and (one.kind[50:70, 70:90] == WALL).all()
 
 
+def test_thin_islands_stay_wall_under_exposure_min_width():
+    """exposure_min_width: an island thinner than it (twice its inscribed radius) stays wall,
+    a thicker one becomes exposure obstacle; 0 makes every island an obstacle."""
+    from physarum_jax.arena import OBSTACLE, WALL
+    free = np.ones((60, 80), bool)
+    free[:2], free[-2:], free[:, :2], free[:, -2:] = False, False, False, False
+    free[20:23, 10:40] = False                 # a 3-px slab: width 2 * 2 = 4
+    free[30:50, 50:70] = False                 # a 20-px block: width 2 * 10 = 20
+    kw = dict(free=free, scale=1, islands="exposure", source_radius=1)
+    every = map_arena("isl.map", (5, 10), (75, 55), **kw)
+    some = map_arena("isl.map", (5, 10), (75, 55), exposure_min_width=11, **kw)
+    assert (every.kind == OBSTACLE).sum() == 3 * 30 + 20 * 20
+    assert (some.kind[20:23, 10:40] == WALL).all() and (some.kind[30:50, 50:70] == OBSTACLE).all()
+    assert np.array_equal(some.free_space, every.free_space)
+
+
 def test_planner_preset_draws_the_map_at_its_auto_scale(tmp_path):
     """--preset planner: walls as field sinks and the automatic lattice scale (arena.map's
     corridors are about 12 cells wide: scale 2); lengths stay in map cells, so the optimum
