@@ -95,11 +95,15 @@ SOURCE_RADIUS = 3   # ours: px radius of the source disc of a point query (READM
 # (scale 3 found no more paths than 2 on the training maps it would be chosen for, at 2.25x the cost).
 AUTO_SCALE_WIDTH = 20.0
 AUTO_SCALE_MAX = 2
-# Ours, chosen on the training set in session 10 (README, Planner): a map whose corridors stay
-# >= AUTO_COARSEN_WIDTH px when n x n cells become one px is drawn at 1/n, n at most
-# AUTO_COARSEN_MAX, where the shrinking blob crosses the map in 1/n of the steps with 1/n^2 of
-# the agents (dead ends withdraw at a constant px/step whatever the width, down to 16 px).
-AUTO_COARSEN_WIDTH = 16.0
+# Ours, chosen on the training set in session 11 (README, Planner): a map where at least
+# AUTO_COARSEN_SHARE of the free space lies in discs AUTO_COARSEN_WIDTH px across once n x n
+# cells become one px (open_fraction) is drawn at 1/n, n at most AUTO_COARSEN_MAX: there the
+# shrinking blob crosses the map in 1/n of the steps with 1/n^2 of the agents, and wall islands
+# can be exposure obstacles.  (Session 10 asked the same of corridor_width, the skeleton's
+# median, which cannot tell an old town's open ground between narrow gaps from a network of
+# narrow corridors: both measured 20-30 cells, and only the first gains at 1/2.)
+AUTO_COARSEN_WIDTH = 20.0
+AUTO_COARSEN_SHARE = 0.5
 AUTO_COARSEN_MAX = 2
 
 
@@ -111,14 +115,28 @@ def corridor_width(free) -> float:
     return float(2 * np.median(d[sk])) if sk.any() else 0.0
 
 
+def open_fraction(free, width) -> float:
+    """The share of the free cells that lie in a disc ``width`` cells across inside the free
+    space (the opening of the free space by that disc; a disc fits where the distance to the
+    nearest blocked cell or the map's edge is >= width / 2).  Weighted by area, unlike
+    :func:`corridor_width`: the share of the map where the blob is wide, not its narrow gaps."""
+    free = np.asarray(free, bool)
+    d = ndimage.distance_transform_edt(np.pad(free, 1))[1:-1, 1:-1]
+    centres = d >= width / 2
+    if not centres.any():
+        return 0.0
+    covered = ndimage.distance_transform_edt(~centres) < width / 2
+    return float((covered & free).sum() / free.sum())
+
+
 def auto_scale(free):
     """The lattice scale ``--scale auto`` chooses for a map: 1/n (a float) for the largest n <=
-    AUTO_COARSEN_MAX with corridor_width / n >= AUTO_COARSEN_WIDTH, else the least integer k <=
-    AUTO_SCALE_MAX with k * corridor_width >= AUTO_SCALE_WIDTH."""
-    w = corridor_width(free)
+    AUTO_COARSEN_MAX with open_fraction(free, n * AUTO_COARSEN_WIDTH) >= AUTO_COARSEN_SHARE,
+    else the least integer k <= AUTO_SCALE_MAX with k * corridor_width >= AUTO_SCALE_WIDTH."""
     for n in range(AUTO_COARSEN_MAX, 1, -1):
-        if w / n >= AUTO_COARSEN_WIDTH:
+        if open_fraction(free, n * AUTO_COARSEN_WIDTH) >= AUTO_COARSEN_SHARE:
             return 1 / n
+    w = corridor_width(free)
     k = int(np.ceil(AUTO_SCALE_WIDTH / w)) if w > 0 else AUTO_SCALE_MAX
     return max(1, min(AUTO_SCALE_MAX, k))
 

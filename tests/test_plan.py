@@ -139,20 +139,42 @@ def test_coarse_lattice_scale_measures_on_the_map():
 
 
 def test_auto_scale_coarsens_wide_maps_and_auto_islands_follow_the_scale():
-    """--scale auto draws a map whose corridors stay >= AUTO_COARSEN_WIDTH px at 1/2 at that
-    scale (a float), a narrower one at an integer scale; islands "auto" are exposure obstacles on the
-    coarse lattice and wall at scale >= 1, and walls joined to the border stay wall."""
+    """--scale auto draws a map at 1/2 (a float) where half its free space lies in discs
+    AUTO_COARSEN_WIDTH px across at 1/2, a narrower one at an integer scale; islands "auto" are
+    exposure obstacles on the coarse lattice and wall at scale >= 1, and walls joined to the
+    border stay wall."""
     from physarum_jax.arena import OBSTACLE, WALL
-    from physarum_jax.movingai import AUTO_COARSEN_WIDTH, auto_scale, corridor_width
+    from physarum_jax.movingai import AUTO_COARSEN_WIDTH, auto_scale, open_fraction
     free = np.ones((120, 160), bool)
     free[:2], free[-2:], free[:, :2], free[:, -2:] = False, False, False, False
     free[50:70, 70:90] = False                                  # a pillar: a wall island
-    assert corridor_width(free) / 2 >= AUTO_COARSEN_WIDTH and auto_scale(free) == 0.5
+    assert open_fraction(free, 2 * AUTO_COARSEN_WIDTH) > 0.9 and auto_scale(free) == 0.5
     assert auto_scale(read_map(MAP)) == 2
     half = map_arena("open.map", (10, 60), (150, 60), free=free, scale=auto_scale(free), islands="auto")
     one = map_arena("open.map", (10, 60), (150, 60), free=free, scale=1, islands="auto")
     assert (half.kind == OBSTACLE).sum() == 100 and (half.kind[0] == WALL).all()   # the 20x20 pillar at 1/2
     assert not (one.kind == OBSTACLE).any() and (one.kind[50:70, 70:90] == WALL).all()
+
+
+def test_open_fraction_tells_open_ground_from_corridors_of_the_same_skeleton_width():
+    """open_fraction of a strip w cells wide is ~1 for discs up to w across and 0 beyond; an
+    open square crossed by rows of 1-cell posts 6 cells apart has a narrow skeleton median, like a
+    corridor network, but most of its area stays open, and only it is drawn at 1/2."""
+    from physarum_jax.movingai import auto_scale, corridor_width, open_fraction
+    strip = np.zeros((100, 200), bool)
+    strip[40:64, 10:190] = True
+    assert open_fraction(strip, 24) > 0.95 and open_fraction(strip, 26) == 0.0
+    corridors = np.zeros((300, 300), bool)
+    for y in range(10, 290, 50):
+        corridors[y:y + 24, 10:290] = True       # corridors 24 cells wide, joined by one column
+    corridors[10:290, 10:34] = True
+    town = np.ones((300, 300), bool)
+    town[:2], town[-2:], town[:, :2], town[:, -2:] = False, False, False, False
+    town[150, 20:280:7] = False                  # a row of posts: many narrow gaps
+    town[20:280:7, 150] = False
+    assert corridor_width(town) < 2 * corridor_width(corridors)
+    assert open_fraction(town, 40) > 0.5 > open_fraction(corridors, 40)
+    assert auto_scale(town) == 0.5 and auto_scale(corridors) == 1
 
 
 def test_thin_islands_stay_wall_under_exposure_min_width():
