@@ -269,6 +269,9 @@ def main(argv=None):
                          "default: the preset's")
     ap.add_argument("--occluders", choices=["all", "edge"], default=None,
                     help="Static.occluders: what blocks a sensor's view with occlusion on; default: the preset's")
+    ap.add_argument("--exposure-window", type=int, default=None,
+                    help="Static.exposure_window: an obstacle px is uncovered when no agent is in this window "
+                         "round it (paper: 11)")
     ap.add_argument("--until", choices=["converged", "max-steps"], default="max-steps")
     ap.add_argument("--out")
     ap.add_argument("--quiet", action="store_true")
@@ -285,6 +288,8 @@ def main(argv=None):
     args.islands = args.islands or preset["islands"]
     params = {**preset["params"], **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
     static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
+    if args.exposure_window is not None:
+        static["exposure_window"] = args.exposure_window
     rows, table = [], {}
     for spec in args.arenas.split(","):
         got = evaluate(spec, args, params, static)
