@@ -98,18 +98,26 @@ class Arena:
 
     def source_points(self):
         """(S, 2) float64 (x, y) continuous points, one per source: for point queries, in
-        query order, the centre of the query cell (of the source px holding it on a lattice
-        coarser than the map), else of the source pixel nearest the component's centroid."""
+        query order, the centre of the query cell (on a lattice coarser than the map, where
+        the px holding it is not a source px, the centre of the source px nearest it), else
+        of the source pixel nearest the component's centroid."""
         if self.query is not None and self.scale >= 1:
             k = self.scale
             return np.array([((x + 0.5) * k, (y + 0.5) * k) for x, y in self.query], float)
-        if self.query is not None:   # coarser than the map: the source px nearest each query point
-            # Query order, as above; source labels follow raster order, not the query's, so
-            # the px is sought among every source px (the discs never touch).
+        if self.query is not None:   # coarser than the map: the query cell's centre, on the lattice
+            # The map's optimum starts there too, so the blob path and the optimum share their
+            # ends (a px centre instead was up to 0.35 px off at each end, and a ratio could
+            # read 0.994).  Where that px is not a source px (its block holds a blocked cell),
+            # the source px nearest it, sought among every source px: labels follow raster
+            # order, not the query's (the discs never touch).
             ys, xs = np.nonzero(self.sources > 0)
             pts = []
             for x, y in self.query:
-                i = np.argmin((xs + 0.5 - (x + 0.5) * self.scale) ** 2 + (ys + 0.5 - (y + 0.5) * self.scale) ** 2)
+                px, py = (x + 0.5) * self.scale, (y + 0.5) * self.scale
+                if self.sources[int(py), int(px)] > 0:
+                    pts.append((px, py))
+                    continue
+                i = np.argmin((xs + 0.5 - px) ** 2 + (ys + 0.5 - py) ** 2)
                 pts.append((xs[i] + 0.5, ys[i] + 0.5))
             return np.array(pts, float)
         pts = []

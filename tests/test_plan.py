@@ -106,14 +106,18 @@ def test_coarse_lattice_scale_measures_on_the_map():
     o1, oh = ArenaOptimum(one), ArenaOptimum(half)
     assert oh.pair(0, 1)[0] == pytest.approx(o1.pair(0, 1)[0] / 2, rel=1e-12)
     assert oh.octile(0, 1) == pytest.approx(o1.octile(0, 1) / 2, rel=1e-12)
-    # The source points are the source px at the query points, in query order, whichever
+    # The source points are the query cells' centres on the lattice, in query order, whichever
     # disc the raster order labels first (session 10: the goal's disc read from the start
-    # point put each point on the far side of the other's disc, and ratios fell below 1).
+    # point put each point on the far side of the other's disc, and ratios fell below 1), so
+    # the blob path and the map's optimum share their ends (session 11).
     for q in (((1, 11), (44, 25)), ((44, 25), (1, 11))):
         a = map_arena(MAP, *q, scale=0.5)
         pts = a.source_points()
         assert np.all(a.sources[tuple(np.floor(pts[:, ::-1]).astype(int).T)] > 0)
-        assert np.abs(pts - (np.array(q) + 0.5) * 0.5).max() <= 1.0
+        centre = (np.array(q) + 0.5) * 0.5
+        held = a.sources[tuple(np.floor(centre[:, ::-1]).astype(int).T)] > 0
+        assert held.any() and np.array_equal(pts[held], centre[held])
+        assert np.abs(pts - centre).max() <= 1.0   # (1, 11)'s block holds a blocked cell
     # A blob filling the coarse free space: same reading on the host and in jit, spread
     # against the map's optimum.
     occ = (half.free_space | (half.sources > 0)).astype(np.int32)
