@@ -130,7 +130,8 @@ plt.show()
 #
 # The committed results of `experiments/planner.py` (docs/results/planner/, one seed per
 # query; the README's Planner section gives the commands).  These are read, not re-run here:
-# the 512 x 512 maps take hours on a CPU.
+# the 512 x 512 maps take hours on a CPU.  The "planner" preset changed between sessions, so
+# each file (one preset version on one set) is its own row, never pooled with another.
 
 # %%
 def query_set(spec):
@@ -146,12 +147,15 @@ for f in sorted((ROOT / "docs" / "results" / "planner").glob("test_*.json")):
         rows.append({"file": f.stem, "preset": d["command"]["preset"], "set": query_set(r["arena"]), "path_found": r["path_found"], "length_ratio": r["length_ratio"],
                      "converged": r["converged_step"] is not None})
 plans = pd.DataFrame(rows)
-print(plans.pivot_table(index="set", columns="preset", values=["path_found", "length_ratio", "converged"],
-                        aggfunc={"path_found": "mean", "length_ratio": "median", "converged": "mean"}).round(3))
+table = plans.groupby(["set", "file", "preset"]).agg(
+    runs=("path_found", "size"), path_found=("path_found", "mean"),
+    median_ratio=("length_ratio", "median"), converged=("converged", "mean")).round(3)
+print(table.to_string())
+# One curve per file; the README's test table says which file is which session's preset.
 fig, ax = plt.subplots(figsize=(6, 3.5))
-for (s, p), g in plans.dropna(subset=["length_ratio"]).groupby(["set", "preset"]):
-    ax.plot(np.sort(g["length_ratio"]), np.arange(1, len(g) + 1) / len(g), drawstyle="steps-post", label=f"{s} ({p})")
+for (s, f), g in plans.dropna(subset=["length_ratio"]).groupby(["set", "file"]):
+    ax.plot(np.sort(g["length_ratio"]), np.arange(1, len(g) + 1) / len(g), drawstyle="steps-post", label=f"{s}: {f}")
 ax.set_xlabel("length ratio (blob / geodesic optimum)")
 ax.set_ylabel("share of queries with a path")
-ax.legend(fontsize=7)
+ax.legend(fontsize=5)
 plt.show()
