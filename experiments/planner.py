@@ -40,6 +40,11 @@ BENCH = ROOT.parent / "shared" / "benchmarks" / "movingai"
 def arena_batches(spec, scale, source_radius, islands="auto", exposure_min_width=0.0):
     """[(label, arenas, queries)] for one arena spec (one compiled geometry each)."""
     from physarum_jax.plan import Query, query_arenas
+
+    def on_map(path, queries):   # a .map's queries, drawn at the (resolved) scale and islands
+        return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path), islands=islands,
+                                    exposure_min_width=exposure_min_width), queries)]
+
     kind, _, rest = spec.partition(":")
     if kind == "gen":
         from physarum_jax.generate import generated_arena
@@ -58,13 +63,10 @@ def arena_batches(spec, scale, source_radius, islands="auto", exposure_min_width
             queries = sample_map_queries(read_map(path), int(more[1].lstrip("q")), int(seed))
         else:
             queries = [query]
-        return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path), islands=islands,
-                                          exposure_min_width=exposure_min_width), queries)]
+        return on_map(path, queries)
     elif kind == "map":
         name, k, seed = rest.split(":")
-        path, queries = sample_queries(name, int(k), int(seed))
-        return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path), islands=islands,
-                                          exposure_min_width=exposure_min_width), queries)]
+        return on_map(*sample_queries(name, int(k), int(seed)))
     else:
         raise SystemExit(f"planner: unknown arena spec {spec!r}")
     pts = [np.floor(a.source_points()[:2]).astype(int) for a in arenas]
@@ -166,15 +168,15 @@ def evaluate(spec, args, params, static):
                     ratio_twice = conv.rows[b][k2]["octile_ratio"] if twice else None
             # Octile ratios (the stopping rule's own) at the convergence and at twice its step:
             # how much the path still straightens after the rule has stopped it.
-            a = arenas[r["query"]]
             r.update(arena=label, population_start=int(res.population[b, 0]),
-                     # At the last snapshot: do the sources join if the blob may cross exposure
-                     # obstacles?  True where the readout's connected is False tells a band that
-                     # lies over an obstacle it never uncovered from a band that broke.
-                     connected_over_obstacles=_joined_over_obstacles(res.occ[b, len(conv.rows[b]) - 1], a),
                      population_end=int(res.population[b, -1]), holds_at_twice=twice,
                      octile_ratio_converged=None if c is None else conv.rows[b][c]["octile_ratio"],
                      octile_ratio_at_twice=ratio_twice, wall_s=wall,
+                     # At the last snapshot: do the sources join if the blob may cross exposure
+                     # obstacles?  True where the readout's connected is False tells a band that
+                     # lies over an obstacle it never uncovered from a band that broke.
+                     connected_over_obstacles=_joined_over_obstacles(res.occ[b, len(conv.rows[b]) - 1],
+                                                                     arenas[r["query"]]),
                      # Per snapshot (the run's own): to study stopping rules offline.
                      series={"t": [int(v) for v in res.t[:len(conv.rows[b])]],
                              "population": [int(f["population"]) for f in conv.rows[b]],
@@ -186,8 +188,8 @@ def evaluate(spec, args, params, static):
 
 
 def _joined_over_obstacles(occ, arena):
-    from physarum_jax.stats.blob import close, components, source_components
-    lab, _ = components((close(occ) & (arena.free_space | arena.obstacle)) | (arena.sources > 0))
+    from physarum_jax.stats.blob import blob_mask, components, source_components
+    lab, _ = components(blob_mask(occ, arena, space=arena.free_space | arena.obstacle))
     c = source_components(lab, arena)[:2]
     return bool(c[0] > 0 and c[0] == c[1])
 

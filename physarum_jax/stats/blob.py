@@ -29,11 +29,14 @@ def close(occ, size=3):
     return ndimage.binary_erosion(d, s, border_value=1)
 
 
-def blob_mask(occ, arena, closing=3):
-    """(H, W) bool blob: closed occupancy on the arena's free space, plus the source pixels.
+def blob_mask(occ, arena, closing=3, space=None):
+    """(H, W) bool blob: closed occupancy on ``space`` (default the arena's free space), plus
+    the source pixels.
 
-    Obstacle cells are left out (in exposure mode agents may cover them; a path may not)."""
-    return (close(occ, closing) & arena.free_space) | (arena.sources > 0)
+    Obstacle cells are left out by default (in exposure mode agents may cover them; a path
+    may not)."""
+    space = arena.free_space if space is None else space
+    return (close(occ, closing) & space) | (arena.sources > 0)
 
 
 def components(mask):
