@@ -274,6 +274,9 @@ def main(argv=None):
     ap.add_argument("--exposure-window", type=int, default=None,
                     help="Static.exposure_window: an obstacle px is uncovered when no agent is in this window "
                          "round it (paper: 11)")
+    ap.add_argument("--exposure-unit", choices=["px", "obstacle"], default=None,
+                    help="Static.exposure_unit: what the window uncovers, each obstacle px (paper) or a whole "
+                         "obstacle once any of its px is")
     ap.add_argument("--until", choices=["converged", "max-steps"], default="max-steps")
     ap.add_argument("--out")
     ap.add_argument("--quiet", action="store_true")
@@ -292,6 +295,8 @@ def main(argv=None):
     static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
     if args.exposure_window is not None:
         static["exposure_window"] = args.exposure_window
+    if args.exposure_unit is not None:
+        static["exposure_unit"] = args.exposure_unit
     rows, table = [], {}
     for spec in args.arenas.split(","):
         got = evaluate(spec, args, params, static)

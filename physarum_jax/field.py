@@ -67,9 +67,12 @@ def exposed_obstacles(obstacle, occ, threshold, k):
     return obstacle & (window_count(occ, k) <= threshold)
 
 
-def obstacle_stimulus(geom, occ, params, step, k, box):
+def obstacle_stimulus(geom, occ, params, step, k, box, unit="px"):
     """(H, W) float32: the exposure-mode obstacles' repellent (6.2): ``obstacle_exposed`` at
     uncovered obstacle px, ``obstacle_covered`` under the blob, scaled by the scheduled factor.
+    ``unit`` (static, Static.exposure_unit): "px" judges each px by its own window (6.2);
+    "obstacle" exposes every px of an obstacle once any of its px is uncovered, so a band
+    lying on a small obstacle whose other end is bare is repelled off it too.
 
     ``box`` (static, Static.exposure_box): the window is counted only over the obstacles'
     bounding box and a margin of k // 2, which holds every agent their windows see (beyond
@@ -81,22 +84,27 @@ def obstacle_stimulus(geom, occ, params, step, k, box):
     count_occ = occ[ys:ye, xs:xe]
     obst = geom.obstacle[ys:ye, xs:xe]
     exposed = exposed_obstacles(obst, count_occ, params.exposure_threshold, k)
+    if unit == "obstacle":
+        lab = geom.obstacle_label[ys:ye, xs:xe]
+        # Labels are dense from 1, and the box holds every obstacle, so its area bounds them.
+        bare = jnp.zeros(lab.size + 1, bool).at[lab.ravel()].max(exposed.ravel())
+        exposed = obst & bare[lab]
     f = scheduled(params.obstacle_factor, params.events.obstacle_step, params.events.obstacle_factor, step)
     local = jnp.where(obst, jnp.where(exposed, params.obstacle_exposed, params.obstacle_covered) * f, 0.0)
     return jnp.pad(local, ((ys, h - ye), (xs, w - xe)))
 
 
-def project(trail, geom, occ, params, step, exposure_window, exposure_box=()):
+def project(trail, geom, occ, params, step, exposure_window, exposure_box=(), exposure_unit="px"):
     """Add this step's stimuli: attractant at active sources, repellent at wall edges and obstacles.
     ``exposure_box`` (static): the box round the exposure-mode obstacles (Static.exposure_box);
-    () skips them, for arenas that have none."""
+    () skips them, for arenas that have none.  ``exposure_unit``: Static.exposure_unit."""
     active = jnp.concatenate([jnp.zeros(1, bool), step < params.events.source_off])
     trail = trail + jnp.where(active[params.source_labels], params.source_strength, 0.0)
     wall_f = scheduled(params.wall_factor, params.events.wall_step, params.events.wall_factor, step)
     trail = trail + geom.wall_edge * (params.wall_strength * wall_f)
     if not exposure_box:
         return trail
-    return trail + obstacle_stimulus(geom, occ, params, step, exposure_window, exposure_box)
+    return trail + obstacle_stimulus(geom, occ, params, step, exposure_window, exposure_box, exposure_unit)
 
 
 def deposit(trail, entered, amount):

@@ -36,7 +36,8 @@ def replay_field(params, model, trail0, t0, occ, entered):
 
     def body(trail, x):
         i, o, e = x
-        trail = field.project(trail, geom, o, params, t0 + i + 1, st.exposure_window, st.exposure_box)
+        trail = field.project(trail, geom, o, params, t0 + i + 1, st.exposure_window, st.exposure_box,
+                              st.exposure_unit)
         trail = field.deposit(trail, e, params.deposit)
         return field.diffuse(trail, params.damping, st.diffusion_window, st.edge, geom.absorbing,
                              params.wall_absorption), None

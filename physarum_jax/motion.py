@@ -45,17 +45,52 @@ def claim_sort(cells, prio, contend, n_cells, *, packed=None):
     return jnp.zeros(c, bool).at[jnp.where(first, si, c)].set(True, mode="drop"), claimed
 
 
+def scatter_min(cells, prio, contend, grid):
+    """One scatter-min claim into ``grid`` ((n_cells + 1,) uint32: each cell holds the least
+    priority proposed to it, NO_PRIORITY where none was; the last entry takes the
+    non-contenders).  Returns ((C,) bool winners, grid)."""
+    target = jnp.where(contend, cells, grid.shape[0] - 1)
+    grid = grid.at[target].min(prio)
+    return contend & (grid[target] == prio), grid
+
+
 def claim_scatter(cells, prio, contend, n_cells):
     """The same rule by scatter-min: each cell keeps the least priority proposed to it; a cell
     is claimed iff that is not the fill value, which no priority equals (rng.priorities)."""
-    none = NO_PRIORITY
-    target = jnp.where(contend, cells, n_cells)
-    best = jnp.full(n_cells + 1, none, jnp.uint32).at[target].min(prio)
-    won = contend & (best[target] == prio)
-    return won, best[:n_cells] != none
+    won, grid = scatter_min(cells, prio, contend, jnp.full(n_cells + 1, NO_PRIORITY, jnp.uint32))
+    return won, grid[:n_cells] != NO_PRIORITY
 
 
 CLAIMS = {"sort": claim_sort, "scatter": claim_scatter}
+
+
+class ClaimRecord:
+    """The cells claimed so far in one motor stage, across its claim rounds.
+
+    With scatter-min one (n + 1,) uint32 grid serves every round: a later round's contenders
+    only propose cells no earlier round claimed (a claimed cell was entered, and no agent
+    retries an entered cell), and those still hold the fill value, so scatter-min there is a
+    fresh claim.  This saves a lattice fill, compare and union per round, the bulk of the
+    claim's cost once the blob has shrunk to a few agents per hundred cells.  With
+    sort-and-claim the record is the union of each round's claimed cells."""
+
+    def __init__(self, claim, n):
+        self.claim, self.n = claim, n
+        self.grid = (jnp.full(n + 1, NO_PRIORITY, jnp.uint32) if claim == "scatter" else jnp.zeros(n, bool))
+
+    def add(self, cells, prio, contend):
+        """Claim for this round's contenders; returns their (C,) bool winners."""
+        if self.claim == "scatter":
+            won, self.grid = scatter_min(cells, prio, contend, self.grid)
+        else:
+            won, got = CLAIMS[self.claim](cells, prio, contend, self.n)
+            self.grid = self.grid | got
+        return won
+
+    @property
+    def entered(self):
+        """(n,) bool: the cells claimed so far (one mover entered each)."""
+        return self.grid[:self.n] != NO_PRIORITY if self.claim == "scatter" else self.grid
 
 
 def cell_xy(pos):
@@ -119,7 +154,8 @@ def motor(pos, heading, proposal, alive, occ, passable, prio, random_heading, cl
     # occupied, so a move within it is recognised by comparing cells.
     ok = inside & (passable & ~occ).reshape(-1)[cells]
     same = inside & (cells == start)
-    moved, entered = CLAIMS[claim](cells, prio, alive & (ok | same), n)
+    record = ClaimRecord(claim, n)
+    moved = record.add(cells, prio, alive & (ok | same))
     if rounds > 1:
         reachable = alive & inside & passable.reshape(-1)[cells]
         left_by = jnp.full(n + 1, top, jnp.uint32)
@@ -128,13 +164,13 @@ def motor(pos, heading, proposal, alive, occ, passable, prio, random_heading, cl
         # Each cell left so far holds its leaver's priority (its place in the order); a cell
         # entered since, or never left, holds the top value, which no priority exceeds.
         left_by = left_by.at[jnp.where(won, start, n)].set(prio)
-        after = jnp.where(entered, top, left_by[:n])
+        after = jnp.where(record.entered, top, left_by[:n])
         retry = reachable & ~moved & (prio > after[cells])
-        won, got = CLAIMS[claim](cells, prio, retry, n)
-        moved, entered = moved | won, entered | got
+        won = record.add(cells, prio, retry)
+        moved = moved | won
     pos = jnp.where(moved, new, pos)
     heading = jnp.where(alive & ~moved, random_heading, heading)
-    return pos, heading, moved, jnp.where(moved, cells, start), entered.reshape(h, w)
+    return pos, heading, moved, jnp.where(moved, cells, start), record.entered.reshape(h, w)
 
 
 def occupancy(cells, alive, shape):

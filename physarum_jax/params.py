@@ -173,6 +173,9 @@ class Static:
     diffusion_window: int = 3     # 6.2 mean filter
     adapt_window: int = 9         # 6.3 division / removal neighbourhood
     exposure_window: int = 11     # 6.2 obstacle exposure window
+    exposure_unit: str = "px"     # what the window uncovers: "px" (6.2: each obstacle px by its own
+                                  # window) or ours, "obstacle" (a whole 8-connected obstacle once any
+                                  # of its px is uncovered; field.obstacle_stimulus)
     claim: str = "scatter"        # "scatter" (scatter-min) or "sort" (sort-and-claim); same winners
     claim_rounds: int = 4         # ours: claim rounds per motor stage; > 1 lets agents follow into
                                   # cells vacated in the same step (README, Model notes)
@@ -197,6 +200,8 @@ class Static:
             raise InputError("removal", f"unknown removal order {self.removal!r}; use 'sequential' or 'parallel'")
         if self.occluders not in ("all", "edge"):
             raise InputError("occluders", f"unknown occluders {self.occluders!r}; use 'all' or 'edge'")
+        if self.exposure_unit not in ("px", "obstacle"):
+            raise InputError("exposure_unit", f"unknown exposure unit {self.exposure_unit!r}; use 'px' or 'obstacle'")
         if self.edge not in ("wall", "mirror"):
             raise InputError("edge", f"unknown lattice edge {self.edge!r}; use 'wall' or 'mirror'")
         if not (isinstance(self.claim_rounds, int) and 1 <= self.claim_rounds <= 8):

@@ -21,6 +21,8 @@ class Geometry:
     wall_edge: jax.Array      # (H, W) float32: 1 at repellent sites, the wall px within
                               # Static.wall_depth (Chebyshev px) of a passable px
     obstacle: jax.Array       # (H, W) bool: exposure-mode obstacle px
+    obstacle_label: jax.Array  # (H, W) int32: 1-based label of each exposure-mode obstacle (its
+                               # 8-connected component), 0 elsewhere (Static.exposure_unit)
     absorbing: jax.Array      # (H, W) bool: wall px joined (8-connected) to the lattice edge, where
                               # Params.wall_absorption acts; wall islands are not
                               # (sources are data of the run: Params.source_labels)
@@ -54,6 +56,7 @@ def make_geometry(arena, wall_depth=1) -> Geometry:
         coverable=jnp.asarray(arena.coverable),
         wall_edge=jnp.asarray(edge, jnp.float32),
         obstacle=jnp.asarray(arena.obstacle),
+        obstacle_label=jnp.asarray(ndimage.label(arena.obstacle, structure=np.ones((3, 3), bool))[0], jnp.int32),
         absorbing=jnp.asarray(border_walls(wall)),
     )
 

@@ -40,7 +40,8 @@ def make_step(static: Static, geom: Geometry):
         d = draws(key)
         own = fusion_boundary(s, static.fusion_boundaries)
 
-        trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window, static.exposure_box)
+        trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window, static.exposure_box,
+                              static.exposure_unit)
         agents, occ, entered = motion.motor_stage(
             agents=state.agents, occ=state.occ, passable=geom.passable, step_size=p.step_size, draws=d,
             claim=static.claim, rounds=static.claim_rounds, own=own)

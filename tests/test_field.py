@@ -155,3 +155,27 @@ def test_sliced_windows_equal_reduce_window(k):
         assert np.array_equal(np.asarray(counts_at(occ, cells, k)), ref)
         least = at_cells(lambda g: window_min(g, k), lambda g: window_min(g, k, sliced=True), grid, cells)
         assert np.array_equal(np.asarray(least), np.asarray(window_min(grid, k)).reshape(-1)[np.asarray(cells)])
+
+
+def test_obstacle_exposure_unit_exposes_a_whole_obstacle_once_any_px_is_bare():
+    # Two obstacles: A (x 10-14) with one agent on its left column only, B (x 22-24) bare.
+    kind = np.full((30, 30), HABITABLE, np.uint8)
+    kind[10:15, 10:15] = OBSTACLE
+    kind[10:15, 22:25] = OBSTACLE
+    kind[25, 25] = SOURCE
+    arena = arena_from_masks(kind, population=10)
+    geom = make_geometry(arena)
+    p = make_params(arena)
+    box = (10, 15, 10, 25)
+    occ = np.zeros((30, 30), bool)
+    occ[12, 7] = True              # covers A's px with x <= 12 (11x11 window: |dx| <= 5), not B
+    per_px = np.asarray(field.obstacle_stimulus(geom, jnp.asarray(occ), p, 1, 11, box, "px"))
+    whole = np.asarray(field.obstacle_stimulus(geom, jnp.asarray(occ), p, 1, 11, box, "obstacle"))
+    assert np.allclose(per_px[10:15, 10:13], -0.006375)     # per px: A covered within reach
+    assert np.allclose(per_px[10:15, 13:15], -6.375) and np.allclose(per_px[10:15, 22:25], -6.375)
+    assert np.allclose(whole[10:15, 10:15], -6.375)          # one bare px of A exposes all of A
+    assert np.allclose(whole[10:15, 22:25], -6.375)
+    occ[12, 13] = True             # now every px of A is covered: A stays covered as a whole
+    whole = np.asarray(field.obstacle_stimulus(geom, jnp.asarray(occ), p, 1, 11, box, "obstacle"))
+    assert np.allclose(whole[10:15, 10:15], -0.006375) and np.allclose(whole[10:15, 22:25], -6.375)
+    assert (whole == 0)[~np.asarray(geom.obstacle)].all()

@@ -46,14 +46,15 @@ def test_invariants_over_rollout(small_model, jstep):
     assert int(st.t) == 120 and int(st.population) < 1200
 
 
-def test_invariants_with_obstacles_exposure():
+@pytest.mark.parametrize("unit", ["px", "obstacle"])
+def test_invariants_with_obstacles_exposure(unit):
     from physarum_jax.arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
     k = np.full((30, 40), HABITABLE, np.uint8)
     k[0, :] = WALL
     k[10:20, 15:25] = OBSTACLE
     k[15, 3] = SOURCE
     k[15, 36] = SOURCE
-    m = Model.build(arena_from_masks(k, population=900))
+    m = Model.build(arena_from_masks(k, population=900), exposure_unit=unit)
     st = m.init(jax.random.key(0))
     assert np.asarray(st.occ)[10:20, 15:25].mean() > 0.5    # whole-arena coverage includes obstacles
     step = jax.jit(m.step)
@@ -415,3 +416,11 @@ def test_edge_occluders_are_the_walls_joined_to_the_lattice_edge():
     edge, every = np.asarray(see_through(geom, "edge")), np.asarray(see_through(geom, "all"))
     assert not edge[5, 20] and edge[19, 11] and not every[5, 20] and not every[19, 11]
     assert edge[15, 15] and every[15, 15]
+
+
+def test_static_rejects_unknown_choices_by_name():
+    from physarum_jax.errors import InputError
+    from physarum_jax.params import Static
+    for field, bad in (("exposure_unit", "building"), ("claim", "bogus"), ("edge", "torus")):
+        with pytest.raises(InputError, match=field):
+            Static(10, 10, 16, **{field: bad})
