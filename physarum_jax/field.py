@@ -48,6 +48,23 @@ def window_reduce(x, k, op, fill):
     return functools.reduce(op, [rows[:, j:j + w] for j in range(k)])
 
 
+def _box_sum_rows_then_sliced(x, k, mirror):
+    """box_sum's k x k sum: the vertical pass a ``reduce_window``, the horizontal one k shifted
+    slices in the window's order (the same adds, so the same bits), which XLA fuses with the
+    scaling that follows into one pass; a horizontal ``reduce_window`` ran 2x slower than the
+    vertical one (docs/performance.md)."""
+    r, w = k // 2, x.shape[1]
+    zero = np.zeros((), x.dtype)
+    if mirror:
+        x = jnp.pad(x, ((r, r), (0, 0)), mode="symmetric")
+        rows = lax.reduce_window(x, zero, lax.add, (k, 1), (1, 1), "VALID")
+        rows = jnp.pad(rows, ((0, 0), (r, r)), mode="symmetric")
+    else:
+        rows = lax.reduce_window(x, zero, lax.add, (k, 1), (1, 1), ((r, r), (0, 0)))
+        rows = jnp.pad(rows, ((0, 0), (r, r)))
+    return functools.reduce(jnp.add, [rows[:, j:j + w] for j in range(k)])
+
+
 def diffuse(trail, damping, k=3, edge="wall", wall=None, absorption=0.0):
     """6.2: k x k mean filter at every site, then multiply by ``damping``.  ``edge="wall"``:
     beyond the lattice lies wall whose trail has decayed to 0, so trail diffusing off the edge
@@ -56,7 +73,7 @@ def diffuse(trail, damping, k=3, edge="wall", wall=None, absorption=0.0):
     ``wall`` ((H, W) bool, Geometry.absorbing) and ``absorption`` (Params.wall_absorption):
     that fraction of the trail on those px is then removed, so that at 1 such a wall is a sink
     the field does not diffuse through, however thin (Jones: 0, diffusion crosses walls)."""
-    out = box_sum(trail, k, "symmetric" if edge == "mirror" else "zero") * (damping / (k * k))
+    out = _box_sum_rows_then_sliced(trail, k, edge == "mirror") * (damping / (k * k))
     if wall is None:
         return out
     return out * jnp.where(wall, 1.0 - absorption, 1.0)

@@ -179,3 +179,16 @@ def test_obstacle_exposure_unit_exposes_a_whole_obstacle_once_any_px_is_bare():
     whole = np.asarray(field.obstacle_stimulus(geom, jnp.asarray(occ), p, 1, 11, box, "obstacle"))
     assert np.allclose(whole[10:15, 10:15], -0.006375) and np.allclose(whole[10:15, 22:25], -6.375)
     assert (whole == 0)[~np.asarray(geom.obstacle)].all()
+
+
+@pytest.mark.parametrize("edge", ["wall", "mirror"])
+def test_diffusion_window_sum_equals_box_sum_bit_for_bit(edge):
+    # diffuse's horizontal pass is shifted slices; the float adds run in the window's order,
+    # as reduce_window's do, so the field's bits are box_sum's.
+    rng = np.random.default_rng(1)
+    x = (rng.standard_normal((37, 53)) * 10.0 ** rng.uniform(-30, 3, (37, 53))).astype(np.float32)
+    x[rng.random(x.shape) < 0.3] = 0.0
+    for k in (3, 5):
+        want = field.box_sum(jnp.asarray(x), k, "symmetric" if edge == "mirror" else "zero") * (0.9 / (k * k))
+        got = field.diffuse(jnp.asarray(x), 0.9, k, edge)
+        assert np.array_equal(np.asarray(want), np.asarray(got))
