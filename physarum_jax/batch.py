@@ -298,6 +298,16 @@ def repack(state: State, capacity: int) -> State:
     return state.replace(agents=Agents(**out))
 
 
+def with_slots(state: State, capacity: int) -> State:
+    """A state of ``state``'s structure, shapes and dtypes with ``capacity`` agent slots, every
+    agent field zero: the template a checkpoint saved at that capacity is read into.  (Not
+    :func:`repack`, which must fit the live agents: a run resumed after compaction holds fewer
+    slots than its initial blob has agents.)"""
+    agents = {f.name: np.zeros(np.shape(x)[:-1] + (capacity,), x.dtype)
+              for f in dataclasses.fields(Agents) for x in [getattr(state.agents, f.name)]}
+    return state.replace(agents=Agents(**agents))
+
+
 COMPACT_STEPS = 250   # ours: steps between compaction decisions (a segment of a chunk)
 
 
@@ -379,7 +389,7 @@ class _Group:
         runner = g.runner(model.static.capacity)
         init_keys, run_keys = runner.keys(padded)
         if store is not None:
-            g.state, g.done, g.snaps = store.resume(lambda cap: repack(runner.run_init(init_keys, pbatch), cap))
+            g.state, g.done, g.snaps = store.resume(lambda cap: with_slots(runner.run_init(init_keys, pbatch), cap))
         if g.state is None:
             g.state = runner.run_init(init_keys, pbatch)
             g.snaps, g.done = [_host_snap(g.state, plan.frames, plan.field_frames)], 0

@@ -302,6 +302,22 @@ def test_compaction_changes_no_result(small_arena, tmp_path):
     _equal_runs(run_batch(m, p, [3, 4], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path), on)
 
 
+def test_a_run_compacted_below_its_initial_blob_resumes_from_its_checkpoint(small_arena, tmp_path):
+    """Session 12: a finished (or interrupted) run whose last chunk was saved in a bucket
+    smaller than the initial population failed to resume (the template for reading the
+    checkpoint was the initial blob re-packed into that bucket, which it does not fit)."""
+    m = Model.build(small_arena)
+    p = m.params({"removal_max": 40.0})                 # a blob that shrinks fast
+    caps, first = _capacities(lambda: run_batch(m, p, [3], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path))
+    assert min(caps) < small_arena.population          # saved below the initial blob
+    again = run_batch(m, p, [3], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path)   # all chunks done
+    _equal_runs(again, first)
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(m, p, [3], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path / "cut",
+                  until=lambda t, occ, first: (_ for _ in ()).throw(KeyboardInterrupt) if t[-1] >= 200 else False)
+    _equal_runs(run_batch(m, p, [3], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path / "cut"), first)
+
+
 def test_groups_stopped_at_different_chunks_join_into_one_result(small_arena):
     """``until`` stops each group of a batch on its own: one group after its first chunk, the
     other at the end.  The result spans the longest; the early group's snapshots after its stop
