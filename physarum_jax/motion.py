@@ -70,8 +70,8 @@ class ClaimRecord:
     With scatter-min one (n + 1,) uint32 grid serves every round: a later round's contenders
     only propose cells no earlier round claimed (a claimed cell was entered, and no agent
     retries an entered cell), and those still hold the fill value, so scatter-min there is a
-    fresh claim.  This saves a lattice fill, compare and union per round, the bulk of the
-    claim's cost once the blob has shrunk to a few agents per hundred cells.  With
+    fresh claim.  This saves a lattice fill, compare and union per round, which cost more than
+    the round's scatter itself once the blob has shrunk to a few agents per hundred cells.  With
     sort-and-claim the record is the union of each round's claimed cells."""
 
     def __init__(self, claim, n):
