@@ -160,7 +160,8 @@ def remove(pos, alive, occ, params, window, prio=None):
                          grid.reshape(h, w), cells)
         first = waiting & (least == prio)
         alive = alive & ~first
-        occ = occ & ~jnp.zeros(h * w + 1, bool).at[jnp.where(first, cells, h * w)].set(True)[:-1].reshape(h, w)
+        # Cleared in place: a scatter of the removed agents' cells, not a lattice-sized mask.
+        occ = occ.reshape(-1).at[jnp.where(first, cells, h * w)].set(False, mode="drop").reshape(h, w)
         return alive, occ, pending(occ, alive, waiting & ~first)
 
     alive, occ, _ = lax.while_loop(lambda c: jnp.any(c[2]), body, (alive, occ, pending(occ, alive, alive)))
