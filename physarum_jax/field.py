@@ -11,20 +11,22 @@ from jax import lax
 from .params import scheduled
 
 
-def box_sum(x, k, pad_mode="zero"):
-    """Sum of ``x`` over a k x k window centred on each cell, as two 1-D ``reduce_window``s.
-
-    ``pad_mode="zero"``: cells off the lattice count 0 (window counts).
-    ``pad_mode="symmetric"``: the edge is mirrored (zero-flux boundary, so a box mean conserves mass).
-    """
+def _column_sums(x, k, mirror=False):
+    """Sum of ``x`` over the k cells of its column centred on each cell (a (k, 1)
+    ``reduce_window``); off the lattice counts 0, or with ``mirror`` the edge is mirrored."""
     r = k // 2
     zero = np.zeros((), x.dtype)   # a constant: reverse-mode autodiff needs a known init value
-    if pad_mode == "symmetric":
-        x = jnp.pad(x, r, mode="symmetric")
-        rows = lax.reduce_window(x, zero, lax.add, (k, 1), (1, 1), "VALID")
-        return lax.reduce_window(rows, zero, lax.add, (1, k), (1, 1), "VALID")
-    rows = lax.reduce_window(x, zero, lax.add, (k, 1), (1, 1), ((r, r), (0, 0)))
-    return lax.reduce_window(rows, zero, lax.add, (1, k), (1, 1), ((0, 0), (r, r)))
+    if mirror:
+        return lax.reduce_window(jnp.pad(x, ((r, r), (0, 0)), mode="symmetric"), zero, lax.add, (k, 1), (1, 1),
+                                 "VALID")
+    return lax.reduce_window(x, zero, lax.add, (k, 1), (1, 1), ((r, r), (0, 0)))
+
+
+def box_sum(x, k):
+    """Sum of ``x`` over a k x k window centred on each cell, as two 1-D ``reduce_window``s;
+    cells off the lattice count 0 (window counts)."""
+    r = k // 2
+    return lax.reduce_window(_column_sums(x, k), np.zeros((), x.dtype), lax.add, (1, k), (1, 1), ((0, 0), (r, r)))
 
 
 def window_count(occ, k, sliced=False):
@@ -48,20 +50,14 @@ def window_reduce(x, k, op, fill):
     return functools.reduce(op, [rows[:, j:j + w] for j in range(k)])
 
 
-def _box_sum_rows_then_sliced(x, k, mirror):
-    """box_sum's k x k sum: the vertical pass a ``reduce_window``, the horizontal one k shifted
-    slices in the window's order (the same adds, so the same bits), which XLA fuses with the
-    scaling that follows into one pass; a horizontal ``reduce_window`` ran 2x slower than the
-    vertical one (docs/performance.md)."""
+def diffusion_sum(x, k, mirror=False):
+    """The k x k window sum of the field: :func:`_column_sums`, then the row's k shifted slices
+    added in the window's order, as a ``reduce_window`` adds them (so the same bits), which XLA
+    fuses with the scaling that follows into one pass; a (1, k) ``reduce_window`` ran 2x
+    slower than the (k, 1) one (docs/performance.md).  Off the lattice counts 0, or with
+    ``mirror`` the edge is mirrored (zero flux)."""
     r, w = k // 2, x.shape[1]
-    zero = np.zeros((), x.dtype)
-    if mirror:
-        x = jnp.pad(x, ((r, r), (0, 0)), mode="symmetric")
-        rows = lax.reduce_window(x, zero, lax.add, (k, 1), (1, 1), "VALID")
-        rows = jnp.pad(rows, ((0, 0), (r, r)), mode="symmetric")
-    else:
-        rows = lax.reduce_window(x, zero, lax.add, (k, 1), (1, 1), ((r, r), (0, 0)))
-        rows = jnp.pad(rows, ((0, 0), (r, r)))
+    rows = jnp.pad(_column_sums(x, k, mirror), ((0, 0), (r, r)), mode="symmetric" if mirror else "constant")
     return functools.reduce(jnp.add, [rows[:, j:j + w] for j in range(k)])
 
 
@@ -73,7 +69,7 @@ def diffuse(trail, damping, k=3, edge="wall", wall=None, absorption=0.0):
     ``wall`` ((H, W) bool, Geometry.absorbing) and ``absorption`` (Params.wall_absorption):
     that fraction of the trail on those px is then removed, so that at 1 such a wall is a sink
     the field does not diffuse through, however thin (Jones: 0, diffusion crosses walls)."""
-    out = _box_sum_rows_then_sliced(trail, k, edge == "mirror") * (damping / (k * k))
+    out = diffusion_sum(trail, k, edge == "mirror") * (damping / (k * k))
     if wall is None:
         return out
     return out * jnp.where(wall, 1.0 - absorption, 1.0)

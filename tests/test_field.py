@@ -181,14 +181,26 @@ def test_obstacle_exposure_unit_exposes_a_whole_obstacle_once_any_px_is_bare():
     assert (whole == 0)[~np.asarray(geom.obstacle)].all()
 
 
+def _reduce_window_sum(x, k, mirror):
+    """The diffusion's window sum before session 12: two separable reduce_windows."""
+    from jax import lax
+    r, zero = k // 2, np.float32(0)
+    if mirror:
+        x = jnp.pad(x, r, mode="symmetric")
+        rows = lax.reduce_window(x, zero, lax.add, (k, 1), (1, 1), "VALID")
+        return lax.reduce_window(rows, zero, lax.add, (1, k), (1, 1), "VALID")
+    rows = lax.reduce_window(x, zero, lax.add, (k, 1), (1, 1), ((r, r), (0, 0)))
+    return lax.reduce_window(rows, zero, lax.add, (1, k), (1, 1), ((0, 0), (r, r)))
+
+
 @pytest.mark.parametrize("edge", ["wall", "mirror"])
-def test_diffusion_window_sum_equals_box_sum_bit_for_bit(edge):
+def test_diffusion_window_sum_equals_reduce_window_bit_for_bit(edge):
     # diffuse's horizontal pass is shifted slices; the float adds run in the window's order,
-    # as reduce_window's do, so the field's bits are box_sum's.
+    # as reduce_window's do, so the field's bits are those of two reduce_windows.
     rng = np.random.default_rng(1)
     x = (rng.standard_normal((37, 53)) * 10.0 ** rng.uniform(-30, 3, (37, 53))).astype(np.float32)
     x[rng.random(x.shape) < 0.3] = 0.0
     for k in (3, 5):
-        want = field.box_sum(jnp.asarray(x), k, "symmetric" if edge == "mirror" else "zero") * (0.9 / (k * k))
+        want = _reduce_window_sum(jnp.asarray(x), k, edge == "mirror") * (0.9 / (k * k))
         got = field.diffuse(jnp.asarray(x), 0.9, k, edge)
         assert np.array_equal(np.asarray(want), np.asarray(got))
