@@ -1,6 +1,8 @@
 """Division and removal windows on hand-built neighbourhoods."""
+import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from physarum_jax.params import make_params
 from physarum_jax.population import divide, remove
@@ -115,22 +117,55 @@ def test_division_needs_an_empty_passable_neighbour():
     assert np.asarray(out[2]).sum() == 1 and int(out[5]) == 0
 
 
-def test_sequential_order_removal_equals_one_at_a_time():
-    """With priorities, removal equals judging agents one at a time in priority order, the
-    removed no longer counting (Jones's update); judged all at once, far more go."""
+def _dense_block(seed, density, size=30):
+    """Agents on a random ``density`` fill of a (size - 6)-square block: many over the limit."""
     from physarum_jax.rng import priorities
-    rng = np.random.default_rng(0)
-    occ = np.zeros((30, 30), bool)
-    occ[3:27, 3:27] = rng.random((24, 24)) < 0.97
+    rng = np.random.default_rng(seed)
+    occ = np.zeros((size, size), bool)
+    occ[3:size - 3, 3:size - 3] = rng.random((size - 6, size - 6)) < density
     ys, xs = np.nonzero(occ)
-    n = len(xs)
-    pos, alive = _agents(list(zip(xs, ys)), 30, n + 5)
-    prio = np.asarray(priorities(jnp.uint32(7), jnp.arange(n + 5, dtype=jnp.uint32)))
-    a, o = remove(pos, alive, jnp.asarray(occ), P, 9, jnp.asarray(prio))
+    pos, alive = _agents(list(zip(xs, ys)), size, len(xs) + 5)
+    prio = np.asarray(priorities(jnp.uint32(7), jnp.arange(len(xs) + 5, dtype=jnp.uint32)))
+    return occ, xs, ys, pos, alive, prio
+
+
+def _one_at_a_time(occ, xs, ys, alive, prio):
     oc, keep = occ.copy(), np.asarray(alive).copy()
-    for i in np.argsort(prio[:n]):
+    for i in np.argsort(prio[:len(xs)]):
         x, y = xs[i], ys[i]
         if oc[max(y - 4, 0):y + 5, max(x - 4, 0):x + 5].sum() > 79:
             keep[i], oc[y, x] = False, False
+    return keep, oc
+
+
+@pytest.mark.parametrize("slots", [None, 8, 10_000])
+def test_sequential_order_removal_equals_one_at_a_time(slots):
+    """With priorities, removal equals judging agents one at a time in priority order, the
+    removed no longer counting (Jones's update); judged all at once, far more go.  Alike
+    whether the waiting agents fit the buffer of their own (None: the default, 10_000) or
+    not (8: the rounds run on every slot)."""
+    occ, xs, ys, pos, alive, prio = _dense_block(0, 0.97)
+    n = len(xs)
+    a, o = remove(pos, alive, jnp.asarray(occ), P, 9, jnp.asarray(prio), slots=slots)
+    keep, oc = _one_at_a_time(occ, xs, ys, alive, prio)
     assert np.array_equal(np.asarray(a), keep) and np.array_equal(np.asarray(o), oc)
-    assert 0 < (~keep[:n]).sum() < (~np.asarray(remove(pos, alive, jnp.asarray(occ), P, 9)[0])[:n]).sum()
+    at_once = (~np.asarray(remove(pos, alive, jnp.asarray(occ), P, 9)[0])[:n]).sum()   # = the agents waiting
+    assert 0 < (~keep[:n]).sum() < at_once and at_once > 8
+
+
+def test_sequential_removal_under_vmap_mixes_the_buffer_and_every_slot():
+    """In one vmapped batch a run whose waiting agents fit the buffer and one whose do not
+    each get their own one-at-a-time result (the batch runs both loops)."""
+    runs = [_dense_block(1, 0.97), _dense_block(2, 0.85)]
+    cap = max(len(r[1]) for r in runs) + 5
+    pad = lambda x: np.concatenate([np.asarray(x), np.zeros(x.shape[:-1] + (cap - x.shape[-1],), x.dtype)], -1)  # noqa: E731
+    stack = lambda i: jnp.asarray(np.stack([pad(np.asarray(r[i])) for r in runs]))  # noqa: E731
+    occ = jnp.asarray(np.stack([r[0] for r in runs]))
+    waiting = [int(((np.asarray(remove(r[3], r[4], jnp.asarray(r[0]), P, 9)[0]) == 0) & np.asarray(r[4])).sum())
+               for r in runs]
+    slots = (min(waiting) + max(waiting)) // 2
+    assert min(waiting) <= slots < max(waiting)
+    a, o = jax.vmap(lambda p, al, oc, pr: remove(p, al, oc, P, 9, pr, slots=slots))(stack(3), stack(4), occ, stack(5))
+    for b, (oc0, xs, ys, _, alive, prio) in enumerate(runs):
+        keep, oc = _one_at_a_time(oc0, xs, ys, alive, prio)
+        assert np.array_equal(np.asarray(a[b])[:len(keep)], keep) and np.array_equal(np.asarray(o[b]), oc)
