@@ -130,24 +130,10 @@ def window_min(grid, k, sliced=False):
 
 def waiting_slots(capacity):
     """Ours, speed only: how many agents over the removal limit the sequential removal judges
-    in a buffer of their own (:func:`remove`).  Few agents ever wait (at most 69 in Fig. 1 and
-    151 in Fig. 7 after any step, of thousands; docs/performance.md), so their rounds need not
-    touch every slot; a test with more runs on every slot, with the same result."""
-    return min(capacity, max(256, capacity // 32))
-
-
-def window_at(grid, cells, k, op, fill):
-    """(K,) ``op`` over the k x k window of the (H, W) ``grid`` around each flat cell of
-    ``cells``, off the lattice ``fill``: k * k gathers per cell and no lattice pass, for a few
-    cells.  For exact (integer) ops, so the order does not matter."""
-    h, w = grid.shape
-    r = k // 2
-    d = np.arange(-r, r + 1)
-    y = cells[:, None, None] // w + d[None, :, None]
-    x = cells[:, None, None] % w + d[None, None, :]
-    inside = (y >= 0) & (y < h) & (x >= 0) & (x < w)
-    v = grid.reshape(-1)[jnp.where(inside, y * w + x, 0)]
-    return op(jnp.where(inside, v, fill).reshape(cells.shape[0], k * k), axis=1)
+    among themselves (:func:`remove`).  Few agents ever wait (at most 69 in Fig. 1 and 151 in
+    Fig. 7 after any step, of thousands; docs/performance.md), so their rounds need not touch
+    the lattice or every slot; a test with more runs on every slot, with the same result."""
+    return min(capacity, max(256, capacity // 64))
 
 
 def remove(pos, alive, occ, params, window, prio=None, slots=None):
@@ -164,7 +150,7 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None):
     the test, and never below the agent itself), so only agents over ``removal_max`` wait.
 
     ``slots`` (static; default :func:`waiting_slots`): when no more agents than this wait, the
-    rounds run on those agents alone; otherwise on every slot.  The result is the same."""
+    rounds run among those agents alone; otherwise on every slot.  The result is the same."""
     h, w = occ.shape
     cells = cell_of(pos, w)
     out = lambda c: (c < params.removal_min) | (c > params.removal_max)  # noqa: E731
@@ -176,41 +162,45 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None):
     top = NO_PRIORITY
     cap = alive.shape[0]
     slots = waiting_slots(cap) if slots is None else min(slots, cap)
-    waiting = alive & out(counts_at(occ, cells, window))
+    count = counts_at(occ, cells, window)
+    waiting = alive & out(count)
     fits = jnp.sum(waiting, dtype=jnp.int32) <= slots
-
-    def least_in_window(least, cells, waiting, prio):
-        grid = jnp.full(h * w + 1, top, jnp.uint32).at[jnp.where(waiting, cells, h * w)].set(prio)[:-1]
-        return least(grid.reshape(h, w), cells)
 
     def clear(occ, cells, first):
         # Cleared in place: a scatter of the removed agents' cells, not a lattice-sized mask.
         return occ.reshape(-1).at[jnp.where(first, cells, h * w)].set(False, mode="drop").reshape(h, w)
 
-    # The few waiting agents in a buffer of their own: slot ``sel[j]`` (``cap``: none).
-    # Only they change, and each round reads only their windows.  Both loops are while loops,
-    # so under vmap a batch runs the one on every slot only if one of its runs needs it.
+    # The few waiting agents among themselves (slots ``sel``; ``cap``: none).  Only waiting
+    # agents are removed, so a waiting agent's count falls by the removed agents in its window,
+    # and the rival it must outrank is a waiting agent in its window: (K, K) reductions over
+    # the K buffered agents, exact in integers, with no lattice pass.  Both loops are while
+    # loops, so under vmap a batch runs the one on every slot only if one of its runs needs it.
     sel = jnp.nonzero(waiting & fits, size=slots, fill_value=cap)[0]
-    sel_cells, sel_prio = cells[jnp.minimum(sel, cap - 1)], prio[jnp.minimum(sel, cap - 1)]
+    at = jnp.minimum(sel, cap - 1)
+    sel_cells, sel_prio = cells[at], prio[at]
 
     def few(c):
-        alive, occ, wait = c
-        least = least_in_window(lambda g, c: window_at(g, c, window, jnp.min, top), sel_cells, wait, sel_prio)
+        wait, gone, count = c
+        r, x, y = window // 2, sel_cells % w, sel_cells // w
+        near = (jnp.abs(x[:, None] - x[None, :]) <= r) & (jnp.abs(y[:, None] - y[None, :]) <= r)
+        least = jnp.min(jnp.where(near & wait[None, :], sel_prio[None, :], top), axis=1)
         first = wait & (least == sel_prio)
-        alive = alive.at[jnp.where(first, sel, cap)].set(False, mode="drop")
-        occ = clear(occ, sel_cells, first)
-        return alive, occ, wait & ~first & out(window_at(occ.astype(jnp.int32), sel_cells, window, jnp.sum, 0))
+        count = count - jnp.sum(near & first[None, :], axis=1, dtype=jnp.int32).astype(count.dtype)
+        return wait & ~first & out(count), gone | first, count
+
+    _, gone, _ = lax.while_loop(lambda c: jnp.any(c[0]), few, (sel < cap, jnp.zeros(slots, bool), count[at]))
+    alive = alive.at[jnp.where(gone, sel, cap)].set(False, mode="drop")
+    occ = clear(occ, sel_cells, gone)
 
     def every(c):
         alive, occ, wait = c
-        least = least_in_window(lambda g, c: at_cells(lambda g: window_min(g, window),
-                                                      lambda g: window_min(g, window, sliced=True), g, c),
-                                cells, wait, prio)
+        grid = jnp.full(h * w + 1, top, jnp.uint32).at[jnp.where(wait, cells, h * w)].set(prio)[:-1]
+        least = at_cells(lambda g: window_min(g, window), lambda g: window_min(g, window, sliced=True),
+                         grid.reshape(h, w), cells)
         first = wait & (least == prio)
         alive = alive & ~first
         occ = clear(occ, cells, first)
         return alive, occ, wait & ~first & out(counts_at(occ, cells, window))
 
-    alive, occ, _ = lax.while_loop(lambda c: jnp.any(c[2]), few, (alive, occ, sel < cap))
     alive, occ, _ = lax.while_loop(lambda c: jnp.any(c[2]), every, (alive, occ, waiting & ~fits))
     return alive, occ
