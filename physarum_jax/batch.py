@@ -118,9 +118,10 @@ class Batch:
                                          self.frames, self.field_frames)}
 
     def place(self, tree, axes):
-        """``tree`` (a State with ``axes`` = state_axes, or keys with 0) sharded over the mesh;
-        unchanged on one device."""
-        return tree if self.mesh is None else shard_batch(tree, axes, self.mesh)
+        """``tree`` (a State with ``axes`` = state_axes, or keys with 0) sharded over the mesh,
+        or on one device put there: so a re-packed (host) state and a program's own output
+        have the same signature, and a bucket's program is fetched once (``_call``)."""
+        return jax.device_put(tree) if self.mesh is None else shard_batch(tree, axes, self.mesh)
 
     def _call(self, name, fn, *args):
         sig = (name, jax.tree_util.tree_structure(args),

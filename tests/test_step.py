@@ -318,6 +318,24 @@ def test_a_run_compacted_below_its_initial_blob_resumes_from_its_checkpoint(smal
     _equal_runs(run_batch(m, p, [3], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path / "cut"), first)
 
 
+def test_a_compacted_run_on_one_device_fetches_each_program_once(small_arena, monkeypatch):
+    """Session 13: on one device a re-packed (host) state and a program's own output had
+    different signatures, so every bucket's program was compiled (or loaded) twice."""
+    from physarum_jax import batch as B
+    fetched, real = [], B.compiled
+
+    def counting(fn, args, fingerprint):
+        fetched.append((fingerprint[0], jax.tree_util.tree_leaves(args)[0].shape))
+        return real(fn, args, fingerprint)
+
+    monkeypatch.setattr(B, "compiled", counting)
+    m = Model.build(small_arena)
+    run_batch(m, m.params({"removal_max": 40.0}), [3], 300, 50, chunk_steps=100, n_devices=1)
+    buckets = {s for name, s in fetched if name == "advance"}
+    assert len(buckets) >= 2                              # it did compact
+    assert sorted(fetched) == sorted(set(fetched))        # and fetched each program once
+
+
 def test_groups_stopped_at_different_chunks_join_into_one_result(small_arena):
     """``until`` stops each group of a batch on its own: one group after its first chunk, the
     other at the end.  The result spans the longest; the early group's snapshots after its stop
