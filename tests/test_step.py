@@ -182,7 +182,8 @@ def test_dead_end_at_lattice_edge_retracts_like_one_at_a_wall():
 
     def corridor(pad, edge):
         m = Model.build(arena_from_masks(_corridor_kind(pad), f"pad{pad}", population=1500), edge=edge)
-        r = run_batch(m, m.params(), seeds, steps, 400, chunk_steps=steps)
+        # Compaction off: the result is the same (tested below), and it compiles fewer programs.
+        r = run_batch(m, m.params(), seeds, steps, 400, chunk_steps=steps, compaction=False)
         return r.occ[:, :, 17:23, 60:90].sum((2, 3)).astype(float)   # (seeds, snapshots)
 
     at_edge, at_wall = corridor(0, "wall"), corridor(12, "wall")
