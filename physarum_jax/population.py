@@ -41,6 +41,13 @@ def counts_at(occ, cells, k):
     return at_cells(lambda o: window_count(o, k), lambda o: window_count(o, k, sliced=True), occ, cells)
 
 
+def set_cells(occ, cells, where, value):
+    """``occ`` with the flat ``cells`` (C,) set to ``value`` where ``where``: a scatter in place,
+    not a lattice-sized mask."""
+    h, w = occ.shape
+    return occ.reshape(-1).at[jnp.where(where, cells, h * w)].set(value, mode="drop").reshape(h, w)
+
+
 def empty_neighbour_masks(occ, passable):
     """(H, W) int32: bit k set where neighbour NEIGHBOURS[k] is on the lattice, passable and empty."""
     empty = jnp.pad(passable & ~occ, 1)
@@ -112,7 +119,7 @@ def divide(*, agents, next_id, occ, passable, params, draws, window, claim):
     ids = ids.at[slot].set(child_id, mode="drop")
     alive = alive.at[slot].set(True, mode="drop")
     moved = moved.at[slot].set(False, mode="drop")
-    occ = occ.reshape(-1).at[jnp.where(placed, target, h * w)].set(True, mode="drop").reshape(h, w)
+    occ = set_cells(occ, target, placed, True)
     next_id = (next_id + n_made.astype(jnp.uint32)) % ID_LIMIT
     return Agents(pos=pos, heading=heading, ids=ids, alive=alive, moved=moved), next_id, occ, n_won - n_made
 
@@ -166,10 +173,6 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None):
     waiting = alive & out(count)
     fits = jnp.sum(waiting, dtype=jnp.int32) <= slots
 
-    def clear(occ, cells, first):
-        # Cleared in place: a scatter of the removed agents' cells, not a lattice-sized mask.
-        return occ.reshape(-1).at[jnp.where(first, cells, h * w)].set(False, mode="drop").reshape(h, w)
-
     # The few waiting agents among themselves (slots ``sel``; ``cap``: none).  Only waiting
     # agents are removed, so a waiting agent's count falls by the removed agents in its window,
     # and the rival it must outrank is a waiting agent in its window: (K, K) reductions over
@@ -190,7 +193,7 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None):
 
     _, gone, _ = lax.while_loop(lambda c: jnp.any(c[0]), few, (sel < cap, jnp.zeros(slots, bool), count[at]))
     alive = alive.at[jnp.where(gone, sel, cap)].set(False, mode="drop")
-    occ = clear(occ, sel_cells, gone)
+    occ = set_cells(occ, sel_cells, gone, False)
 
     def every(c):
         alive, occ, wait = c
@@ -199,7 +202,7 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None):
                          grid.reshape(h, w), cells)
         first = wait & (least == prio)
         alive = alive & ~first
-        occ = clear(occ, cells, first)
+        occ = set_cells(occ, cells, first, False)
         return alive, occ, wait & ~first & out(counts_at(occ, cells, window))
 
     alive, occ, _ = lax.while_loop(lambda c: jnp.any(c[2]), every, (alive, occ, waiting & ~fits))
