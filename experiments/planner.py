@@ -274,6 +274,9 @@ def main(argv=None):
     ap.add_argument("--exposure-window", type=int, default=None,
                     help="Static.exposure_window: an obstacle px is uncovered when no agent is in this window "
                          "round it (paper: 11)")
+    ap.add_argument("--adapt-window", type=int, default=None,
+                    help="Static.adapt_window: the division / removal neighbourhood (paper: 9); scale the "
+                         "division and removal thresholds with --param to match")
     ap.add_argument("--exposure-unit", choices=["px", "obstacle"], default=None,
                     help="Static.exposure_unit: what the window uncovers, each obstacle px (paper) or a whole "
                          "obstacle once any of its px is")
@@ -295,6 +298,8 @@ def main(argv=None):
     static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
     if args.exposure_window is not None:
         static["exposure_window"] = args.exposure_window
+    if args.adapt_window is not None:
+        static["adapt_window"] = args.adapt_window
     if args.exposure_unit is not None:
         static["exposure_unit"] = args.exposure_unit
     rows, table = [], {}

@@ -54,9 +54,6 @@ def state_axes(param_axes: Params) -> State:
                  next_id=0, params=param_axes)
 
 
-def snapshot_axes() -> Snapshots:
-    return Snapshots(t=None, population=1, moved=1, occ=1, trail=1)
-
 
 def mesh_for(n_devices=None) -> Mesh:
     devs = jax.devices()[: n_devices or len(jax.devices())]
@@ -104,9 +101,8 @@ class Batch:
         # Keys travel as raw uint32 key data (keys()), so that they shard like any array.
         self._init = jax.vmap(lambda k, p: m.init(jax.random.wrap_key_data(k), p),
                               in_axes=(0, self.param_axes), out_axes=sax)
-        adv = make_advance(m.step, self.every, self.n_snaps, self.frames, self.field_frames)
-        self._advance = jax.vmap(lambda s, k: adv(s, jax.random.wrap_key_data(k)),
-                                 in_axes=(sax, 0), out_axes=(sax, snapshot_axes()))
+        adv = make_advance(m.step, self.every, self.n_snaps, self.frames, self.field_frames, state_axes=sax)
+        self._advance = lambda s, k: adv(s, jax.random.wrap_key_data(k))
         self.init, self.advance = jax.jit(self._init), jax.jit(self._advance)
         self.state_axes = sax
         self.timing = {} if self.timing is None else self.timing

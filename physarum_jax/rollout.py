@@ -32,19 +32,31 @@ class Snapshots:
     trail: jax.Array       # (n, H, W) float32 field, or (n, 0, 0) when field frames are off
 
 
-def make_advance(step, every: int, n_snaps: int, frames=True, field_frames=False):
-    """``advance(state, run_key) -> (state, Snapshots)`` running ``every * n_snaps`` steps."""
+def make_advance(step, every: int, n_snaps: int, frames=True, field_frames=False, state_axes=None):
+    """``advance(state, run_key) -> (state, Snapshots)`` running ``every * n_snaps`` steps.
+
+    With ``state_axes`` (batch.state_axes) the state and the keys carry a batch axis, and the
+    step and the snapshot are vmapped inside the loops: vmap then batches one step, not the
+    loops round it (batching the loops re-traced the step and cost ~0.5 s per program)."""
+
+    def step_at(s: State, run_key):
+        return step(s, jax.random.fold_in(run_key, s.t))
+
+    def snapshot(state: State):
+        occ = state.occ if frames else jnp.zeros((0, 0), bool)
+        tr = state.trail if field_frames else jnp.zeros((0, 0), jnp.float32)
+        frac = jnp.sum(state.agents.moved) / jnp.maximum(state.population, 1)
+        return Snapshots(state.t, state.population.astype(jnp.int32), frac.astype(jnp.float32), occ, tr)
+
+    if state_axes is not None:
+        step_at = jax.vmap(step_at, in_axes=(state_axes, 0), out_axes=state_axes)
+        snapshot = jax.vmap(snapshot, in_axes=(state_axes,),
+                            out_axes=Snapshots(t=None, population=0, moved=0, occ=0, trail=0))
 
     def advance(state: State, run_key):
-        def one(_, s):
-            return step(s, jax.random.fold_in(run_key, s.t))
-
         def block(state, _):
-            state = lax.fori_loop(0, every, one, state)
-            occ = state.occ if frames else jnp.zeros((0, 0), bool)
-            tr = state.trail if field_frames else jnp.zeros((0, 0), jnp.float32)
-            frac = jnp.sum(state.agents.moved) / jnp.maximum(state.population, 1)
-            return state, Snapshots(state.t, state.population.astype(jnp.int32), frac.astype(jnp.float32), occ, tr)
+            state = lax.fori_loop(0, every, lambda _, s: step_at(s, run_key), state)
+            return state, snapshot(state)
 
         return lax.scan(block, state, None, length=n_snaps)
 

@@ -361,10 +361,14 @@ def test_compaction_redoes_a_chunk_that_outgrows_its_bucket():
     from physarum_jax.batch import bucket_above, buckets, capacity_for
     from physarum_jax.testing import small_kind
     arena = arena_from_masks(small_kind(), "sparse", population=300)     # 1,700 free cells
-    m = Model.build(arena, capacity=8 * 300)
+    # Room for 4x the blob, not all 1,700 cells: the blob outgrows its buckets one by one and
+    # then overflows at full capacity as well, where the run without compaction loses the same
+    # children (its chunk of 200 steps is the full bucket's own program).
+    m = Model.build(arena, capacity=4 * 300)
     grow = m.params({"division_max": 81.0, "removal_max": 81.0})   # division, no removal
     caps, on = _capacities(lambda: run_batch(m, grow, [1], 400, 50, chunk_steps=200))
-    off = run_batch(m, grow, [1], 400, 50, chunk_steps=400, compaction=False)
+    off = run_batch(m, grow, [1], 400, 50, chunk_steps=200, compaction=False)
+    assert off.state.overflow[0] > 0                                # full capacity overflowed too
     _equal_runs(on, off)
     first = capacity_for(300, m.static.capacity)
     assert on.population[0, -1] > first and first in caps and len(set(caps)) >= 3   # outgrew it, redone
