@@ -54,7 +54,6 @@ def state_axes(param_axes: Params) -> State:
                  next_id=0, params=param_axes)
 
 
-
 def mesh_for(n_devices=None) -> Mesh:
     devs = jax.devices()[: n_devices or len(jax.devices())]
     return Mesh(np.array(devs), ("batch",))
