@@ -24,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .checkpoint import ChunkStore
-from .compile_cache import compiled, ensure_cache
+from .compile_cache import compiled, ensure_cache, prefetch
 from .errors import InputError
 from .params import Params
 from .rollout import Snapshots, make_advance, seed_keys
@@ -69,11 +69,12 @@ def to_host(x):
 
 
 def shard_batch(tree, axes, mesh):
-    """Put batched leaves (axis 0) across the mesh's ``batch`` axis; replicate the rest."""
-    def put(x, ax):
-        spec = P("batch") if ax == 0 else P()
-        return jax.device_put(x, NamedSharding(mesh, spec))
-    return jax.tree_util.tree_map(put, tree, axes, is_leaf=lambda x: x is None)
+    """Put batched leaves (axis 0) across the mesh's ``batch`` axis; replicate the rest.  One
+    ``device_put`` for the whole tree: Fig. 1's state took 1.3 ms (4.2 ms from the host)
+    against 2.9-3.6 ms (9.3 ms) leaf by leaf."""
+    spec = lambda ax: NamedSharding(mesh, P("batch") if ax == 0 else P())  # noqa: E731
+    shardings = jax.tree_util.tree_map(spec, axes, is_leaf=lambda x: x is None)
+    return jax.device_put(tree, shardings)
 
 
 @dataclasses.dataclass
@@ -105,7 +106,7 @@ class Batch:
         self.init, self.advance = jax.jit(self._init), jax.jit(self._advance)
         self.state_axes = sax
         self.timing = {} if self.timing is None else self.timing
-        self._exe = {}
+        self._exe, self._pending = {}, {}   # signature -> executable; -> Future of a loading one
         self.mesh = mesh_for(self.n_devices) if self.n_devices > 1 else None
         # What each traced function closes over (compile_cache.executable_key adds the arguments).
         self._closes_over = {"init": (m.fingerprint, repr(self.param_axes)),
@@ -118,12 +119,18 @@ class Batch:
         have the same signature, and a bucket's program is fetched once (``_call``)."""
         return jax.device_put(tree) if self.mesh is None else shard_batch(tree, axes, self.mesh)
 
+    @staticmethod
+    def _signature(name, args):
+        return (name, jax.tree_util.tree_structure(args),
+                tuple((x.shape, getattr(x, "sharding", None)) for x in jax.tree_util.tree_leaves(args)))
+
     def _call(self, name, fn, *args):
-        sig = (name, jax.tree_util.tree_structure(args),
-               tuple((x.shape, getattr(x, "sharding", None)) for x in jax.tree_util.tree_leaves(args)))
+        sig = self._signature(name, args)
         t0 = time.perf_counter()
         if sig not in self._exe:
-            self._exe[sig] = compiled(fn, args, (name, self._closes_over[name]))
+            pending = self._pending.pop(sig, None)
+            loaded = pending.result() if pending is not None else None
+            self._exe[sig] = compiled(fn, args, (name, self._closes_over[name]), loaded)
             t1 = time.perf_counter()
             self.timing["compile_s"] = self.timing.get("compile_s", 0.0) + t1 - t0
             t0 = t1
@@ -139,6 +146,16 @@ class Batch:
 
     def run(self, state, run_keys):
         return self._call("advance", self._advance, state, run_keys)
+
+    def prefetch(self, state, run_keys):
+        """Start loading ``run``'s program for arguments of these shapes and shardings (arrays
+        or ``jax.ShapeDtypeStruct``s) from the executable store on a background thread, so that
+        a later ``run`` need not wait for it (compile_cache.prefetch); a program the store does
+        not hold is compiled by that ``run`` as before."""
+        args = (state, run_keys)
+        sig = self._signature("advance", args)
+        if sig not in self._exe and sig not in self._pending:
+            self._pending[sig] = prefetch(args, ("advance", self._closes_over["advance"]))
 
     def keys(self, seeds):
         """(init, run) key data, each (B, 2) uint32 numpy, of rollout.seed_keys."""
@@ -336,6 +353,11 @@ def bucket_above(cap, full):
     return min((c for c in buckets(full) if c > cap), default=full)
 
 
+def bucket_below(cap, full):
+    """The next bucket down from ``cap`` (the least bucket at least)."""
+    return max((c for c in buckets(full) if c < cap), default=buckets(full)[-1])
+
+
 def _run_group(model, plist, seeds, plan: RunPlan, hooks: Hooks, *, ndev, runners, timing, checkpoint_dir=None,
                desc="simulate", first=0) -> BatchResult:
     """One compiled batch of runs (``runners`` caches compiled programs across groups): prepare,
@@ -391,6 +413,8 @@ class _Group:
             g.snaps, g.done = [_host_snap(g.state, plan.frames, plan.field_frames)], 0
             if store is not None:
                 store.save_initial(g.snaps[0])
+        if jax.process_count() == 1:   # with several processes states stay on the host (to_host)
+            g.state = runner.place(g.state, runner.state_axes)
         g.run_keys = runner.place(run_keys, 0)
         return g
 
@@ -451,8 +475,9 @@ class _Group:
         cap = np.shape(self.state.agents.alive)[-1]
         if self.plan.compaction:
             cap = capacity_for(int(np.asarray(self.state.agents.alive).sum(-1).max()), full)
-        start = repack(self.state, cap) if cap != np.shape(self.state.agents.alive)[-1] else self.state
-        start = self.runner(cap).place(start, self.runner(cap).state_axes)
+        start = self._start(cap)
+        if self.plan.compaction and cap > buckets(full)[-1]:
+            self._prefetch(start, bucket_below(cap, full))
         while True:
             state, sn = self.runner(cap).run(start, self.run_keys)
             if cap >= full or int(np.max(np.asarray(state.overflow) - np.asarray(start.overflow))) == 0:
@@ -460,6 +485,26 @@ class _Group:
                 return sn, cap
             cap = bucket_above(cap, full)   # children lost for want of a slot: redo one bucket up
             start = self.runner(cap).place(repack(start, cap), self.runner(cap).state_axes)
+
+    def _start(self, cap):
+        """The segment's first state, with ``cap`` slots, on the devices of ``cap``'s program:
+        the group's state where it is already there (placed by ``prepare``, or a program's
+        output, placed as its input was); else re-packed and placed, and always placed with
+        several processes, whose outputs are gathered to the host (``to_host``)."""
+        start = self.state
+        if cap != np.shape(start.agents.alive)[-1]:
+            start = repack(start, cap)
+        elif jax.process_count() == 1:
+            return start
+        return self.runner(cap).place(start, self.runner(cap).state_axes)
+
+    def _prefetch(self, state, cap):
+        """Load the program of bucket ``cap`` (the one a shrinking blob needs next) while this
+        segment runs: its arguments are ``state``'s with ``cap`` agent slots."""
+        spec = lambda x, shape: jax.ShapeDtypeStruct(shape, x.dtype, sharding=x.sharding)  # noqa: E731
+        shaped = jax.tree_util.tree_map(lambda x: spec(x, x.shape), state)
+        agents = jax.tree_util.tree_map(lambda x: spec(x, x.shape[:-1] + (cap,)), state.agents)
+        self.runner(cap).prefetch(shaped.replace(agents=agents), self.run_keys)
 
     def collect(self) -> BatchResult:
         """The group's host-side result: the final state re-packed to full capacity (one

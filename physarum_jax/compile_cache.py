@@ -7,7 +7,8 @@ program (more than the compile it saves).  So each compiled program is also seri
 (``jax.experimental.serialize_executable``) under a key of everything it was built from:
 this package's source, JAX's version and configuration, the devices, the model and the
 argument signature (:func:`executable_key`).  A second identical command, or any later
-chunk, group or command with the same program, then loads it without tracing.
+chunk, group or command with the same program, then loads it without tracing, and a
+compacted run loads its next bucket's program on a background thread (:func:`prefetch`).
 
 The folder is ``$PHYSARUM_JAX_CACHE`` if set (``off`` turns both caches off), else
 ``$XDG_CACHE_HOME/physarum-jax/xla`` (``~/.cache/physarum-jax/xla``); executables go to its
@@ -19,6 +20,7 @@ executables are not stored.
 """
 from __future__ import annotations
 
+import concurrent.futures
 import functools
 import hashlib
 import os
@@ -114,24 +116,55 @@ def trace_and_lower(fn, args, name):
     return jax.jit(named).lower(*args)
 
 
-def compiled(fn, args, fingerprint):
-    """``jax.jit(fn).lower(*args).compile()``, from the store when it holds the program.
+def _entry(args, fingerprint) -> Path | None:
+    """The store's file for this program, or None where executables are not stored."""
+    folder = executable_dir()
+    if folder is None or jax.process_count() > 1:
+        return None
+    return folder / f"{executable_key(fingerprint, args)}.exe"
+
+
+def _load(path: Path | None):
+    """The executable stored at ``path`` loaded onto its devices, or None (no store; absent,
+    damaged or from an incompatible runtime).  Never traces or compiles, so it may run on a
+    thread of its own (:func:`prefetch`)."""
+    if path is None:
+        return None
+    try:
+        ids, blob = pickle.loads(path.read_bytes())
+        by_id = {d.id: d for d in jax.devices()}
+        return serialize_executable.deserialize_and_load(*blob, execution_devices=[by_id[i] for i in ids])
+    except Exception:
+        return None
+
+
+_LOADER = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="physarum-load")
+
+
+def prefetch(args, fingerprint) -> concurrent.futures.Future:
+    """Start loading the stored program for ``args`` on a background thread; the future's
+    result is the loaded executable, or None where the store does not hold it.  ``args`` may
+    be arrays or ``jax.ShapeDtypeStruct``s with their shardings (the key reads only shapes,
+    dtypes and shardings).  A load is 0.17-0.37 s of XLA rebuilding the program (Fig. 1's,
+    on this project's CPU), which a run's next bucket then need not wait for."""
+    return _LOADER.submit(_load, _entry(args, fingerprint))
+
+
+def compiled(fn, args, fingerprint, loaded=None):
+    """``jax.jit(fn).lower(*args).compile()``, from the store when it holds the program
+    (``loaded``: that executable already loaded, by :func:`prefetch`).
 
     On a miss the program is jitted under a name unique to its entry, so that XLA's cache holds
     it only if this entry was stored before and lost since: on XLA:CPU an executable loaded from
     XLA's cache serialises without its kernels (the loaded entry then fails with "Function ...
     not found"), so such an executable is used but not stored."""
-    folder = executable_dir()
-    if folder is None or jax.process_count() > 1:
+    path = _entry(args, fingerprint)
+    if path is None:
         return jax.jit(fn).lower(*args).compile()
-    key = executable_key(fingerprint, args)
-    path = folder / f"{key}.exe"
-    try:
-        ids, blob = pickle.loads(path.read_bytes())
-        by_id = {d.id: d for d in jax.devices()}
-        return serialize_executable.deserialize_and_load(*blob, execution_devices=[by_id[i] for i in ids])
-    except Exception:   # absent, damaged or from an incompatible runtime: compile afresh
-        pass
+    exe = loaded if loaded is not None else _load(path)
+    if exe is not None:
+        return exe
+    key = path.stem
     lowered = trace_and_lower(fn, args, f"physarum_{key[:16]}")
     hits = _XLA_HITS[0]   # after tracing, which may compile (and hit) small eager programs of its own
     exe = lowered.compile()

@@ -41,6 +41,22 @@ def counts_at(occ, cells, k):
     return at_cells(lambda o: window_count(o, k), lambda o: window_count(o, k, sliced=True), occ, cells)
 
 
+def running_count(mask):
+    """(n,) int32: how many of ``mask``'s (n,) entries up to and including each are True.  By
+    ``associative_scan``: XLA:CPU lowers ``jnp.cumsum`` to a ``reduce_window`` the length of
+    the array, 2.3-3.6x slower at 2,304-52,000 entries (docs/performance.md).  Exact."""
+    return lax.associative_scan(jnp.add, mask.astype(jnp.int32))
+
+
+def first_true(mask, size, fill):
+    """``jnp.nonzero(mask, size=size, fill_value=fill)[0]`` ((size,) int32: the indices of the
+    first ``size`` True entries in order, then ``fill``), by :func:`running_count` and one
+    scatter (jnp.nonzero makes two cumsums and a bincount: 1.6-3x slower on XLA:CPU)."""
+    n = mask.shape[0]
+    at = jnp.where(mask, running_count(mask) - 1, size)
+    return jnp.full(size, fill, jnp.int32).at[at].set(jnp.arange(n, dtype=jnp.int32), mode="drop")
+
+
 def set_cells(occ, cells, where, value):
     """``occ`` with the flat ``cells`` (C,) set to ``value`` where ``where``: a scatter in place,
     not a lattice-sized mask."""
@@ -103,8 +119,8 @@ def divide(*, agents, next_id, occ, passable, params, draws, window, claim):
     contend = want & found
     won, claimed = CLAIMS[claim](target, priorities(draws.div_claim, ids), contend, h * w)
     # ``claimed`` is exactly the children's cells, so its running count ranks them in lattice order.
-    rank = (jnp.cumsum(claimed, dtype=jnp.int32) - 1)[target]
-    free = jnp.nonzero(~alive, size=cap, fill_value=cap)[0]
+    rank = (running_count(claimed) - 1)[target]
+    free = first_true(~alive, cap, cap)
     n_free = jnp.sum(~alive, dtype=jnp.int32)
     placed = won & (rank < n_free)
     n_won = jnp.sum(won, dtype=jnp.int32)
@@ -178,7 +194,7 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None):
     # and the rival it must outrank is a waiting agent in its window: (K, K) reductions over
     # the K buffered agents, exact in integers, with no lattice pass.  Both loops are while
     # loops, so under vmap a batch runs the one on every slot only if one of its runs needs it.
-    sel = jnp.nonzero(waiting & fits, size=slots, fill_value=cap)[0]
+    sel = first_true(waiting & fits, slots, cap)
     at = jnp.minimum(sel, cap - 1)
     sel_cells, sel_prio = cells[at], prio[at]
 

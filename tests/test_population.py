@@ -169,3 +169,18 @@ def test_sequential_removal_under_vmap_mixes_the_buffer_and_every_slot():
     for b, (oc0, xs, ys, _, alive, prio) in enumerate(runs):
         keep, oc = _one_at_a_time(oc0, xs, ys, alive, prio)
         assert np.array_equal(np.asarray(a[b])[:len(keep)], keep) and np.array_equal(np.asarray(o[b]), oc)
+
+
+@pytest.mark.parametrize("n, size, p", [(1, 1, 0.5), (37, 5, 0.3), (37, 37, 0.3), (37, 60, 1.0), (1000, 16, 0.0),
+                                        (1000, 1000, 0.02), (5000, 300, 0.9)])
+def test_first_true_and_running_count_equal_numpy(n, size, p):
+    """The scan-based prefix count and index selection (population.running_count, first_true)
+    are jnp.cumsum and jnp.nonzero(size=, fill_value=) exactly, including too few and too many
+    True entries for ``size``."""
+    from physarum_jax.population import first_true, running_count
+    mask = np.random.default_rng(n + size).random(n) < p
+    assert np.array_equal(np.asarray(running_count(jnp.asarray(mask))), np.cumsum(mask))
+    want = np.full(size, n, np.int32)
+    hits = np.flatnonzero(mask)[:size]
+    want[:len(hits)] = hits
+    assert np.array_equal(np.asarray(first_true(jnp.asarray(mask), size, n)), want)

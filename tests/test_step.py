@@ -270,14 +270,15 @@ def _equal_runs(a, b):
 
 
 def _capacities(fn):
-    """The agent capacities of the programs that ``fn()`` compiled, and its result."""
+    """The agent capacities of the programs that ``fn()`` ran (each once), and its result."""
     from physarum_jax import batch as B
     caps, real = [], B.Batch
 
     class Counting(real):
-        def __post_init__(self):
-            super().__post_init__()
-            caps.append(self.model.static.capacity)
+        def _call(self, name, *args):
+            if self.model.static.capacity not in caps:
+                caps.append(self.model.static.capacity)
+            return super()._call(name, *args)
 
     B.Batch = Counting
     try:
@@ -325,9 +326,9 @@ def test_a_compacted_run_on_one_device_fetches_each_program_once(small_arena, mo
     from physarum_jax import batch as B
     fetched, real = [], B.compiled
 
-    def counting(fn, args, fingerprint):
+    def counting(fn, args, fingerprint, loaded=None):
         fetched.append((fingerprint[0], jax.tree_util.tree_leaves(args)[0].shape))
-        return real(fn, args, fingerprint)
+        return real(fn, args, fingerprint, loaded)
 
     monkeypatch.setattr(B, "compiled", counting)
     m = Model.build(small_arena)
@@ -416,6 +417,31 @@ def test_executable_store_loads_what_it_stored(small_model, monkeypatch, tmp_pat
             != compile_cache.executable_key(("init", small_model.fingerprint), args))
     assert (compile_cache.executable_key(("init", small_model.fingerprint), args)
             != compile_cache.executable_key(("init", small_model.fingerprint), (np.zeros((2, 2), np.uint32),)))
+
+
+def test_a_compacted_run_loads_its_next_bucket_in_the_background(small_arena, monkeypatch, tmp_path):
+    """With the store warm, a bucket's program is loaded on the loader thread while the segment
+    before it runs (compile_cache.prefetch, keyed by the argument shapes alone), each stored
+    program once, nothing is traced, and the run is the one the cold store gave."""
+    import threading
+    from physarum_jax import compile_cache
+    monkeypatch.setattr(compile_cache, "executable_dir", lambda: tmp_path / "executables")
+    # A capacity and snapshots every 25 steps that no other test uses: programs no other test in
+    # this process compiles (XLA's cache would hand them back, and they would not be stored).
+    m = Model.build(small_arena, capacity=1327)
+    p = m.params({"removal_max": 60.0})
+    run = lambda: run_batch(m, p, [3], 600, 25, chunk_steps=100, n_devices=1)  # noqa: E731
+    caps, first = _capacities(run)
+    stored = list((tmp_path / "executables").glob("*.exe"))
+    assert len(caps) >= 3 and len(stored) == len(caps) + 1          # buckets and init, all stored
+    loads, real = [], compile_cache.serialize_executable.deserialize_and_load
+    monkeypatch.setattr(compile_cache.serialize_executable, "deserialize_and_load",
+                        lambda *a, **k: loads.append(threading.current_thread().name) or real(*a, **k))
+    traced, real_lower = [], compile_cache.trace_and_lower
+    monkeypatch.setattr(compile_cache, "trace_and_lower", lambda *a: traced.append(1) or real_lower(*a))
+    _equal_runs(run(), first)
+    assert not traced and len(loads) == len(stored)
+    assert any(t.startswith("physarum-load") for t in loads)
 
 
 def test_occlusion_changes_only_agents_near_walls(small_arena):
