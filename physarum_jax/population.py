@@ -41,11 +41,18 @@ def counts_at(occ, cells, k):
     return at_cells(lambda o: window_count(o, k), lambda o: window_count(o, k, sliced=True), occ, cells)
 
 
+# Entries from which running_count scans: below it XLA:CPU's cumsum ran as fast and compiled
+# about 4x faster (docs/performance.md, Sessions 15 and 16).
+SCAN_MIN = 2048
+
+
 def running_count(mask):
-    """(n,) int32: how many of ``mask``'s (n,) entries up to and including each are True.  By
-    ``associative_scan``: XLA:CPU lowers ``jnp.cumsum`` to a ``reduce_window`` the length of
-    the array, 2.3-3.6x slower at 2,304-52,000 entries (docs/performance.md).  Exact."""
-    return lax.associative_scan(jnp.add, mask.astype(jnp.int32))
+    """(n,) int32: how many of ``mask``'s (n,) entries up to and including each are True.  From
+    ``SCAN_MIN`` entries by ``associative_scan``: XLA:CPU lowers ``jnp.cumsum`` to a
+    ``reduce_window`` the length of the array, 2-3.6x slower at 2,304-52,000 entries.  Exact
+    either way, so the choice changes no result."""
+    m = mask.astype(jnp.int32)
+    return jnp.cumsum(m) if mask.shape[0] < SCAN_MIN else lax.associative_scan(jnp.add, m)
 
 
 def first_true(mask, size, fill):

@@ -172,11 +172,12 @@ def test_sequential_removal_under_vmap_mixes_the_buffer_and_every_slot():
 
 
 @pytest.mark.parametrize("n, size, p", [(1, 1, 0.5), (37, 5, 0.3), (37, 37, 0.3), (37, 60, 1.0), (1000, 16, 0.0),
-                                        (1000, 1000, 0.02), (5000, 300, 0.9)])
+                                        (1000, 1000, 0.02), (2047, 100, 0.5), (2048, 2048, 0.5),
+                                        (5000, 300, 0.9)])
 def test_first_true_and_running_count_equal_numpy(n, size, p):
-    """The scan-based prefix count and index selection (population.running_count, first_true)
-    are jnp.cumsum and jnp.nonzero(size=, fill_value=) exactly, including too few and too many
-    True entries for ``size``."""
+    """The prefix count and index selection (population.running_count, first_true) are
+    np.cumsum and np.nonzero(size=, fill_value=) exactly, below SCAN_MIN (cumsum) and from it
+    (the scan), including too few and too many True entries for ``size``."""
     from physarum_jax.population import first_true, running_count
     mask = np.random.default_rng(n + size).random(n) < p
     assert np.array_equal(np.asarray(running_count(jnp.asarray(mask))), np.cumsum(mask))
