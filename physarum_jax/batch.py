@@ -475,7 +475,7 @@ class _Group:
         cap = np.shape(self.state.agents.alive)[-1]
         if self.plan.compaction:
             cap = capacity_for(int(np.asarray(self.state.agents.alive).sum(-1).max()), full)
-        start = self._start(cap)
+        start = self._placed(self.state, cap)
         if self.plan.compaction and cap > buckets(full)[-1]:
             self._prefetch(start, bucket_below(cap, full))
         while True:
@@ -484,19 +484,18 @@ class _Group:
                 self.state = state
                 return sn, cap
             cap = bucket_above(cap, full)   # children lost for want of a slot: redo one bucket up
-            start = self.runner(cap).place(repack(start, cap), self.runner(cap).state_axes)
+            start = self._placed(start, cap)
 
-    def _start(self, cap):
-        """The segment's first state, with ``cap`` slots, on the devices of ``cap``'s program:
-        the group's state where it is already there (placed by ``prepare``, or a program's
-        output, placed as its input was); else re-packed and placed, and always placed with
-        several processes, whose outputs are gathered to the host (``to_host``)."""
-        start = self.state
-        if cap != np.shape(start.agents.alive)[-1]:
-            start = repack(start, cap)
+    def _placed(self, state, cap):
+        """``state`` with ``cap`` slots on the devices of ``cap``'s program: as it is where it
+        is already there (placed by ``prepare``, or a program's output, placed as its input
+        was); else re-packed and placed, and always placed with several processes, whose
+        outputs are gathered to the host (``to_host``)."""
+        if cap != np.shape(state.agents.alive)[-1]:
+            state = repack(state, cap)
         elif jax.process_count() == 1:
-            return start
-        return self.runner(cap).place(start, self.runner(cap).state_axes)
+            return state
+        return self.runner(cap).place(state, self.runner(cap).state_axes)
 
     def _prefetch(self, state, cap):
         """Load the program of bucket ``cap`` (the one a shrinking blob needs next) while this
