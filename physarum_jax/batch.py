@@ -68,6 +68,21 @@ def to_host(x):
     return np.asarray(x)
 
 
+def per_device(advance, mesh, axes):
+    """``advance`` (batched state, (B, 2) key data) run by each device on its own shard of the
+    batch (``jax.shard_map``), with no communication between them.  Partitioned by XLA
+    instead, the sequential removal's while loops (population.remove) test their condition over
+    the whole batch, an all-reduce at every test that makes the devices wait for each other:
+    Fig. 1's step at 2,304 slots on 2 host devices took 0.81 against 0.92 ms, with the same
+    bits (docs/performance.md, Session 18)."""
+    spec = lambda ax: P("batch") if ax == 0 else P()  # noqa: E731
+    state = jax.tree_util.tree_map(spec, axes, is_leaf=lambda x: x is None)
+    frames = P(None, "batch")   # snapshots are (n, B, ...); t is the same on every device
+    snaps = Snapshots(t=P(), population=frames, moved=frames, occ=frames, trail=frames)
+    return jax.shard_map(advance, mesh=mesh, in_specs=(state, P("batch")), out_specs=(state, snaps),
+                         check_vma=False)
+
+
 def shard_batch(tree, axes, mesh):
     """Put batched leaves (axis 0) across the mesh's ``batch`` axis; replicate the rest.  One
     ``device_put`` for the whole tree: Fig. 1's state took 1.3 ms (4.2 ms from the host)
@@ -103,11 +118,13 @@ class Batch:
                               in_axes=(0, self.param_axes), out_axes=sax)
         adv = make_advance(m.step, self.every, self.n_snaps, self.frames, self.field_frames, state_axes=sax)
         self._advance = lambda s, k: adv(s, jax.random.wrap_key_data(k))
+        self.mesh = mesh_for(self.n_devices) if self.n_devices > 1 else None
+        if self.mesh is not None:
+            self._advance = per_device(self._advance, self.mesh, sax)
         self.init, self.advance = jax.jit(self._init), jax.jit(self._advance)
         self.state_axes = sax
         self.timing = {} if self.timing is None else self.timing
         self._exe, self._pending = {}, {}   # signature -> executable; -> Future of a loading one
-        self.mesh = mesh_for(self.n_devices) if self.n_devices > 1 else None
         # What each traced function closes over (compile_cache.executable_key adds the arguments).
         self._closes_over = {"init": (m.fingerprint, repr(self.param_axes)),
                              "advance": (m.fingerprint, repr(self.param_axes), self.every, self.n_snaps,

@@ -32,6 +32,7 @@ import numpy as np
 from .arena import arena_from_masks, classify, load_arena
 from .batch import Batch, divisor_at_most, run_batch, stack_params
 from .cli import bench_arguments
+from .compile_cache import forget_loaded
 from .errors import InputError
 from .io import write_json
 from .reference import SequentialModel, has_compiler
@@ -114,7 +115,11 @@ RUN_CASES = (("fig1", 4, 5000), ("fig7", 4, 17000))
 
 def time_runs(repeats, quick=False):
     """Rows of the whole-run case: per figure and compaction setting, the median over
-    ``repeats`` interleaved runs of wall, compile and run seconds and live agent-steps/s."""
+    ``repeats`` interleaved runs of wall, compile and run seconds and live agent-steps/s.
+
+    Each timed run loads its programs from the store as a new command would (the process's
+    own programs are dropped first, compile_cache.forget_loaded); the compacted run is then
+    timed once more without that (``in_process_wall_s``), as a sweep's later chunk runs."""
     rows = []
     for name, n_seeds, steps in RUN_CASES:
         if quick:
@@ -122,14 +127,21 @@ def time_runs(repeats, quick=False):
         model = Model.build(load_arena(arena_path(name)))
         params, seeds, every = model.params(), list(range(n_seeds)), steps // 50
         timed = {"on": [], "off": []}
+
+        def timed_run(mode):
+            t = time.perf_counter()
+            res = run_batch(model, params, seeds, steps, every, chunk_steps=1000, compaction=mode == "on")
+            return time.perf_counter() - t, res
+
         for k in range(repeats + 1):          # the first round warms the compilation cache
             for mode in (("on", "off") if k % 2 == 0 else ("off", "on")):
-                t = time.perf_counter()
-                res = run_batch(model, params, seeds, steps, every, chunk_steps=1000, compaction=mode == "on")
-                wall = time.perf_counter() - t
+                forget_loaded()
+                wall, res = timed_run(mode)
                 live = float(res.population[:, 1:].sum() * every)   # agents alive after each step, sampled
                 if k:
                     timed[mode].append({"wall_s": wall, **res.timing, "agent_steps": live})
+        timed_run("on")                       # this process now holds every bucket's program
+        in_process, again = timed_run("on")
         for mode, reps in timed.items():
             med = {f: statistics.median(r.get(f, 0.0) for r in reps) for f in ("wall_s", "compile_s", "run_s")}
             rows.append({"case": "run", "figure": name, "seeds": n_seeds, "steps": steps, "compaction": mode,
@@ -139,6 +151,7 @@ def time_runs(repeats, quick=False):
                          "final_population": res.population[:, -1].tolist()})
         on, off = rows[-2], rows[-1]
         on["wall_vs_off"] = on["wall_s"] / off["wall_s"]
+        on["in_process_wall_s"], on["in_process_compile_s"] = in_process, again.timing.get("compile_s", 0.0)
     return rows
 
 

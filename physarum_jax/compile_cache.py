@@ -9,6 +9,8 @@ this package's source, JAX's version and configuration, the devices, the model a
 argument signature (:func:`executable_key`).  A second identical command, or any later
 chunk, group or command with the same program, then loads it without tracing, and a
 compacted run loads its next bucket's program on a background thread (:func:`prefetch`).
+A program loaded or compiled once is kept for the rest of the process (:func:`remembered`),
+so a sweep's or a tuning run's later calls of ``run_batch`` load nothing at all.
 
 The folder is ``$PHYSARUM_JAX_CACHE`` if set (``off`` turns both caches off), else
 ``$XDG_CACHE_HOME/physarum-jax/xla`` (``~/.cache/physarum-jax/xla``); executables go to its
@@ -20,6 +22,7 @@ executables are not stored.
 """
 from __future__ import annotations
 
+import collections
 import concurrent.futures
 import functools
 import hashlib
@@ -138,6 +141,34 @@ def _load(path: Path | None):
         return None
 
 
+# Programs this process has loaded or compiled, by store entry, most recent last.  Each load is
+# 0.17-0.37 s of XLA rebuilding the program, which a later ``run_batch`` call (a sweep's next
+# chunk, a tuning generation) would otherwise pay again for every capacity bucket.
+_MEMO: collections.OrderedDict = collections.OrderedDict()
+MEMO_SIZE = 64   # ours: programs kept (a few MB each); a compacted run uses one per bucket
+
+
+def remembered(path: Path):
+    """The executable of store entry ``path`` if this process holds it already, else None."""
+    exe = _MEMO.get(path)
+    if exe is not None:
+        _MEMO.move_to_end(path)
+    return exe
+
+
+def _remember(path: Path, exe):
+    _MEMO[path] = exe
+    _MEMO.move_to_end(path)
+    while len(_MEMO) > MEMO_SIZE:
+        _MEMO.popitem(last=False)
+
+
+def forget_loaded():
+    """Drop the programs this process holds, as a new process starts (the benchmark times a
+    repeated command this way: it loads every program from the store again)."""
+    _MEMO.clear()
+
+
 _LOADER = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="physarum-load")
 
 
@@ -146,13 +177,20 @@ def prefetch(args, fingerprint) -> concurrent.futures.Future:
     result is the loaded executable, or None where the store does not hold it.  ``args`` may
     be arrays or ``jax.ShapeDtypeStruct``s with their shardings (the key reads only shapes,
     dtypes and shardings).  A load is 0.17-0.37 s of XLA rebuilding the program (Fig. 1's,
-    on this project's CPU), which a run's next bucket then need not wait for."""
-    return _LOADER.submit(_load, _entry(args, fingerprint))
+    on this project's CPU), which a run's next bucket then need not wait for.  A program this
+    process holds already is not loaded again."""
+    path = _entry(args, fingerprint)
+    if path is not None and remembered(path) is not None:
+        done = concurrent.futures.Future()
+        done.set_result(remembered(path))
+        return done
+    return _LOADER.submit(_load, path)
 
 
 def compiled(fn, args, fingerprint, loaded=None):
-    """``jax.jit(fn).lower(*args).compile()``, from the store when it holds the program
-    (``loaded``: that executable already loaded, by :func:`prefetch`).
+    """``jax.jit(fn).lower(*args).compile()``: the one this process holds already
+    (:func:`remembered`), else from the store when it holds the program (``loaded``: that
+    executable already loaded, by :func:`prefetch`), else compiled; the process keeps it.
 
     On a miss the program is jitted under a name unique to its entry, so that XLA's cache holds
     it only if this entry was stored before and lost since: on XLA:CPU an executable loaded from
@@ -161,13 +199,17 @@ def compiled(fn, args, fingerprint, loaded=None):
     path = _entry(args, fingerprint)
     if path is None:
         return jax.jit(fn).lower(*args).compile()
-    exe = loaded if loaded is not None else _load(path)
+    exe = remembered(path)
+    if exe is None:
+        exe = loaded if loaded is not None else _load(path)
     if exe is not None:
+        _remember(path, exe)
         return exe
     key = path.stem
     lowered = trace_and_lower(fn, args, f"physarum_{key[:16]}")
     hits = _XLA_HITS[0]   # after tracing, which may compile (and hit) small eager programs of its own
     exe = lowered.compile()
+    _remember(path, exe)
     if _XLA_HITS[0] != hits:
         return exe
     try:   # atomic: a concurrent reader sees the whole entry or none

@@ -42,6 +42,7 @@ def test_whole_run_case_reports_both_settings(monkeypatch):
     for r in (on, off):
         assert r["wall_s"] >= r["run_s"] > 0 and r["live_agent_steps_per_s"] > 0
     assert on["wall_vs_off"] == on["wall_s"] / off["wall_s"]
+    assert on["in_process_wall_s"] > 0 and on["in_process_compile_s"] >= 0
 
 
 def test_unknown_case_or_claim_is_one_message(capsys):

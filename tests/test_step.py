@@ -405,11 +405,16 @@ def test_executable_store_loads_what_it_stored(small_model, monkeypatch, tmp_pat
                         lambda *a, **k: loads.append(1) or real(*a, **k))
     traced, real_lower = [], compile_cache.trace_and_lower
     monkeypatch.setattr(compile_cache, "trace_and_lower", lambda *a: traced.append(1) or real_lower(*a))
-    _equal_runs(run_batch(m, m.params(), [5], 70, 35, chunk_steps=70, compaction=False), first)
+    again = lambda: run_batch(m, m.params(), [5], 70, 35, chunk_steps=70, compaction=False)  # noqa: E731
+    _equal_runs(again(), first)                               # the same process: nothing loaded
+    assert not loads and not traced
+    compile_cache.forget_loaded()                             # as a new process
+    _equal_runs(again(), first)
     assert len(loads) == 2 and not traced
     for f in stored:
         f.write_bytes(b"garbage")
-    _equal_runs(run_batch(m, m.params(), [5], 70, 35, chunk_steps=70, compaction=False), first)
+    compile_cache.forget_loaded()
+    _equal_runs(again(), first)
     assert len(traced) == 2
     other = Model.build(small_model.arena, wall_depth=2)
     args = (np.zeros((1, 2), np.uint32),)
@@ -422,7 +427,8 @@ def test_executable_store_loads_what_it_stored(small_model, monkeypatch, tmp_pat
 def test_a_compacted_run_loads_its_next_bucket_in_the_background(small_arena, monkeypatch, tmp_path):
     """With the store warm, a bucket's program is loaded on the loader thread while the segment
     before it runs (compile_cache.prefetch, keyed by the argument shapes alone), each stored
-    program once, nothing is traced, and the run is the one the cold store gave."""
+    program once, nothing is traced, and the run is the one the cold store gave; run again in
+    the same process it loads nothing (compile_cache.remembered)."""
     import threading
     from physarum_jax import compile_cache
     monkeypatch.setattr(compile_cache, "executable_dir", lambda: tmp_path / "executables")
@@ -439,9 +445,13 @@ def test_a_compacted_run_loads_its_next_bucket_in_the_background(small_arena, mo
                         lambda *a, **k: loads.append(threading.current_thread().name) or real(*a, **k))
     traced, real_lower = [], compile_cache.trace_and_lower
     monkeypatch.setattr(compile_cache, "trace_and_lower", lambda *a: traced.append(1) or real_lower(*a))
+    compile_cache.forget_loaded()   # as a new process: every program comes from the store
     _equal_runs(run(), first)
     assert not traced and len(loads) == len(stored)
     assert any(t.startswith("physarum-load") for t in loads)
+    del loads[:]
+    _equal_runs(run(), first)       # again in this process (a sweep's next chunk): nothing loaded
+    assert not traced and not loads
 
 
 def test_occlusion_changes_only_agents_near_walls(small_arena):
