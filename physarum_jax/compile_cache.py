@@ -9,8 +9,9 @@ this package's source, JAX's version and configuration, the devices, the model a
 argument signature (:func:`executable_key`).  A second identical command, or any later
 chunk, group or command with the same program, then loads it without tracing, and a
 compacted run loads its next bucket's program on a background thread (:func:`prefetch`).
-A program loaded or compiled once is kept for the rest of the process (:func:`remembered`),
-so a sweep's or a tuning run's later calls of ``run_batch`` load nothing at all.
+Where executables are stored, a program loaded or compiled once is also kept for the rest of
+the process (:func:`remembered`), so a sweep's or a tuning run's later calls of ``run_batch``
+load nothing at all (with the store off, or several processes, each call compiles as before).
 
 The folder is ``$PHYSARUM_JAX_CACHE`` if set (``off`` turns both caches off), else
 ``$XDG_CACHE_HOME/physarum-jax/xla`` (``~/.cache/physarum-jax/xla``); executables go to its
@@ -180,9 +181,10 @@ def prefetch(args, fingerprint) -> concurrent.futures.Future:
     on this project's CPU), which a run's next bucket then need not wait for.  A program this
     process holds already is not loaded again."""
     path = _entry(args, fingerprint)
-    if path is not None and remembered(path) is not None:
+    held = remembered(path) if path is not None else None
+    if held is not None:
         done = concurrent.futures.Future()
-        done.set_result(remembered(path))
+        done.set_result(held)
         return done
     return _LOADER.submit(_load, path)
 
