@@ -43,24 +43,33 @@ def counts_at(occ, cells, k, own=None):
     return at_cells(lambda o: window_count(o, k, own=own), lambda o: window_count(o, k, sliced=True), occ, cells)
 
 
-# Entries from which running_count scans: below it XLA:CPU's cumsum ran as fast and compiled
-# about 4x faster (docs/performance.md, Sessions 15 and 16).
-SCAN_MIN = 2048
+WORD = 32   # mask entries packed per uint32 word by running_count
 
 
 def running_count(mask):
-    """(n,) int32: how many of ``mask``'s (n,) entries up to and including each are True.  From
-    ``SCAN_MIN`` entries by ``associative_scan``: XLA:CPU lowers ``jnp.cumsum`` to a
-    ``reduce_window`` the length of the array, 2-3.6x slower at 2,304-52,000 entries.  Exact
-    either way, so the choice changes no result."""
-    m = mask.astype(jnp.int32)
-    return jnp.cumsum(m) if mask.shape[0] < SCAN_MIN else lax.associative_scan(jnp.add, m)
+    """(n,) int32: how many of ``mask``'s (n,) entries up to and including each are True.
+
+    How (speed only; docs/performance.md, Session 19): the mask packed into 32-bit words,
+    whose popcounts' running sum (n / 32 entries) gives each word's start, plus the popcount
+    of the word's bits up to the entry.  XLA:CPU ran ``jnp.cumsum`` (a ``reduce_window`` the
+    length of the array) and ``lax.associative_scan`` at 4-6 ns per entry, this at 0.7-1.1
+    (52,000 entries: 36 against 265 and 290 us), and the scan's levels were hundreds of HLO
+    instructions per use, which each program load parses.  Exact (integers)."""
+    n = mask.shape[0]
+    m = -(-n // WORD)
+    j = jnp.arange(WORD, dtype=jnp.uint32)
+    bits = jnp.pad(mask, (0, m * WORD - n)).reshape(m, WORD).astype(jnp.uint32)
+    words = jnp.sum(bits << j, axis=1, dtype=jnp.uint32)   # distinct bits: the sum is their OR
+    per_word = lax.population_count(words).astype(jnp.int32)
+    before = jnp.cumsum(per_word) - per_word
+    within = lax.population_count(words[:, None] & (jnp.uint32(0xFFFFFFFF) >> (WORD - 1 - j))).astype(jnp.int32)
+    return (before[:, None] + within).reshape(-1)[:n]
 
 
 def first_true(mask, size, fill):
     """``jnp.nonzero(mask, size=size, fill_value=fill)[0]`` ((size,) int32: the indices of the
     first ``size`` True entries in order, then ``fill``), by :func:`running_count` and one
-    scatter (jnp.nonzero makes two cumsums and a bincount: 1.6-3x slower on XLA:CPU)."""
+    scatter (jnp.nonzero makes two cumsums and a bincount)."""
     n = mask.shape[0]
     at = jnp.where(mask, running_count(mask) - 1, size)
     return jnp.full(size, fill, jnp.int32).at[at].set(jnp.arange(n, dtype=jnp.int32), mode="drop")
@@ -95,6 +104,13 @@ def pick_empty_neighbour(cells, occ, passable, u):
     return cells + off[k], n > 0
 
 
+def one_pass_if(need, f, value):
+    """``f()`` where ``need`` (a bool scalar), else ``value``: a while loop of at most one pass.
+    Under vmap it runs ``f`` only if some run of the batch needs it (a ``cond`` on a batched
+    predicate becomes a select that runs both branches), as the removal's loops do."""
+    return lax.while_loop(lambda c: c[1], lambda c: (f(), jnp.zeros((), bool)), (value, need))[0]
+
+
 def adapt_stage(*, step, agents, next_id, occ, passable, params, draws, window, claim, removal, own=None):
     """The step's population adaptation: division every ``division_interval`` steps, then
     removal every ``removal_interval`` (in the sequential order with ``removal="sequential"``,
@@ -119,14 +135,23 @@ def adapt_stage(*, step, agents, next_id, occ, passable, params, draws, window, 
 def divide(*, agents, next_id, occ, passable, params, draws, window, claim, own=None):
     """Division test (random numbers from ``draws.div_*`` keyed by the parents' ids).  Returns
     (agents, next_id, occ, n_lost).  ``own``: see :func:`counts_at`."""
-    pos, heading, ids, alive, moved = agents.pos, agents.heading, agents.ids, agents.alive, agents.moved
-    h, w = occ.shape
-    cap = alive.shape[0]
-    cells = cell_of(pos, w)
+    pos, ids, alive, moved = agents.pos, agents.ids, agents.alive, agents.moved
+    cells = cell_of(pos, occ.shape[1])
     n = counts_at(occ, cells, window, own)
     want = alive & moved & (n >= params.division_min) & (n <= params.division_max)
     target, found = pick_empty_neighbour(cells, occ, passable, to_uniform(agent_bits(draws.div_pick, ids)))
     contend = want & found
+    # Most division steps of a shrinking blob have no parent (most of Fig. 1's): then the rest
+    # changes nothing, and its claim, ranks and slot search are not run.
+    return one_pass_if(jnp.any(contend), lambda: _make_children(agents, next_id, occ, target, contend, draws, claim),
+                       (agents, next_id, occ, jnp.int32(0)))
+
+
+def _make_children(agents, next_id, occ, target, contend, draws, claim):
+    """:func:`divide` on from its contending parents and their target cells."""
+    pos, heading, ids, alive, moved = agents.pos, agents.heading, agents.ids, agents.alive, agents.moved
+    h, w = occ.shape
+    cap = alive.shape[0]
     won, claimed = CLAIMS[claim](target, priorities(draws.div_claim, ids), contend, h * w)
     # ``claimed`` is exactly the children's cells, so its running count ranks them in lattice order.
     rank = (running_count(claimed) - 1)[target]

@@ -117,6 +117,38 @@ def test_division_needs_an_empty_passable_neighbour():
     assert np.asarray(out[2]).sum() == 1 and int(out[5]) == 0
 
 
+def test_division_batched_with_and_without_parents_equals_each_alone():
+    """Division skips its claim and placement where no agent would divide (a one-pass while
+    loop, population.one_pass_if); under vmap a batch runs them if any run has parents.  A
+    batch of a run with parents, one without (nobody moved) and one of a crowd equals each
+    run divided alone, leaf for leaf."""
+    from physarum_jax.rng import Draws
+    shape, cap = (30, 30), 40
+    lone = [(5, 5), (24, 6)]
+    crowd = [(x, y) for y in range(18, 22) for x in range(18, 22)]
+    runs = [(lone + crowd, True), (lone + crowd, False), (crowd, True)]
+    d = Draws(*([jnp.uint32(0)] * 4), *jnp.array([7, 8, 9], jnp.uint32), jnp.uint32(0))
+
+    def one(pos, alive, moved, occ):
+        agents = Agents(pos=pos, heading=jnp.zeros((2, cap)), ids=jnp.arange(cap, dtype=jnp.uint32), alive=alive,
+                        moved=moved)
+        a, nid, o, lost = divide(agents=agents, next_id=jnp.uint32(100), occ=occ, passable=jnp.ones(shape, bool),
+                                 params=P, draws=d, window=9, claim="scatter")
+        return a, nid, o, lost
+
+    args = []
+    for cells, moved in runs:
+        pos, alive = _agents(cells, 30, cap)
+        args.append((pos, alive, alive & moved, _occ(cells, shape)))
+    alone = [jax.jit(one)(*a) for a in args]
+    together = jax.jit(jax.vmap(one))(*[jnp.stack(x) for x in zip(*args)])
+    assert [int(np.asarray(r[0].alive).sum()) for r in alone] == [len(lone) + len(crowd) + 2, len(lone) + len(crowd),
+                                                                  len(crowd)]
+    for b, r in enumerate(alone):
+        for x, y in zip(jax.tree_util.tree_leaves(r), jax.tree_util.tree_leaves(together)):
+            assert np.array_equal(np.asarray(x), np.asarray(y)[b])
+
+
 def _dense_block(seed, density, size=30):
     """Agents on a random ``density`` fill of a (size - 6)-square block: many over the limit."""
     from physarum_jax.rng import priorities
@@ -171,13 +203,15 @@ def test_sequential_removal_under_vmap_mixes_the_buffer_and_every_slot():
         assert np.array_equal(np.asarray(a[b])[:len(keep)], keep) and np.array_equal(np.asarray(o[b]), oc)
 
 
-@pytest.mark.parametrize("n, size, p", [(1, 1, 0.5), (37, 5, 0.3), (37, 37, 0.3), (37, 60, 1.0), (1000, 16, 0.0),
+@pytest.mark.parametrize("n, size, p", [(1, 1, 0.5), (31, 31, 1.0), (32, 8, 0.5), (33, 33, 1.0), (37, 5, 0.3),
+                                        (37, 37, 0.3), (37, 60, 1.0), (64, 64, 0.5), (1000, 16, 0.0),
                                         (1000, 1000, 0.02), (2047, 100, 0.5), (2048, 2048, 0.5),
-                                        (5000, 300, 0.9)])
+                                        (5000, 300, 0.9), (52000, 600, 0.01)])
 def test_first_true_and_running_count_equal_numpy(n, size, p):
     """The prefix count and index selection (population.running_count, first_true) are
-    np.cumsum and np.nonzero(size=, fill_value=) exactly, below SCAN_MIN (cumsum) and from it
-    (the scan), including too few and too many True entries for ``size``."""
+    np.cumsum and np.nonzero(size=, fill_value=) exactly: within a word, across word
+    boundaries (32 entries a word), a last word part-filled, none, all and a lattice's worth of
+    entries, and too few and too many True entries for ``size``."""
     from physarum_jax.population import first_true, running_count
     mask = np.random.default_rng(n + size).random(n) < p
     assert np.array_equal(np.asarray(running_count(jnp.asarray(mask))), np.cumsum(mask))
