@@ -11,6 +11,30 @@ from jax import lax
 from .params import scheduled
 
 
+def pad(x, widths, mode="constant", fill=0):
+    """``jnp.pad(x, widths)`` with ``fill`` (``mode="constant"``) or ``mode="symmetric"``, as a
+    concatenation of its parts.  ``widths``: an int for every side, or (before, after) per axis.
+
+    How (speed only; docs/performance.md, Session 20): XLA:CPU ran a pad computed into a
+    buffer of its own (one read at agents' cells, a gather) at up to 2 ns per element, and
+    its concatenation 3x faster.  Fused into a consumer that reads k shifted slices along the
+    minor axis, though, a concatenation costs a branch per read: the row pass of
+    :func:`window_sum` keeps ``jnp.pad``."""
+    widths = [(widths, widths)] * x.ndim if isinstance(widths, int) else widths
+    for axis, (before, after) in enumerate(widths):
+        if before == after == 0:
+            continue
+        n = x.shape[axis]
+        if mode == "symmetric":
+            parts = [lax.rev(lax.slice_in_dim(x, 0, before, axis=axis), (axis,)), x,
+                     lax.rev(lax.slice_in_dim(x, n - after, n, axis=axis), (axis,))]
+        else:
+            side = lambda m: jnp.full(x.shape[:axis] + (m,) + x.shape[axis + 1:], fill, x.dtype)  # noqa: E731
+            parts = [side(before), x, side(after)]
+        x = jnp.concatenate([q for q in parts if q.shape[axis]], axis)
+    return x
+
+
 def _slices_reduce(x, k, axis, op=jnp.add):
     """``op`` over the k shifted slices of ``x`` (padded by k // 2 on each side of ``axis``)
     along ``axis``, in the window's order, as a ``reduce_window`` applies it: for sums the
@@ -35,12 +59,12 @@ def window_sum(x, k, mirror=False, own=None):
     r = k // 2
     mode = "symmetric" if mirror else "constant"
     if own:
-        cols = own(lambda a: _slices_reduce(jnp.pad(a, ((r, r), (0, 0)), mode=mode), k, 0), x)
+        cols = own(lambda a: _slices_reduce(pad(a, ((r, r), (0, 0)), mode), k, 0), x)
     else:
         zero = np.zeros((), x.dtype)   # a constant: reverse-mode autodiff needs a known init value
-        padded = jnp.pad(x, ((r, r), (0, 0)), mode=mode) if mirror else x
+        padded = pad(x, ((r, r), (0, 0)), mode) if mirror else x
         cols = lax.reduce_window(padded, zero, lax.add, (k, 1), (1, 1), "VALID" if mirror else ((r, r), (0, 0)))
-    return _slices_reduce(jnp.pad(cols, ((0, 0), (r, r)), mode=mode), k, 1)
+    return _slices_reduce(jnp.pad(cols, ((0, 0), (r, r)), mode=mode), k, 1)   # jnp.pad: see pad
 
 
 def window_count(occ, k, sliced=False, own=None):
@@ -59,7 +83,7 @@ def window_count(occ, k, sliced=False, own=None):
 def window_reduce(x, k, op, fill):
     """``op`` (associative, commutative) over the k x k window around each cell of ``x``, as
     k shifted slices per axis; off the lattice counts as ``fill``.  For exact (integer) ops."""
-    rows = _slices_reduce(jnp.pad(x, k // 2, constant_values=fill), k, 0, op)
+    rows = _slices_reduce(pad(x, k // 2, fill=fill), k, 0, op)
     return _slices_reduce(rows, k, 1, op)
 
 
@@ -111,7 +135,25 @@ def obstacle_stimulus(geom, occ, params, step, k, box, unit="px", own=None):
 
     # The box's stimulus in a buffer of its own (``own``): fused into the padded lattice add,
     # the window's row pass ran inside that pad's bounds checks (2-3 % of Fig. 7's small step).
-    return jnp.pad(own(local, occ, params) if own else local(occ, params), ((ys, h - ye), (xs, w - xe)))
+    return pad(own(local, occ, params) if own else local(occ, params), ((ys, h - ye), (xs, w - xe)))
+
+
+def active_sources(labels, active):
+    """(H, W) bool: the px of the sources that ``active`` ((S,) bool, source k at index k - 1)
+    marks, from ``labels`` ((H, W) int32: 0 none, k = source k).
+
+    How (speed only; docs/performance.md, Session 20): ``active`` packed into 32-bit words,
+    each px shifts its source's word by its label, elementwise.  XLA:CPU ran the table lookup
+    ``active[labels]`` as a gather at every px, a fifth of the step at few agents.  A shift by
+    32 or more gives 0 (XLA's rule), so label 0 (shift 2**32 - 1) and another word's labels
+    read nothing."""
+    lab = (labels - 1).astype(jnp.uint32)
+    out = jnp.zeros(labels.shape, bool)
+    for j in range(0, active.shape[0], 32):
+        part = active[j:j + 32].astype(jnp.uint32)
+        word = jnp.sum(part << jnp.arange(part.shape[0], dtype=jnp.uint32), dtype=jnp.uint32)  # distinct bits
+        out = out | ((word >> (lab - jnp.uint32(j))) & 1).astype(bool)
+    return out
 
 
 def project(trail, geom, occ, params, step, exposure_window, exposure_box=(), exposure_unit="px", own=None):
@@ -119,8 +161,8 @@ def project(trail, geom, occ, params, step, exposure_window, exposure_box=(), ex
     ``exposure_box`` (static): the box round the exposure-mode obstacles (Static.exposure_box);
     () skips them, for arenas that have none.  ``exposure_unit``: Static.exposure_unit.
     ``own``: the step's fusion boundary, for the exposure window (:func:`window_sum`)."""
-    active = jnp.concatenate([jnp.zeros(1, bool), step < params.events.source_off])
-    trail = trail + jnp.where(active[params.source_labels], params.source_strength, 0.0)
+    active = active_sources(params.source_labels, step < params.events.source_off)
+    trail = trail + jnp.where(active, params.source_strength, 0.0)
     wall_f = scheduled(params.wall_factor, params.events.wall_step, params.events.wall_factor, step)
     trail = trail + geom.wall_edge * (params.wall_strength * wall_f)
     if not exposure_box:

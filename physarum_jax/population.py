@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from .field import window_count, window_reduce
+from .field import pad, window_count, window_reduce
 from .motion import CLAIMS, cell_of
 from .rng import ID_LIMIT, NO_PRIORITY, agent_bits, priorities, random_directions, streams, to_uniform
 from .state import Agents
@@ -84,7 +84,7 @@ def set_cells(occ, cells, where, value):
 
 def empty_neighbour_masks(occ, passable):
     """(H, W) int32: bit k set where neighbour NEIGHBOURS[k] is on the lattice, passable and empty."""
-    empty = jnp.pad(passable & ~occ, 1)
+    empty = pad(passable & ~occ, 1)
     h, w = occ.shape
     m = jnp.zeros((h, w), jnp.int32)
     for k, (dx, dy) in enumerate(NEIGHBOURS):

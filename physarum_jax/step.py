@@ -17,10 +17,11 @@ from .state import Geometry, State, init_state, make_geometry, obstacle_box
 class fusion_boundary:   # noqa: N801 - used as the function ``own``
     """``own(f, *args)``: ``f(*args)`` computed into a buffer of its own when ``on``, else
     plainly; ``bool(own)`` says which (field.window_sum picks its pass by it).  XLA:CPU
-    otherwise fuses an elementwise producer into each gather that reads it: the field
-    (projection, deposit) is recomputed per sensor read, and a gather whose indices are
-    computed in its own loop runs several times slower than one reading them from memory
-    (docs/performance.md).  A ``cond`` on the step counter, which is never batched, is a fusion
+    otherwise fuses an elementwise producer into each gather that reads it: a gather whose
+    indices are computed in its own loop runs several times slower than one reading them
+    from memory (docs/performance.md).  The field after projection and deposit needs no
+    boundary of its own: diffusion's column pass reads it through one, so XLA computes it
+    once, in one pass, and the sensor gathers read that buffer.  A ``cond`` on the step counter, which is never batched, is a fusion
     boundary that survives vmap (``optimization_barrier`` is removed before fusion on CPU)."""
 
     def __init__(self, step, on):
@@ -54,7 +55,7 @@ def make_step(static: Static, geom: Geometry):
         agents, occ, entered = motion.motor_stage(
             agents=state.agents, occ=state.occ, passable=geom.passable, step_size=p.step_size, draws=d,
             claim=static.claim, rounds=static.claim_rounds, own=own)
-        trail = own(field.deposit, trail, entered, p.deposit)
+        trail = field.deposit(trail, entered, p.deposit)
         agents = sensing.sensory_stage(trail=trail, agents=agents, params=p, draws=d, edge=static.edge, own=own,
                                        clear=see_through(geom, static.occluders), occlusion=static.occlusion_samples)
         trail = field.diffuse(trail, p.damping, static.diffusion_window, static.edge, geom.absorbing,

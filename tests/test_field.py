@@ -213,3 +213,28 @@ def test_diffusion_window_sum_equals_reduce_window_bit_for_bit(edge, own):
         want = _reduce_window_sum(jnp.asarray(x), k, edge == "mirror") * (0.9 / (k * k))
         got = field.diffuse(jnp.asarray(x), 0.9, k, edge, own=own)
         assert np.asarray(want).tobytes() == np.asarray(got).tobytes()
+
+
+@pytest.mark.parametrize("mode", ["constant", "symmetric"])
+def test_pad_by_concatenation_equals_numpy_pad(mode):
+    """field.pad (a concatenation of parts) equals np.pad for every side width, dtype and fill."""
+    rng = np.random.default_rng(3)
+    for dtype, fill in ((np.float32, 0), (np.uint32, 2 ** 32 - 1), (np.bool_, False), (np.uint8, 0)):
+        x = rng.integers(0, 200, (6, 9)).astype(dtype)
+        for widths in (1, 4, ((2, 0), (0, 3)), ((0, 0), (5, 5)), ((6, 6), (1, 2)), ((0, 0), (0, 0))):
+            want = (np.pad(x, widths, mode="symmetric") if mode == "symmetric"
+                    else np.pad(x, widths, constant_values=fill))
+            got = np.asarray(field.pad(jnp.asarray(x), widths, mode, fill))
+            assert got.dtype == x.dtype and np.array_equal(got, want), (dtype, widths)
+
+
+@pytest.mark.parametrize("n_sources", [1, 5, 31, 32, 33, 64, 70])
+def test_active_sources_equals_the_table_lookup(n_sources):
+    """The packed-word test of each px's source equals ``[False, *active][labels]``, across
+    word boundaries (sources 32 and 33 lie in different words)."""
+    rng = np.random.default_rng(n_sources)
+    labels = rng.integers(0, n_sources + 1, (17, 23)).astype(np.int32)
+    for active in (rng.random(n_sources) < 0.5, np.ones(n_sources, bool), np.zeros(n_sources, bool)):
+        want = np.concatenate([[False], active])[labels]
+        got = np.asarray(field.active_sources(jnp.asarray(labels), jnp.asarray(active)))
+        assert np.array_equal(got, want)
