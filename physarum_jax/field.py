@@ -144,15 +144,16 @@ def active_sources(labels, active):
 
     How (speed only; docs/performance.md, Session 20): ``active`` packed into 32-bit words,
     each px shifts its source's word by its label, elementwise.  XLA:CPU ran the table lookup
-    ``active[labels]`` as a gather at every px, a fifth of the step at few agents.  A shift by
-    32 or more gives 0 (XLA's rule), so label 0 (shift 2**32 - 1) and another word's labels
-    read nothing."""
+    ``active[labels]`` as a gather at every px, a fifth of the step at few agents.  Label 0
+    (as uint32, 2**32 - 1 after the -1) and another word's labels are past the word's 32
+    bits, so they read nothing."""
     lab = (labels - 1).astype(jnp.uint32)
     out = jnp.zeros(labels.shape, bool)
     for j in range(0, active.shape[0], 32):
         part = active[j:j + 32].astype(jnp.uint32)
         word = jnp.sum(part << jnp.arange(part.shape[0], dtype=jnp.uint32), dtype=jnp.uint32)  # distinct bits
-        out = out | ((word >> (lab - jnp.uint32(j))) & 1).astype(bool)
+        shift = lab - jnp.uint32(j)
+        out = out | ((shift < 32) & ((word >> jnp.minimum(shift, 31)) & 1).astype(bool))
     return out
 
 
