@@ -25,6 +25,9 @@ def pad(x, widths, mode="constant", fill=0):
         if before == after == 0:
             continue
         n = x.shape[axis]
+        if mode == "symmetric" and max(before, after) > n:   # reflected more than once: rare, left to jnp.pad
+            x = jnp.pad(x, [(0, 0)] * axis + [(before, after)] + [(0, 0)] * (x.ndim - axis - 1), mode="symmetric")
+            continue
         if mode == "symmetric":
             parts = [lax.rev(lax.slice_in_dim(x, 0, before, axis=axis), (axis,)), x,
                      lax.rev(lax.slice_in_dim(x, n - after, n, axis=axis), (axis,))]

@@ -221,7 +221,7 @@ def test_pad_by_concatenation_equals_numpy_pad(mode):
     rng = np.random.default_rng(3)
     for dtype, fill in ((np.float32, 0), (np.uint32, 2 ** 32 - 1), (np.bool_, False), (np.uint8, 0)):
         x = rng.integers(0, 200, (6, 9)).astype(dtype)
-        for widths in (1, 4, ((2, 0), (0, 3)), ((0, 0), (5, 5)), ((6, 6), (1, 2)), ((0, 0), (0, 0))):
+        for widths in (1, 4, ((2, 0), (0, 3)), ((0, 0), (5, 5)), ((6, 6), (1, 2)), ((0, 0), (0, 0)), ((8, 13), (0, 11))):
             want = (np.pad(x, widths, mode="symmetric") if mode == "symmetric"
                     else np.pad(x, widths, constant_values=fill))
             got = np.asarray(field.pad(jnp.asarray(x), widths, mode, fill))
