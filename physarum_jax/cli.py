@@ -1,16 +1,22 @@
 """Command line: ``physarum-jax run | plan | optimum | reproduce | bench | sweep | study | tune``."""
 from __future__ import annotations
 
-import argparse
-import json
-import math
-import os
+import signal
 import sys
-from pathlib import Path
 
-import numpy as np
+from .errors import INTERRUPTED, InputError, on_sigint
 
-from .errors import INTERRUPTED, InputError
+if __name__ == "__main__":   # ``python -m physarum_jax.cli``: Ctrl-C taken over before NumPy's import, as console.py does
+    signal.signal(signal.SIGINT, on_sigint)
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import os  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
 from .io import OutputLock, check_out
 
 

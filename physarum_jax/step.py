@@ -21,8 +21,9 @@ class fusion_boundary:   # noqa: N801 - used as the function ``own``
     indices are computed in its own loop runs several times slower than one reading them
     from memory (docs/performance.md).  The field after projection and deposit needs no
     boundary of its own: diffusion's column pass reads it through one, so XLA computes it
-    once, in one pass, and the sensor gathers read that buffer.  A ``cond`` on the step counter, which is never batched, is a fusion
-    boundary that survives vmap (``optimization_barrier`` is removed before fusion on CPU)."""
+    once, in one pass, and the sensor gathers read that buffer.  A ``cond`` on the step
+    counter, which is never batched, is a fusion boundary that survives vmap
+    (``optimization_barrier`` is removed before fusion on CPU)."""
 
     def __init__(self, step, on):
         self.step, self.on = step, on
