@@ -589,6 +589,5 @@ def main(argv=None):
     return 0
 
 
-if __name__ == "__main__":
-    from physarum_jax.console import main as console_main
-    sys.exit(console_main())
+if __name__ == "__main__":   # the handler is installed at the top; console.main would import this module again
+    sys.exit(main())
