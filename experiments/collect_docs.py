@@ -1,4 +1,5 @@
-"""Copy what the README shows from results/ (ignored by git) into docs/ (committed).
+"""Copy what the docs show from results/ (ignored by git) into docs/ (committed), and write
+the parameter tables of docs/model.md from the code.
 
     python experiments/collect_docs.py [--results results] [--docs docs]
 """
@@ -7,12 +8,25 @@ import shutil
 from pathlib import Path
 
 
+BEGIN, END = "<!-- parameter-tables:begin -->", "<!-- parameter-tables:end -->"
+
+
+def with_parameter_tables(text):
+    """docs/model.md's text with the block between the markers made from physarum_jax.params."""
+    from physarum_jax.params import parameter_tables
+    head, rest = text.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    return f"{head}{BEGIN}\n\n{parameter_tables()}\n{END}{tail}"
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--results", default="results")
     ap.add_argument("--docs", default="docs")
     a = ap.parse_args()
     res, docs = Path(a.results), Path(a.docs)
+    model = docs / "model.md"
+    model.write_text(with_parameter_tables(model.read_text()))
     (docs / "figures").mkdir(parents=True, exist_ok=True)
     (docs / "results" / "repro").mkdir(parents=True, exist_ok=True)
     for d in sorted((res / "repro").glob("fig*")):

@@ -5,7 +5,7 @@
 
 Each variant runs the same seeds on each arena: the figure arenas at their figure's length,
 generated arenas (``gen:KIND:SEED``, physarum_jax.generate) and Moving AI maps
-(``map:NAME``, from ../shared/benchmarks, with the query of ``MAP_QUERIES``) for
+(``map:NAME``, from benchmarks/movingai, with the query of ``MAP_QUERIES``) for
 ``--gen-steps``.  Variants:
 
 - ``seq``: the sequential engine (reference.py, compiled); ``seq:vacated=closed`` and
@@ -28,8 +28,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-BENCH = ROOT.parent / "shared" / "benchmarks" / "movingai"
-# The query on arena2 (x, y cells).
+BENCH = ROOT / "benchmarks" / "movingai"
+# A long query across arena2 (x, y cells).
 MAP_QUERIES = {"arena2": ((238, 56), (159, 124))}
 
 

@@ -1,6 +1,6 @@
 """Accuracy and speed of the geodesic optimum against the independent benchmarks.
 
-    python experiments/geodesic_accuracy.py [--benchmarks ../shared/benchmarks] [--out results/geodesic.json]
+    python experiments/geodesic_accuracy.py [--benchmarks benchmarks] [--out results/geodesic.json]
 
 Octile: every scenario of every Moving AI map.  Euclidean: every Anya/Polyanya query
 (Polyanya's length is the reference; the README explains why)."""
@@ -18,7 +18,7 @@ from physarum_jax.stats.geodesic import FreeSpace, octile_distances
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--benchmarks", default=str(Path(__file__).resolve().parents[2] / "shared" / "benchmarks"))
+    ap.add_argument("--benchmarks", default=str(Path(__file__).resolve().parents[1] / "benchmarks"))
     ap.add_argument("--out", default="results/geodesic.json")
     ap.add_argument("--octile-maps", help="comma list of Moving AI map stems (default: all)")
     ap.add_argument("--no-euclidean", action="store_true")

@@ -1,4 +1,4 @@
-"""The planner on arenas it was not drawn for: path found, length ratio, convergence, holding.
+"""The planner on arenas nobody drew for it: path found, length ratio, convergence, holding.
 
     python experiments/planner.py --arenas gen:rooms:0,gen:pillars:1,map:arena2:16:0
         [--max-steps 8000] [--every 100] [--seeds 1] [--scale 1] [--param k=v ...]
@@ -8,7 +8,7 @@ Arena specs:
 
 - ``gen:KIND:SEED``: a generated arena (physarum_jax.generate), its own two sources;
 - ``fig:NAME``: a figure arena of the paper (its first two sources);
-- ``map:NAME:K:SEED``: K scenarios of ../shared/benchmarks/movingai/NAME.map.scen with
+- ``map:NAME:K:SEED``: K scenarios of benchmarks/movingai/NAME.map.scen with
   optimal length >= 100, sampled with numpy's default_rng(SEED), all K in one vmapped batch;
 - ``genmap:KIND:SEED:D[:HxW[:qK]]``: a generated arena (160x240 px unless HxW) reduced D-fold
   into a Moving AI map (a cell is free iff most of its D x D block is free; obstacles become
@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-BENCH = ROOT.parent / "shared" / "benchmarks" / "movingai"
+BENCH = ROOT / "benchmarks" / "movingai"
 
 
 def arena_batches(spec, scale, source_radius, islands="auto", exposure_min_width=0.0):

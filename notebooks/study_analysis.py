@@ -129,9 +129,9 @@ plt.show()
 # ## 4. The planner on the Moving AI benchmark maps
 #
 # The committed results of `experiments/planner.py` (docs/results/planner/, one seed per
-# query; the README's Planner section gives the commands).  These are read, not re-run here:
-# the 512 x 512 maps take hours on a CPU.  The "planner" preset changed between sessions, so
-# each file (one preset version on one set) is its own row, never pooled with another.
+# query; docs/planner.md gives the commands).  These are read, not re-run here:
+# the 512 x 512 maps take hours on a CPU.  Each file is one preset on one query set
+# (docs/results/README.md says which), its own row, never pooled with another.
 
 # %%
 def query_set(spec):
@@ -151,7 +151,7 @@ table = plans.groupby(["set", "file", "preset"]).agg(
     runs=("path_found", "size"), path_found=("path_found", "mean"),
     median_ratio=("length_ratio", "median"), converged=("converged", "mean")).round(3)
 print(table.to_string())
-# One curve per file; the README's test table says which file is which session's preset.
+# One curve per file; docs/results/README.md says which preset and commit each file holds.
 fig, ax = plt.subplots(figsize=(6, 3.5))
 for (s, f), g in plans.dropna(subset=["length_ratio"]).groupby(["set", "file"]):
     ax.plot(np.sort(g["length_ratio"]), np.arange(1, len(g) + 1) / len(g), drawstyle="steps-post", label=f"{s}: {f}")

@@ -74,7 +74,7 @@ def per_device(advance, mesh, axes):
     instead, the sequential removal's while loops (population.remove) test their condition over
     the whole batch, an all-reduce at every test that makes the devices wait for each other:
     Fig. 1's step at 2,304 slots on 2 host devices took 0.81 against 0.92 ms, with the same
-    bits (docs/performance.md, Session 18)."""
+    bits (docs/performance.md, *How the stages are made fast*)."""
     spec = lambda ax: P("batch") if ax == 0 else P()  # noqa: E731
     state = jax.tree_util.tree_map(spec, axes, is_leaf=lambda x: x is None)
     frames = P(None, "batch")   # snapshots are (n, B, ...); t is the same on every device

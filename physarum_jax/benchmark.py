@@ -1,6 +1,6 @@
 """Throughput benchmark: agent-steps per second of the full model, every mechanism on.
 
-    python experiments/benchmark.py [--quick] [--json FILE]      (also: physarum-jax bench)
+    physarum-jax bench [--quick] [--json FILE] [--cases a,b,c,gpu,run] [--claims scatter,sort]
 
 Cases: (a) one run, 416x416 lattice, 70k agents; (b) one run, 200x200, 24k agents;
 (c) vmapped batches of 8 and 32 seeds on 200x200 with 24k agents; each with the scatter-min
@@ -35,6 +35,7 @@ from .cli import bench_arguments
 from .compile_cache import forget_loaded
 from .errors import InputError
 from .io import write_json
+from .manifest import environment
 from .reference import SequentialModel, has_compiler
 from .reproduce import arena_path
 from .step import Model
@@ -168,6 +169,11 @@ def run(args):
     wanted = [c for k in args.cases.split(",") for c in cases[k]]
     dev = jax.devices()[0]
     machine = f"{platform.processor() or platform.machine()}, {jax.device_count()}x {dev.device_kind}"
+    env = environment()
+    # The conditions of every number: code, versions, processor, date.
+    conditions = {"commit": env["git_commit"], "jax": env["versions"]["jax"], "jaxlib": env["versions"]["jaxlib"],
+                  "cpu": env["cpu"], "cores": env["cores"], "device_kind": dev.device_kind,
+                  "date": time.strftime("%Y-%m-%d", time.gmtime())}
     arenas, plan = {}, []
     for name, size, agents, batch in wanted:
         arena = arenas.setdefault((size, agents), bench_arena(size, agents))
@@ -176,20 +182,20 @@ def run(args):
     results = []
     if "run" in args.cases.split(","):
         for row in time_runs(1, args.quick):
-            row.update(machine=machine, backend=jax.default_backend(), host_devices=jax.device_count())
+            row.update(machine=machine, backend=jax.default_backend(), host_devices=jax.device_count(), **conditions)
             results.append(row)
             print(json.dumps(row), flush=True)
     for ((name, size, agents, batch, claim), _), r in zip(plan, time_cases([p[1] for p in plan], repeats)):
         row = {"case": name, "lattice": f"{size}x{size}", "agents": agents, "batch": batch, "claim": claim,
                "steps": steps, "repeats": repeats, "machine": machine, "backend": jax.default_backend(),
-               "host_devices": jax.device_count(), **r}
+               "host_devices": jax.device_count(), **conditions, **r}
         results.append(row)
         print(json.dumps({k: v for k, v in row.items() if k != "repeat_rates"}), flush=True)
     ref_arena = arenas.get((200, 24000)) or bench_arena(200, 24000)
     ref = time_reference(ref_arena, 20 if args.quick else 300)
     results.append({"case": "sequential_reference", "lattice": "200x200", "agents": 24000, "batch": 1,
                     "claim": "sequential (numba)" if has_compiler() else "sequential (interpreted)",
-                    "agent_steps_per_s": ref, "compile_s": 0.0, "machine": machine})
+                    "agent_steps_per_s": ref, "compile_s": 0.0, "machine": machine, **conditions})
     print(json.dumps(results[-1]), flush=True)
     for r in results[:-1]:
         if "agent_steps_per_s" in r:

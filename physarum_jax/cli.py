@@ -326,6 +326,17 @@ def _int(text):
     return v
 
 
+UNTIL = ("steps", "converged")   # run and plan: run every step of the budget, or stop once converged
+
+
+def _until(text):
+    """``--until``: one vocabulary for run and plan; plan's older ``max-steps`` still reads as ``steps``."""
+    if text == "max-steps":
+        print("physarum-jax: warning: --until max-steps is now --until steps", file=sys.stderr)
+        return "steps"
+    return text
+
+
 def _version():
     from importlib.metadata import PackageNotFoundError, version
     try:
@@ -343,7 +354,7 @@ def build_parser():
                    help="split the CPU into N XLA devices (accepted anywhere; default: one per core)")
     p.add_argument("--coordinator", metavar="HOST:PORT",
                    help="several processes (jax.distributed): process 0's address; with --num-processes and "
-                        "--process-id, accepted anywhere; each process runs the same command (README, Devices)")
+                        "--process-id, accepted anywhere; each process runs the same command (docs/cli.md)")
     p.add_argument("--num-processes", metavar="N", help="several processes: how many")
     p.add_argument("--process-id", metavar="K", help="several processes: this one's rank, 0 .. N-1")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -367,7 +378,7 @@ def build_parser():
                    help="claim kernel of the parallel engine (identical winners)")
     r.add_argument("--occlusion", type=_int, default=0, metavar="N",
                    help="sensors do not see through walls, each ray sampled at N points (default 0: they "
-                        "do, as Jones's; README, Model notes)")
+                        "do, as Jones's; docs/model.md)")
     r.add_argument("--occluders", choices=["all", "edge"], default="all",
                    help="with --occlusion: every impassable px blocks a sensor's view (default), or only "
                         "walls joined to the lattice edge")
@@ -377,11 +388,11 @@ def build_parser():
     r.add_argument("--start", help="X,Y source cell (for .map arenas)")
     r.add_argument("--goal", help="X,Y source cell (for .map arenas)")
     r.add_argument("--source-radius", type=_int, default=None,
-                   help="px radius of the source discs of --start/--goal on a .map ")
+                   help="px radius of the source discs of --start/--goal on a .map (default 3)")
     r.add_argument("--compaction", choices=["on", "off"], default="on",
                    help="re-pack the batch into smaller capacity buckets as the blob shrinks (results do not "
                         "depend on it)")
-    r.add_argument("--until", choices=["steps", "converged"], default="steps",
+    r.add_argument("--until", type=_until, choices=UNTIL, default="steps",
                    help="run all --steps (default), or stop once every seed's path has converged "
                         "(plan's rule; --steps is then the budget)")
     r.add_argument("--restart", action="store_true", help="discard the folder's checkpoint and start again")
@@ -402,20 +413,22 @@ def build_parser():
     q.add_argument("--seed0", type=_int, default=0, help="first seed")
     q.add_argument("--max-steps", type=_int, default=12000, help="step budget per run")
     q.add_argument("--every", type=_int, default=100, help="snapshot interval")
-    q.add_argument("--until", choices=["converged", "max-steps"], default="converged",
-                   help="stop when every run's path has converged (default) or run to --max-steps")
-    q.add_argument("--source-radius", type=_int, default=3, help="px radius of the query source discs ")
+    q.add_argument("--until", type=_until, choices=UNTIL, default="converged",
+                   help="stop when every run's path has converged (default), or run all --max-steps "
+                        "(steps; the older word max-steps is accepted)")
+    q.add_argument("--source-radius", type=_int, default=3, help="px radius of the query source discs")
     q.add_argument("--scale", default=None,
                    help="lattice px per map cell: a .map drawn k x k px per cell, or 1/n: n x n cells per "
-                        "px (lengths still in map cells, the optimum measured on the map), or auto (from "
-                        "the map's corridor width); default: the preset's (paper: 1)")
+                        "px (lengths still in map cells, the optimum measured on the map), or auto (1/2 where "
+                        "half the free space lies in open discs 40 cells across, else the least k that makes "
+                        "corridors 20 px wide, at most 2; docs/planner.md); default: the preset's (paper: 1)")
     q.add_argument("--preset", choices=["paper", "planner"], default="paper",
                    help="paper: the appendix's values; planner: walls as field sinks that sensors do not "
-                        "see through, and --scale auto (README, Planner)")
+                        "see through, and --scale auto (docs/planner.md)")
     q.add_argument("--islands", choices=["wall", "exposure", "auto"], default=None,
                    help="a .map's blocked cells not joined to its border: wall, exposure obstacles that "
                         "repel once uncovered, as in Fig. 7, or auto (exposure on a map drawn at a scale "
-                        "1/n, else wall); default: the preset's (paper: wall, planner: auto; README, Planner)")
+                        "1/n, else wall); default: the preset's (paper: wall, planner: auto; docs/planner.md)")
     q.add_argument("--occlusion", type=_int, default=None, metavar="N",
                    help="sensors do not see through walls, each ray sampled at N points (0: they do, as "
                         "Jones's); default: the preset's")
@@ -446,7 +459,7 @@ def build_parser():
     r.add_argument("--out", help="output folder (default results/repro, results/repro-quick with --quick)")
     r.add_argument("--quick", action="store_true", help="fewer seeds, for a quick check of every figure")
     r.add_argument("--smoke", action="store_true", help="100 steps per figure: checks the pipeline only")
-    r.add_argument("--quiet", action="store_true")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_lazy("reproduce", "_cmd"))
 
     b = sub.add_parser("bench", help="throughput benchmark (agent-steps/s)")
@@ -454,10 +467,10 @@ def build_parser():
     b.set_defaults(func=_lazy("benchmark", "run"))
 
     w = sub.add_parser("sweep", help="run a parameter sweep from a TOML spec")
-    w.add_argument("spec")
-    w.add_argument("--out", required=True)
+    w.add_argument("spec", help="sweep spec (TOML): arena, steps, seeds, [params], [grid] and/or [random]")
+    w.add_argument("--out", required=True, help="output folder (an interrupted sweep resumes there)")
     w.add_argument("--chunk", type=_int, help="runs per compiled batch (default: from memory_gb)")
-    w.add_argument("--quiet", action="store_true")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=_lazy("sweep", "_cmd"))
 
     t = sub.add_parser("study", help="seed-to-seed variability of a sweep's metrics (t and BCa intervals)",
@@ -465,14 +478,14 @@ def build_parser():
     t.add_argument("results", help="results.csv of a sweep, or a sweep spec (.toml) to run first")
     t.add_argument("--out", help="output folder (needed when running a spec)")
     t.add_argument("--width", type=float, help="target CI width (default 10 %% of each mean)")
-    t.add_argument("--level", type=float, default=0.95)
+    t.add_argument("--level", type=float, default=0.95, help="confidence level of the intervals")
     t.add_argument("--metric", action="append", help="metric column(s); default all")
     t.set_defaults(func=_lazy("studies", "_cmd"))
 
     u = sub.add_parser("tune", help="evolution-strategies tuning of parameters (optax)")
-    u.add_argument("spec")
-    u.add_argument("--out", required=True)
-    u.add_argument("--quiet", action="store_true")
+    u.add_argument("spec", help="tuning spec (TOML): arena, steps, generations, [tune] ranges")
+    u.add_argument("--out", required=True, help="output folder")
+    u.add_argument("--quiet", action="store_true", help="no progress bar")
     u.set_defaults(func=_lazy("tune", "_cmd"))
     return p
 
@@ -498,7 +511,7 @@ _DISTRIBUTED = ("--coordinator", "--num-processes", "--process-id")
 
 def _host_devices(argv):
     """``--host-devices N`` (anywhere on the line): split the CPU into N XLA devices so that
-    batches shard over them; one run per device fills the cores best (README, Performance).
+    batches shard over them; one run per device fills the cores best (docs/performance.md).
     Must act before JAX starts its backend.  Also lets ``--start -1,0`` be read as a value,
     and takes the several-process options (:func:`_distributed`) from anywhere on the line."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -525,8 +538,8 @@ def _host_devices(argv):
         out.append(tok)
         i += 1
     if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-        # Fast by default: one XLA:CPU device per core, so a batch uses every core (README,
-        # Performance).  Only the CPU platform reads this flag.
+        # Fast by default: one XLA:CPU device per core, so a batch uses every core
+        # (docs/performance.md).  Only the CPU platform reads this flag.
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
                                    f" --xla_force_host_platform_device_count={os.cpu_count() or 1}").strip()
     if dist:

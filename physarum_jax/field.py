@@ -15,7 +15,7 @@ def pad(x, widths, mode="constant", fill=0):
     """``jnp.pad(x, widths)`` with ``fill`` (``mode="constant"``) or ``mode="symmetric"``, as a
     concatenation of its parts.  ``widths``: an int for every side, or (before, after) per axis.
 
-    How (speed only; docs/performance.md, Session 20): XLA:CPU ran a pad computed into a
+    How (speed only; docs/performance.md, *How the stages are made fast*): XLA:CPU ran a pad computed into a
     buffer of its own (one read at agents' cells, a gather) at up to 2 ns per element, and
     its concatenation 3x faster.  Fused into a consumer that reads k shifted slices along the
     minor axis, though, a concatenation costs a branch per read: the row pass of
@@ -52,7 +52,7 @@ def window_sum(x, k, mirror=False, own=None):
     (so a float field has the bits of two separable ``reduce_window``s).  Off the lattice
     counts 0, or with ``mirror`` the edge is mirrored (zero flux).
 
-    How (speed only; docs/performance.md, Session 17): the row pass is k shifted slices, which
+    How (speed only; docs/performance.md, *How the stages are made fast*): the row pass is k shifted slices, which
     XLA fuses into the consumer (a (1, k) ``reduce_window`` ran 2x slower than the (k, 1)
     one).  With ``own`` (the step's fusion boundary, step.py) the column pass is k slices
     too, computed into a buffer of its own, so the row pass reads it, not k * k cells:
@@ -145,7 +145,7 @@ def active_sources(labels, active):
     """(H, W) bool: the px of the sources that ``active`` ((S,) bool, source k at index k - 1)
     marks, from ``labels`` ((H, W) int32: 0 none, k = source k).
 
-    How (speed only; docs/performance.md, Session 20): ``active`` packed into 32-bit words,
+    How (speed only; docs/performance.md, *How the stages are made fast*): ``active`` packed into 32-bit words,
     each px shifts its source's word by its label, elementwise.  XLA:CPU ran the table lookup
     ``active[labels]`` as a gather at every px, a fifth of the step at few agents.  Label 0
     (as uint32, 2**32 - 1 after the -1) and another word's labels are past the word's 32

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.metadata as md
+import os
 from pathlib import Path
 import platform
 import subprocess
@@ -42,6 +43,17 @@ def git_commit():
         return None
 
 
+def cpu_model() -> str:
+    """The processor's model name (Linux: /proc/cpuinfo), else what ``platform`` knows."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def environment() -> dict:
     versions = {}
     for pkg in PACKAGES:
@@ -50,7 +62,8 @@ def environment() -> dict:
         except md.PackageNotFoundError:
             versions[pkg] = None
     return {"versions": versions, "git_commit": git_commit(), "python": sys.version.split()[0],
-            "platform": platform.platform(), "backend": jax.default_backend(),
+            "platform": platform.platform(), "cpu": cpu_model(), "cores": os.cpu_count(),
+            "backend": jax.default_backend(),
             "devices": [str(d) for d in jax.devices()], "device_count": jax.device_count(),
             "process_count": jax.process_count(), "process_index": jax.process_index()}
 

@@ -95,13 +95,13 @@ SOURCE_RADIUS = 3   # ours: px radius of the source disc of a point query (READM
 # (scale 3 found no more paths than 2 on the training maps it would be chosen for, at 2.25x the cost).
 AUTO_SCALE_WIDTH = 20.0
 AUTO_SCALE_MAX = 2
-# Ours, chosen on the training set in session 11 (README, Planner): a map where at least
+# Ours, chosen on the planner's training set (docs/planner.md, *How the preset was chosen*): a map where at least
 # AUTO_COARSEN_SHARE of the free space lies in discs AUTO_COARSEN_WIDTH px across once n x n
 # cells become one px (open_fraction) is drawn at 1/n, n at most AUTO_COARSEN_MAX: there the
 # shrinking blob crosses the map in 1/n of the steps with 1/n^2 of the agents, and wall islands
-# can be exposure obstacles.  (Session 10 asked the same of corridor_width, the skeleton's
-# median, which cannot tell an old town's open ground between narrow gaps from a network of
-# narrow corridors: both measured 20-30 cells, and only the first gains at 1/2.)
+# can be exposure obstacles.  (The same rule on corridor_width, the skeleton's median, cannot
+# tell an old town's open ground between narrow gaps from a network of narrow corridors: both
+# measured 20-30 cells on the training maps, and only the first gains at 1/2.)
 AUTO_COARSEN_WIDTH = 20.0
 AUTO_COARSEN_SHARE = 0.5
 AUTO_COARSEN_MAX = 2
@@ -152,9 +152,9 @@ def query_disc(free, cell, radius):
     return lab == lab[y, x]
 
 
-# "auto" (the planner preset's, chosen in session 10; README, Planner): exposure obstacles on a
-# map drawn coarser than its cells, where Fig. 7's shrinking sheet gave the shorter paths, wall
-# otherwise, where exposure lost paths round pillars (session 7).
+# "auto" (the planner preset's; docs/planner.md, *How the preset was chosen*): exposure obstacles
+# on a map drawn coarser than its cells, where Fig. 7's shrinking sheet gave the shorter paths,
+# wall otherwise, where exposure lost paths round pillars on the training maps.
 ISLANDS = ("wall", "exposure", "auto")
 
 

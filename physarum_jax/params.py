@@ -36,14 +36,21 @@ PAPER_DEFAULTS = {
     "wall_absorption": (0.0, "ours: share of the trail on wall px joined to the lattice edge removed after "
                         "diffusion; 0 = Jones (diffusion crosses walls), 1 = such walls are sinks", (0.0, 1.0)),
     "division_interval": (10, "6.3 division test every N steps", (1, NEVER)),
-    "division_min": (1.0, "6.3 divide if 9x9 count in [min, max]", (0.0, 81.0)),
-    "division_max": (10.0, "6.3", (0.0, 81.0)),
+    "division_min": (1.0, "6.3 an agent may divide if its 9x9 count is in [min, max]: min", (0.0, 81.0)),
+    "division_max": (10.0, "6.3 upper end of the division range", (0.0, 81.0)),
     "removal_interval": (2, "6.3 removal test every N steps", (1, NEVER)),
-    "removal_min": (0.0, "6.3 survive if 9x9 count in [min, max]", (0.0, 81.0)),
-    "removal_max": (79.0, "6.3", (0.0, 81.0)),
+    "removal_min": (0.0, "6.3 an agent survives if its 9x9 count is in [min, max]: min", (0.0, 81.0)),
+    "removal_max": (79.0, "6.3 upper end of the survival range", (0.0, 81.0)),
     "random_side": (0.0, "ours: P(random side) when F is weakest; 0 = Jones's code, 1 = 2010 papers", (0.0, 1.0)),
 }
 INT_PARAMS = {"division_interval", "removal_interval"}
+# The unit of each traced parameter (attractant "units" are the paper's trail units).
+UNITS = {"sensor_angle": "deg", "rotation_angle": "deg", "sensor_offset": "px", "step_size": "px/step",
+         "deposit": "units", "source_strength": "units/step", "wall_strength": "units/step", "wall_factor": "-",
+         "obstacle_exposed": "units/step", "obstacle_covered": "units/step", "obstacle_factor": "-",
+         "exposure_threshold": "agents", "damping": "-", "wall_absorption": "fraction", "division_interval": "steps",
+         "division_min": "agents", "division_max": "agents", "removal_interval": "steps", "removal_min": "agents",
+         "removal_max": "agents", "random_side": "probability"}
 
 
 @jax.tree_util.register_dataclass
@@ -163,35 +170,38 @@ def array_digests(p: Params) -> dict:
     return out
 
 
+def _doc(default, doc):
+    """A Static field with its meaning and source, read by :func:`parameter_tables`."""
+    return dataclasses.field(default=default, metadata={"doc": doc})
+
+
 @dataclasses.dataclass(frozen=True)
 class Static:
     """Shape-setting configuration: changing any of it recompiles.  Hashable (a jit static arg)."""
 
-    height: int
-    width: int
-    capacity: int                 # max agents (dead slots are masked)
-    diffusion_window: int = 3     # 6.2 mean filter
-    adapt_window: int = 9         # 6.3 division / removal neighbourhood
-    exposure_window: int = 11     # 6.2 obstacle exposure window
-    exposure_unit: str = "px"     # what the window uncovers: "px" (6.2: each obstacle px by its own
-                                  # window) or ours, "obstacle" (a whole 8-connected obstacle once any
-                                  # of its px is uncovered; field.obstacle_stimulus)
-    claim: str = "scatter"        # "scatter" (scatter-min) or "sort" (sort-and-claim); same winners
-    claim_rounds: int = 4         # ours: claim rounds per motor stage; > 1 lets agents follow into
-                                  # cells vacated in the same step (README, Model notes)
-    wall_depth: int = 1           # ours: wall repellent sites are wall px within this many px of the arena
-    removal: str = "sequential"   # ours: agents judged one at a time in random order ("sequential",
-                                  # as Jones's update) or all at once ("parallel")
-    edge: str = "wall"            # ours: the lattice edge as wall ("wall": trail beyond it is 0) or
-                                  # mirrored ("mirror": zero flux, sensors read the edge cell)
-    exposure_box: tuple = ()      # (y0, y1, x0, x1), half-open: the box round the arena's exposure-mode
-                                  # obstacle px, where alone their window is counted; () = none
-    occlusion_samples: int = 0    # ours: sensors do not see through walls, sampled at this many points
-                                  # per ray (sensing.sensor_cells); 0 = Jones (they see through)
-    occluders: str = "all"        # ours: what blocks a sensor's view with occlusion on: "all" impassable
-                                  # px, or "edge" walls, those joined to the lattice edge (Geometry.absorbing)
-    fusion_boundaries: bool = True   # CPU tactic: gather indices in buffers of their own (step.py);
-                                     # Model.build turns it on only on the CPU backend
+    height: int = _doc(dataclasses.MISSING, "lattice rows, px (from the arena)")
+    width: int = _doc(dataclasses.MISSING, "lattice columns, px (from the arena)")
+    capacity: int = _doc(dataclasses.MISSING, "agent slots; dead slots are masked (the initial population + 5 %)")
+    diffusion_window: int = _doc(3, "6.2 mean filter, px")
+    adapt_window: int = _doc(9, "6.3 division / removal neighbourhood, px")
+    exposure_window: int = _doc(11, "6.2 obstacle exposure window, px")
+    exposure_unit: str = _doc("px", "what the window uncovers: 6.2 each obstacle px by its own window (px), or "
+                                    "ours, a whole 8-connected obstacle once any px is (obstacle)")
+    claim: str = _doc("scatter", "claim kernel: scatter-min (scatter) or sort-and-claim (sort); same winners")
+    claim_rounds: int = _doc(4, "ours: claim rounds per motor stage; > 1 lets agents follow into cells vacated "
+                                "in the same step, as in Jones's sequential update")
+    wall_depth: int = _doc(1, "ours: wall repellent sites are wall px within this many px of the arena")
+    removal: str = _doc("sequential", "ours: agents judged one at a time in random order (sequential, as "
+                                      "Jones's update) or all at once (parallel)")
+    edge: str = _doc("wall", "ours: the lattice edge as wall (trail beyond it is 0) or mirror (zero flux)")
+    exposure_box: tuple = _doc((), "(y0, y1, x0, x1) half-open box round the exposure-mode obstacles, where "
+                                   "alone their window is counted; () = none (from the arena)")
+    occlusion_samples: int = _doc(0, "ours: sensors do not see through walls, sampled at this many points per "
+                                     "ray (sensing.sensor_cells); 0 = Jones (they see through)")
+    occluders: str = _doc("all", "ours: with occlusion, what blocks a sensor's view: every impassable px (all) "
+                                 "or walls joined to the lattice edge (edge)")
+    fusion_boundaries: bool = _doc(True, "CPU tactic: gather indices in buffers of their own (step.py); "
+                                         "Model.build turns it on only on the CPU backend; no decision changes")
 
     def __post_init__(self):
         if self.claim not in ("scatter", "sort"):
@@ -215,3 +225,26 @@ class Static:
         for name in ("diffusion_window", "adapt_window", "exposure_window"):
             if getattr(self, name) % 2 != 1:
                 raise InputError(name, f"window must be odd, got {getattr(self, name)}")
+
+
+def _source(text):
+    """A default's source and meaning from its reference text: ("6.2", "...") or ("ours", "...")."""
+    head, _, rest = text.partition(" ")
+    if head[:1].isdigit():
+        return f"appendix {head}", rest
+    return "ours", text.removeprefix("ours: ")
+
+
+def parameter_tables() -> str:
+    """The Markdown tables of docs/model.md: every traced parameter (name, default, unit, range,
+    source) and every Static field, made from PAPER_DEFAULTS, UNITS and Static's fields."""
+    rows = ["| parameter | default | unit | range | source | meaning |", "|---|---|---|---|---|---|"]
+    for name, (default, ref, (lo, hi)) in PAPER_DEFAULTS.items():
+        src, meaning = _source(ref)
+        hi_s = "never" if hi == NEVER else f"{hi:g}"
+        rows.append(f"| `{name}` | {default:g} | {UNITS[name]} | {lo:g} .. {hi_s} | {src} | {meaning} |")
+    rows += ["", "| static field | default | meaning (source) |", "|---|---|---|"]
+    for f in dataclasses.fields(Static):
+        d = "from the arena" if f.default is dataclasses.MISSING else f"`{f.default!r}`"
+        rows.append(f"| `{f.name}` | {d} | {f.metadata['doc']} |")
+    return "\n".join(rows) + "\n"

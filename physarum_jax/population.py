@@ -49,7 +49,7 @@ WORD = 32   # mask entries packed per uint32 word by running_count
 def running_count(mask):
     """(n,) int32: how many of ``mask``'s (n,) entries up to and including each are True.
 
-    How (speed only; docs/performance.md, Session 19): the mask packed into 32-bit words,
+    How (speed only; docs/performance.md, *How the stages are made fast*): the mask packed into 32-bit words,
     whose popcounts' running sum (n / 32 entries) gives each word's start, plus the popcount
     of the word's bits up to the entry.  XLA:CPU ran ``jnp.cumsum`` (a ``reduce_window`` the
     length of the array) and ``lax.associative_scan`` at 4-6 ns per entry, this at 0.7-1.1

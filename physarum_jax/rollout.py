@@ -38,7 +38,7 @@ def make_advance(step, every: int, n_snaps: int, frames=True, field_frames=False
     With ``state_axes`` (batch.state_axes) the state and the keys carry a batch axis, and the
     step and the snapshot are vmapped inside the loops: vmap then batches one step, not the
     loops round it (batching the loops re-traced the step: 0.15-0.25 s more tracing per
-    program, docs/performance.md, Session 14)."""
+    program; docs/performance.md, *How the stages are made fast*)."""
 
     def step_at(s: State, run_key):
         return step(s, jax.random.fold_in(run_key, s.t))

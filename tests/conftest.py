@@ -37,3 +37,21 @@ def jstep(small_model):
 def small_run(small_model):
     """3 seeds x 600 steps, snapshots every 100."""
     return run_batch(small_model, small_model.params(), [0, 1, 2], 600, 100, chunk_steps=300)
+
+
+# In CI (``CI`` set) every extra the suite uses is installed and the benchmark maps are in the
+# repository, so a skipped test means a check silently not made: the run fails.
+_SKIPPED = []
+
+
+def pytest_runtest_logreport(report):
+    if report.skipped:
+        _SKIPPED.append(report.nodeid)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if os.environ.get("CI") and _SKIPPED and not hasattr(session.config, "workerinput"):
+        tr = session.config.pluginmanager.get_plugin("terminalreporter")
+        if tr is not None:
+            tr.write_line(f"CI: {len(_SKIPPED)} test(s) skipped, none expected: {', '.join(_SKIPPED[:5])}", red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED

@@ -227,6 +227,7 @@ def test_ctrl_c_is_one_line_and_exit_130(tiny_png, tmp_path, when):
     else:   # wait for the first finished chunk
         while not list(out.glob("checkpoint/**/snaps_0001.npz")) and time.time() < deadline:
             time.sleep(0.1)
+        assert list(out.glob("checkpoint/**/snaps_0001.npz")), "no chunk finished within 120 s"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, (proc.returncode, err)

@@ -189,7 +189,7 @@ def test_obstacle_exposure_unit_exposes_a_whole_obstacle_once_any_px_is_bare():
 
 
 def _reduce_window_sum(x, k, mirror):
-    """The diffusion's window sum before session 12: two separable reduce_windows."""
+    """The diffusion's window sum as two separable reduce_windows (the reference for window_sum)."""
     from jax import lax
     r, zero = k // 2, np.float32(0)
     if mirror:

@@ -71,7 +71,7 @@ def test_fuzzed_sidecars(room, body):
     try:
         load_arena(room)
     except InputError as e:
-        assert "\n" not in str(e) and str(room.with_suffix(".toml")) in str(e) or str(room) in str(e)
+        assert "\n" not in str(e) and (str(room.with_suffix(".toml")) in str(e) or str(room) in str(e))
 
 
 map_lines = st.lists(st.text(alphabet=".@TGSOWx \t", min_size=0, max_size=12), min_size=0, max_size=8)
@@ -99,15 +99,19 @@ class Accepted(Exception):
     """Raised instead of simulating: the command line got past every check."""
 
 
+# Every module that binds run_batch by name, each patched where it is used.  Importing them
+# first matters: a module first imported under the patch would keep the fake for good.
+SIMULATING = ("batch", "plan", "reproduce", "sweep", "tune")
+
+
 @pytest.fixture
 def no_simulation(monkeypatch):
-    import physarum_jax.batch
-    import physarum_jax.reproduce
+    import importlib
 
     def accepted(*a, **k):
         raise Accepted
-    monkeypatch.setattr(physarum_jax.batch, "run_batch", accepted)
-    monkeypatch.setattr(physarum_jax.reproduce, "run_batch", accepted)
+    for name in SIMULATING:
+        monkeypatch.setattr(importlib.import_module(f"physarum_jax.{name}"), "run_batch", accepted)
 
 
 @FAST

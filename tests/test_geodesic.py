@@ -11,8 +11,7 @@ from physarum_jax.movingai import read_map, read_scen
 from physarum_jax.stats.geodesic import FreeSpace, Geodesic, octile_length, octile_path, route_reach
 
 DATA = Path(__file__).parent / "data"
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "benchmarks"
-needs_shared = pytest.mark.skipif(not SHARED.exists(), reason="../shared/benchmarks not present")
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"   # the repository's benchmark maps
 
 
 def test_straight_corridor():
@@ -97,30 +96,28 @@ def test_polyanya_sample_euclidean():
 
 
 def _scen_sample(name, k):
-    sc = read_scen(SHARED / "movingai" / f"{name}.map.scen")
+    sc = read_scen(BENCH / "movingai" / f"{name}.map.scen")
     idx = np.random.default_rng(0).choice(len(sc), k, replace=False)
     return [sc[i] for i in idx]
 
 
-@needs_shared
 @pytest.mark.parametrize("name", ["arena2", "8room_000", "Berlin_0_512", "maze512-1-0", "maze512-32-9", "random512-10-0"])
 def test_moving_ai_maps_octile_sample(name):
-    free = read_map(SHARED / "movingai" / f"{name}.map")
+    free = read_map(BENCH / "movingai" / f"{name}.map")
     for s in _scen_sample(name, 3):
         assert abs(octile_length(free, s.start, s.goal) - s.optimal) < 1e-4
 
 
 def _anyangle_rows(name):
-    B = SHARED / "anyangle"
+    B = BENCH / "anyangle"
     anya = [ln.split(";") for ln in (B / f"anya_{name}_result.csv").read_text().splitlines()[1:]]
     poly = [ln.split(";") for ln in (B / f"polyanya_{name}_result.csv").read_text().splitlines()[1:]]
     return [(ast.literal_eval(a[7]), ast.literal_eval(a[8]), float(p[7])) for a, p in zip(anya, poly)]
 
 
-@needs_shared
 @pytest.mark.parametrize("name", ["AR0500SR", "maze512-2-5", "random512-20-0"])
 def test_anyangle_maps_sample(name):
-    fs = FreeSpace(read_map(SHARED / "anyangle" / f"{name}.map"))
+    fs = FreeSpace(read_map(BENCH / "anyangle" / f"{name}.map"))
     rows = _anyangle_rows(name)
     # rows 55 and 109 of random512-20-0 start on a pinch point / squeeze past one (regressions)
     for s, g, ref in [rows[i] for i in (0, 1, 2, 55, 109)]:
@@ -129,14 +126,13 @@ def test_anyangle_maps_sample(name):
 
 
 @pytest.mark.slow
-@needs_shared
 def test_all_benchmark_scenarios():
     for name in ["arena", "arena2", "8room_000", "Berlin_0_512", "maze512-1-0", "maze512-32-9", "random512-10-0"]:
-        free = read_map(SHARED / "movingai" / f"{name}.map")
-        for s in read_scen(SHARED / "movingai" / f"{name}.map.scen"):
+        free = read_map(BENCH / "movingai" / f"{name}.map")
+        for s in read_scen(BENCH / "movingai" / f"{name}.map.scen"):
             assert abs(octile_length(free, s.start, s.goal) - s.optimal) < 1e-4, (name, s)
     for name in ["AR0500SR", "maze512-2-5", "random512-20-0"]:
-        fs = FreeSpace(read_map(SHARED / "anyangle" / f"{name}.map"))
+        fs = FreeSpace(read_map(BENCH / "anyangle" / f"{name}.map"))
         for s, g, ref in _anyangle_rows(name):
             assert ref - 1e-6 <= fs.shortest(s, g)[0] <= ref * 1.001
 

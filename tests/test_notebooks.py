@@ -22,5 +22,14 @@ def test_notebook_executes(name, monkeypatch):
     monkeypatch.setenv("PHYSARUM_SMOKE", "1")
     nb = jupytext.read(NB / f"{name}.py")
     NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(NB)}}).execute()
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
-    assert not errors
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    assert KEY_OUTPUT[name] in text, text[-2000:]
+    assert any("image/png" in o.get("data", {}) for o in outputs), "no figure drawn"
+
+
+# The line each notebook must print in smoke mode: its main result, not merely "ran".
+KEY_OUTPUT = {"path_quality": "path found fraction:",
+              "seed_reproducibility": "== alone, chunked differently: True",
+              "tuning_curves": "tuned: {",
+              "study_analysis": "converged fraction per offset:"}

@@ -107,9 +107,9 @@ def test_coarse_lattice_scale_measures_on_the_map():
     assert oh.pair(0, 1)[0] == pytest.approx(o1.pair(0, 1)[0] / 2, rel=1e-12)
     assert oh.octile(0, 1) == pytest.approx(o1.octile(0, 1) / 2, rel=1e-12)
     # The source points are the query cells' centres on the lattice, in query order, whichever
-    # disc the raster order labels first (session 10: the goal's disc read from the start
-    # point put each point on the far side of the other's disc, and ratios fell below 1), so
-    # the blob path and the map's optimum share their ends (session 11).
+    # disc the raster order labels first (read in raster order, a goal above its start put each
+    # point on the far side of the other's disc, and ratios fell below 1), so the blob path and
+    # the map's optimum share their ends.
     for q in (((1, 11), (44, 25)), ((44, 25), (1, 11))):
         a = map_arena(MAP, *q, scale=0.5)
         pts = a.source_points()

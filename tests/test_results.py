@@ -51,7 +51,8 @@ def test_sweep_folder_loads_with_param_ids(tmp_path):
     assert (df.groupby("param_id").sensor_offset.nunique() == 1).all()
     assert ((df["damping"] - 0.8).abs() < 1e-6).all() and (df["rotation_angle"] == 45.0).all()   # resolved (float32)
     man = json.loads((tmp_path / "sw" / "manifest.json").read_text())
-    assert str(tmp_path / "t.toml") in man["inputs"] and man["git_commit"] is None or len(man["git_commit"]) == 40
+    assert str(tmp_path / "t.toml") in man["inputs"]
+    assert man["git_commit"] is None or len(man["git_commit"]) == 40
 
 
 def test_not_an_output_folder(tmp_path):

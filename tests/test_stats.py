@@ -53,7 +53,9 @@ def test_straight_band_has_ratio_one_and_known_width(opt):
     m = path_metrics(occ, opt)
     assert m["path_found"] and m["n_loops"] == 0 and m["single_path"]
     assert math.isclose(m["length_ratio"], 1.0, abs_tol=1e-9)
-    assert math.isclose(m["band_width"], occ.sum() / m["path_length"], rel_tol=0.01)
+    # A 7 x 84 px rectangle read between source centres 79 px apart: area / length.
+    assert math.isclose(m["path_length"], 79.0, abs_tol=1e-9)
+    assert math.isclose(m["band_width"], 7 * 84 / 79, rel_tol=1e-9)
     assert m["hausdorff"] < 1e-6
     # nearest wall to the path: the left wall (cells x <= 1) seen from source 1's cell x = 10
     assert m["clearance_min"] == 9.0 and 20 < m["clearance_mean"] < 28.5
@@ -188,9 +190,15 @@ def test_native_metrics_match_host(small_arena, small_run):
 
 
 def test_native_metrics_vmap(small_arena, small_run):
-    f = jax.jit(jax.vmap(native.make_headline(small_arena)))
-    out = f(small_run.occ[:, -1])
-    assert out["path_length"].shape == (small_run.occ.shape[0],)
+    """The vmapped headline equals the unbatched one, field by field and run by run."""
+    one = jax.jit(native.make_headline(small_arena))
+    out = jax.jit(jax.vmap(native.make_headline(small_arena)))(small_run.occ[:, -1])
+    for b in range(small_run.occ.shape[0]):
+        alone = one(small_run.occ[b, -1])
+        assert set(alone) == set(out)
+        for k, v in alone.items():
+            assert out[k].shape == (small_run.occ.shape[0],) + v.shape, k
+            np.testing.assert_allclose(np.asarray(out[k][b]), np.asarray(v), rtol=1e-6, err_msg=k)
 
 
 def test_arena_optimum_is_kept_per_machine(monkeypatch, tmp_path):

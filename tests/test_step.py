@@ -305,9 +305,9 @@ def test_compaction_changes_no_result(small_arena, tmp_path):
 
 
 def test_a_run_compacted_below_its_initial_blob_resumes_from_its_checkpoint(small_arena, tmp_path):
-    """Session 12: a finished (or interrupted) run whose last chunk was saved in a bucket
-    smaller than the initial population failed to resume (the template for reading the
-    checkpoint was the initial blob re-packed into that bucket, which it does not fit)."""
+    """A finished (or interrupted) run whose last chunk was saved in a bucket smaller than the
+    initial population resumes (a template for reading the checkpoint made from the initial
+    blob re-packed into that bucket would not fit it)."""
     m = Model.build(small_arena)
     p = m.params({"removal_max": 40.0})                 # a blob that shrinks fast
     caps, first = _capacities(lambda: run_batch(m, p, [3], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path))
@@ -321,8 +321,8 @@ def test_a_run_compacted_below_its_initial_blob_resumes_from_its_checkpoint(smal
 
 
 def test_a_compacted_run_on_one_device_fetches_each_program_once(small_arena, monkeypatch):
-    """Session 13: on one device a re-packed (host) state and a program's own output had
-    different signatures, so every bucket's program was compiled (or loaded) twice."""
+    """On one device a re-packed (host) state and a program's own output have the same
+    signature, so each bucket's program is compiled (or loaded) once, not twice."""
     from physarum_jax import batch as B
     fetched, real = [], B.compiled
 
@@ -342,7 +342,7 @@ def test_groups_stopped_at_different_chunks_join_into_one_result(small_arena):
     """``until`` stops each group of a batch on its own: one group after its first chunk, the
     other at the end.  The result spans the longest; the early group's snapshots after its stop
     repeat its last one, ``steps_run`` says where each stopped, and the late group's run equals
-    the same run made alone (session 10: unequal groups failed to concatenate)."""
+    the same run made alone (groups stopped at different steps still concatenate)."""
     m = Model.build(small_arena)
     p = m.params()
     res = run_batch(m, p, [3, 4], 300, 50, chunk_steps=100, group_size=1,

@@ -94,13 +94,21 @@ sensor_offset = { init = 7.0, lo = 3.0, hi = 12.0 }
 """)
     tuner = Tuner(load_tune_spec(tmp_path / "spec.toml"))
     tuned, hist = tuner.run(progress=False)
-    assert len(hist) == 2 and 3.0 <= tuned["sensor_offset"] <= 12.0
+    assert len(hist) == 2 and all(np.isfinite(r["mean_objective"]) and r["best_objective"] <= r["mean_objective"]
+                                  for r in hist)
     held = tuner.heldout(tuned)
     assert set(held) == {"defaults", "tuned"} and len(held["tuned"]["objective"]) == 2
     # On a flat objective (every candidate scores the same) the parameters do not move.
     tuner.objective = lambda dicts, seeds, frames=False: (np.ones(len(dicts)), None)
     flat, _ = tuner.run(progress=False)
     assert abs(flat["sensor_offset"] - 7.0) < 1e-5
+    # On a smooth objective with an interior minimum at 9.5 the tuner moves towards it.
+    tuner.objective = lambda dicts, seeds, frames=False: (
+        np.array([(d["sensor_offset"] - 9.5) ** 2 for d in dicts]), None)
+    tuner.spec = {**tuner.spec, "generations": 6}
+    moved, hist = tuner.run(progress=False)
+    assert abs(moved["sensor_offset"] - 9.5) < abs(7.0 - 9.5), moved
+    assert hist[-1]["mean_objective"] < hist[0]["mean_objective"]
 
 
 def test_tune_spec_errors(tmp_path):

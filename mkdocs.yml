@@ -1,0 +1,48 @@
+site_name: physarum-jax
+site_description: A JAX simulator of slime-mould path planning by morphological adaptation
+repo_url: https://github.com/physarum-jax/physarum-jax
+docs_dir: docs
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+nav:
+  - Home: index.md
+  - Guide:
+      - Command line: cli.md
+      - The model: model.md
+      - Outputs: outputs.md
+      - The planner: planner.md
+  - Results:
+      - Reproducing the paper: reproduction.md
+      - Fidelity: fidelity.md
+      - Accuracy of the optimum: accuracy.md
+      - Performance: performance.md
+      - Result files: results/README.md
+  - API reference: api.md
+markdown_extensions:
+  - tables
+  - admonition
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: sphinx
+            show_source: false
+            show_root_heading: true
+            members_order: source
+            heading_level: 2
+validation:
+  links:
+    not_found: warn
+    anchors: warn
+    unrecognized_links: warn

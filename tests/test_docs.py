@@ -1,0 +1,125 @@
+"""The documentation agrees with the code: every CLI option, the parameter tables, the output
+columns, the README's synopsis, the results index, and the repository's own voice."""
+import argparse
+import importlib.util
+import re
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from physarum_jax.cli import build_parser
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+
+
+def _subparsers(parser):
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return sub.choices
+
+
+def _options(parser):
+    return {o for a in parser._actions for o in a.option_strings if o.startswith("--") and o != "--help"}
+
+
+def _sections(text):
+    """{heading: body} of a Markdown file's level-2 sections."""
+    parts = re.split(r"^## (.+)$", text, flags=re.M)
+    return {parts[i].strip(): parts[i + 1] for i in range(1, len(parts), 2)}
+
+
+def test_cli_doc_names_every_option_of_every_command():
+    parser = build_parser()
+    sections = _sections((DOCS / "cli.md").read_text())
+    missing = [f"global {o}" for o in _options(parser) if o not in sections["Options of every command"]]
+    for name, sub in _subparsers(parser).items():
+        assert name in sections, f"docs/cli.md has no section for {name}"
+        missing += [f"{name} {o}" for o in _options(sub) if f"`{o}" not in sections[name]]
+    assert not missing, missing
+
+
+def test_readme_synopsis_uses_only_real_options():
+    """Every `physarum-jax CMD --flag` line in the README's code blocks names a flag of CMD."""
+    parser = build_parser()
+    subs, glob = _subparsers(parser), _options(parser)
+    text = (ROOT / "README.md").read_text()
+    lines = [ln for block in re.findall(r"```(?:bash|sh)?\n(.*?)```", text, flags=re.S) for ln in block.splitlines()]
+    checked = 0
+    for ln in lines:
+        ln = ln.split("#")[0]
+        for part in re.split(r"&&|;", ln):
+            words = part.split()
+            if "physarum-jax" not in words:
+                continue
+            rest = words[words.index("physarum-jax") + 1:]
+            cmd = next((w for w in rest if w in subs), None)
+            if cmd is None:
+                continue
+            flags = {w.split("=")[0] for w in rest if w.startswith("--")}
+            bad = flags - _options(subs[cmd]) - glob
+            assert not bad, (ln, bad)
+            checked += 1
+    assert checked >= 5
+
+
+def test_model_doc_parameter_tables_match_the_code():
+    spec = importlib.util.spec_from_file_location("collect_docs", ROOT / "experiments" / "collect_docs.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    text = (DOCS / "model.md").read_text()
+    assert mod.with_parameter_tables(text) == text, \
+        "docs/model.md's parameter tables differ from physarum_jax.params: run experiments/collect_docs.py"
+
+
+def test_output_doc_lists_every_column(tmp_path):
+    pd = pytest.importorskip("pandas")
+    from physarum_jax.cli import main
+    from physarum_jax.params import SCALAR_FIELDS
+    from physarum_jax.results import load
+    from physarum_jax.testing import tiny_room
+    png = tiny_room(tmp_path, population=300)
+    assert main(["run", str(png), "--steps", "40", "--every", "20", "--seeds", "2", "--out",
+                 str(tmp_path / "r"), "--quiet"]) == 0
+    assert main(["plan", str(ROOT / "tests" / "data" / "arena.map"), "--scen", str(ROOT / "tests" / "data" /
+                 "arena.map.scen"), "--sample", "2", "--max-steps", "40", "--every", "20", "--out",
+                 str(tmp_path / "p"), "--quiet"]) == 0
+    cols = set(load(tmp_path / "r").columns) | set(load(tmp_path / "p").columns)
+    assert isinstance(load(tmp_path / "r"), pd.DataFrame)
+    doc = (DOCS / "outputs.md").read_text()
+    named = set(re.findall(r"`([a-z_0-9*]+)`", doc))
+    missing = []
+    for c in sorted(cols - set(SCALAR_FIELDS)):
+        base = c.removeprefix("readout_") if c.startswith("readout_") and "readout_*" in named else c
+        if c not in named and base not in named:
+            missing.append(c)
+    assert not missing, f"docs/outputs.md does not name these columns: {missing}"
+
+
+def test_results_index_lists_every_result_file():
+    index = (DOCS / "results" / "README.md").read_text()
+    files = sorted(str(p.relative_to(DOCS / "results")) for p in (DOCS / "results").rglob("*.json"))
+    listed = set(re.findall(r"`([^`]+\.json)`", index))
+    assert not [f for f in files if f not in listed], "docs/results/README.md leaves out some files"
+    assert not [f for f in listed if not (DOCS / "results" / f).exists()], "docs/results/README.md names missing files"
+
+
+# The repository speaks of the software, not of how it was developed.
+PROCESS_WORDS = re.compile(r"\b[Ss]ession \d+|\bsessions \d|\b[Ss]ession-\d|\bthis session\b|\bthe issue (asks|names|calls)"
+                           r"|device tool|tool said .not drawn|was lent|\b(?:round|session) \d+'s code")
+
+
+def test_no_development_diary_in_the_repository():
+    files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
+    if not files:
+        pytest.skip("not a git checkout")
+    hits = []
+    for f in files:
+        p = ROOT / f
+        if p.suffix not in {".py", ".md", ".toml", ".txt", ".cfg", ".ipynb", ".yml", ".yaml", ""} or not p.is_file() \
+                or f.startswith("benchmarks/"):
+            continue
+        for k, line in enumerate(p.read_text(errors="replace").splitlines(), 1):
+            if PROCESS_WORDS.search(line):
+                hits.append(f"{f}:{k}: {line.strip()[:80]}")
+    assert not hits, "\n".join(hits[:20])
