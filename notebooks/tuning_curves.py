@@ -14,54 +14,80 @@
 # %% [markdown]
 # # Tuning curves
 #
-# Evolution strategies with antithetic sampling and rank shaping estimate a gradient of the
-# objective (octile length ratio from the JAX-native metrics, plus a penalty with no path) in
-# normalised parameter coordinates; optax's adam takes the step.  We plot the objective per
-# generation and compare defaults and tuned parameters on held-out seeds.
+# Evolution strategies from evosax (CMA-ES, OpenAI-ES, SNES) and random search tune the sensor
+# offset and rotation angle on the Fig. 1 arena, at a fixed step budget. The objective
+# (`physarum_jax/objective.py`) is the octile length ratio where the blob holds a path, and a
+# graded penalty above it where it does not. Every candidate of a generation sees the same
+# seeds; each generation's best is re-evaluated on fixed validation seeds, and the best so far is
+# the one with the lowest validation mean. We plot that best against generation for each
+# strategy, with a band over restarts (different strategy seeds), then compare the best and the
+# defaults on held-out seeds.
 
 # %%
 import tempfile
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
 from _common import SMOKE, arena_path
-from physarum_jax.tune import Tuner, load_tune_spec
+from physarum_jax.tune import Tuner, compare, load_tune_spec
 
 work = Path(tempfile.mkdtemp())
-gens, pairs, steps, held = (2, 2, 100, 2) if SMOKE else (4, 3, 3000, 4)
-(work / "tune.toml").write_text(f"""
-arena = "{arena_path()}"
+gens, size, steps, held, restarts = (2, 4, 60, 2, 1) if SMOKE else (5, 6, 3000, 8, 3)
+strategies = ["cma_es", "open_es", "snes", "random_search"]
+arena = arena_path()
+
+
+def tuner(strategy, seed):
+    spec = work / f"{strategy}_{seed}.toml"
+    spec.write_text(f"""
+arena = "{arena}"
 steps = {steps}
+strategy = "{strategy}"
 generations = {gens}
-pairs = {pairs}
+population_size = {size}
 seeds = 1
-sigma = 0.1
-learning_rate = 0.1
+validation_seeds = 2
 heldout_seeds = {held}
+seed = {seed}
 [tune]
 sensor_offset = {{ init = 7.0, lo = 3.0, hi = 12.0 }}
 rotation_angle = {{ init = 45.0, lo = 15.0, hi = 75.0 }}
 """)
-tuner = Tuner(load_tune_spec(work / "tune.toml"))
-tuned, history = tuner.run(progress=False)
-print("tuned:", tuned)
+    return Tuner(load_tune_spec(spec))
+
+
+rows, best = [], {}
+for strategy in strategies:
+    for seed in range(restarts):
+        t = tuner(strategy, seed)
+        _, record = t.run(progress=False)
+        rows += [{"strategy": strategy, "restart": seed, **h} for h in record["history"]]
+        best[(strategy, seed)] = (t, record)
+curves = pd.DataFrame(rows)
+print(curves.groupby(["strategy", "generation"]).best_validation.agg(["mean", "min", "max"]).round(4).to_string())
 
 # %%
-fig, ax = plt.subplots(1, 2, figsize=(9, 3))
-g = [h["generation"] for h in history]
-ax[0].plot(g, [h["mean_objective"] for h in history], label="mean")
-ax[0].plot(g, [h["best_objective"] for h in history], label="best")
-ax[0].set_xlabel("generation")
-ax[0].set_ylabel("objective")
-ax[0].legend()
-for name in tuned:
-    ax[1].plot(g, [h["params"][name] for h in history], label=name)
-ax[1].set_xlabel("generation")
-ax[1].legend()
+fig, ax = plt.subplots(figsize=(6, 3.5))
+for strategy, g in curves.groupby("strategy"):
+    band = g.groupby("evaluations").best_validation.agg(["mean", "min", "max"])
+    ax.plot(band.index, band["mean"], label=strategy)
+    ax.fill_between(band.index, band["min"], band["max"], alpha=0.2)
+ax.set_xlabel("runs evaluated")
+ax.set_ylabel("best validation objective")
+ax.legend()
 plt.show()
 
+# %% [markdown]
+# The best point of the first CMA-ES restart against the defaults on held-out seeds (paired
+# t-interval of the difference; negative favours the tuned point).
+
 # %%
-held = tuner.heldout(tuned)
-for k, v in held.items():
+t, record = best[("cma_es", 0)]
+heldout = t.heldout({"defaults": t.z0, "best": np.asarray(record["best"]["z"])})
+print("tuned:", t.to_params(record["best"]["z"]))
+for k, v in heldout.items():
     print(k, {kk: vv for kk, vv in v.items() if kk != "objective"})
+print(compare(heldout))

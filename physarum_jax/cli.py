@@ -1,10 +1,10 @@
-"""Command line: ``physarum-jax run | plan | optimum | reproduce | bench | sweep | study | tune``."""
+"""Command line: ``physarum-jax run | plan | optimum | reproduce | bench | sweep | study | tune | cache``."""
 from __future__ import annotations
 
 import signal
 import sys
 
-from .errors import INTERRUPTED, InputError, on_sigint
+from .errors import INTERRUPTED, FaultError, InputError, on_sigint
 
 if __name__ == "__main__":   # ``python -m physarum_jax.cli``: Ctrl-C taken over before NumPy's import, as console.py does
     signal.signal(signal.SIGINT, on_sigint)
@@ -482,12 +482,34 @@ def build_parser():
     t.add_argument("--metric", action="append", help="metric column(s); default all")
     t.set_defaults(func=_lazy("studies", "_cmd"))
 
-    u = sub.add_parser("tune", help="evolution-strategies tuning of parameters (optax)")
-    u.add_argument("spec", help="tuning spec (TOML): arena, steps, generations, [tune] ranges")
+    u = sub.add_parser("tune", help="evolution-strategies tuning of parameters (evosax), resumable")
+    u.add_argument("spec", help="tuning spec (TOML): arena, steps, strategy, generations, [tune] ranges")
     u.add_argument("--out", required=True, help="output folder")
+    u.add_argument("--restart", action="store_true", help="discard the folder's checkpoint and start again")
     u.add_argument("--quiet", action="store_true", help="no progress bar")
     u.set_defaults(func=_lazy("tune", "_cmd"))
+
+    c = sub.add_parser("cache", help="the compiled-program and optimum store: info, or clear it",
+                       epilog="the folder is $PHYSARUM_JAX_CACHE (default ~/.cache/physarum-jax/xla); its size cap "
+                              "is $PHYSARUM_JAX_CACHE_MAX (default 4G), least recently used entries evicted first")
+    c.add_argument("action", choices=["info", "clear"], help="info: folder, entries, size, cap; clear: remove every entry")
+    c.set_defaults(func=cmd_cache)
     return p
+
+
+def cmd_cache(args):
+    """``cache info``: the store's folder, entries, size and cap; ``cache clear``: empty it."""
+    from . import store
+    from .compile_cache import default_dir
+    folder = default_dir()
+    if folder is None:
+        print(json.dumps({"path": None, "note": "PHYSARUM_JAX_CACHE=off: nothing is stored"}))
+        return
+    if args.action == "clear":
+        gone = store.clear(folder)
+        print(f"removed {gone['entries']} entries ({gone['bytes'] / 1e6:.1f} MB) from {folder}")
+        return
+    print(json.dumps(store.info(folder), indent=1))
 
 
 def _lazy(module, name):
@@ -597,6 +619,9 @@ def main(argv=None):
         except InputError as e:
             print(f"physarum-jax: error: {e}", file=sys.stderr)
             return 2
+        except FaultError as e:   # the machine, not the input: a full disk, an unwritable file
+            print(f"physarum-jax: error: {e}", file=sys.stderr)
+            return 1
     except KeyboardInterrupt:
         return _interrupted(console)
     return 0

@@ -17,9 +17,10 @@ The folder is ``$PHYSARUM_JAX_CACHE`` if set (``off`` turns both caches off), el
 ``$XDG_CACHE_HOME/physarum-jax/xla`` (``~/.cache/physarum-jax/xla``); executables go to its
 ``executables/`` subfolder.  A cache folder set by the user through JAX's own
 ``jax_compilation_cache_dir`` is left as it is and used the same way.  A damaged or
-unreadable entry is compiled afresh (and stored again only where XLA's cache does not hand
-the program back, see :func:`compiled`); with several processes (``jax.distributed``)
-executables are not stored.
+unreadable entry, or one whose key or checksum is not its own (``store.unseal``), is compiled
+afresh with one warning line and stored again (:func:`compiled`); with several processes
+(``jax.distributed``)
+executables are not stored.  The folder is kept under its size cap (``store.evict``).
 """
 from __future__ import annotations
 
@@ -29,12 +30,14 @@ import functools
 import hashlib
 import os
 import pickle
+import time
 from pathlib import Path
 
 import jax
 import jaxlib
 from jax.experimental import serialize_executable
 
+from . import store
 from .io import write_atomic
 
 _DONE = False
@@ -55,8 +58,10 @@ def ensure_cache():
     if _DONE or current:
         _DONE = True
         return current
-    _DONE = True
     folder = default_dir()
+    if folder is not None:
+        store.cap_bytes()   # a malformed $PHYSARUM_JAX_CACHE_MAX is one line now, not a silent no-cap later
+    _DONE = True
     if folder is None:
         return None
     try:
@@ -134,8 +139,11 @@ def _load(path: Path | None):
     thread of its own (:func:`prefetch`)."""
     if path is None:
         return None
+    payload = store.unseal(path, path.stem)   # whole, and this program's: checked before unpickling
+    if payload is None:
+        return None
     try:
-        ids, blob = pickle.loads(path.read_bytes())
+        ids, blob = pickle.loads(payload)
         by_id = {d.id: d for d in jax.devices()}
         return serialize_executable.deserialize_and_load(*blob, execution_devices=[by_id[i] for i in ids])
     except Exception:
@@ -195,9 +203,10 @@ def compiled(fn, args, fingerprint, loaded=None):
     executable already loaded, by :func:`prefetch`), else compiled; the process keeps it.
 
     On a miss the program is jitted under a name unique to its entry, so that XLA's cache holds
-    it only if this entry was stored before and lost since: on XLA:CPU an executable loaded from
-    XLA's cache serialises without its kernels (the loaded entry then fails with "Function ...
-    not found"), so such an executable is used but not stored."""
+    it only if this entry was stored before and lost since (evicted, damaged, or holding another
+    program's bytes). On XLA:CPU an executable loaded from XLA's cache serialises without its
+    kernels (the loaded entry then fails with "Function ... not found"), so in that case the
+    program is compiled once more under a fresh name, and that one is stored."""
     path = _entry(args, fingerprint)
     if path is None:
         return jax.jit(fn).lower(*args).compile()
@@ -211,13 +220,16 @@ def compiled(fn, args, fingerprint, loaded=None):
     lowered = trace_and_lower(fn, args, f"physarum_{key[:16]}")
     hits = _XLA_HITS[0]   # after tracing, which may compile (and hit) small eager programs of its own
     exe = lowered.compile()
-    _remember(path, exe)
     if _XLA_HITS[0] != hits:
-        return exe
+        # This entry was stored once and is gone (evicted, damaged, another program's): XLA's
+        # copy cannot be stored, so compile it once more under a name XLA's cache has not seen.
+        exe = trace_and_lower(fn, args, f"physarum_{key[:16]}_{time.time_ns()}").compile()
+    _remember(path, exe)
     try:   # atomic: a concurrent reader sees the whole entry or none
         ids = [d.id for d in exe.runtime_executable().local_devices()]   # the program's devices, in order
-        blob = pickle.dumps((ids, serialize_executable.serialize(exe)))
+        blob = store.seal(path.stem, pickle.dumps((ids, serialize_executable.serialize(exe))))
         write_atomic(path, lambda tmp: Path(tmp).write_bytes(blob))
+        store.evict(path.parent.parent, keep=path)
     except Exception:
         pass   # a full or read-only disk costs the next command a compile, not this run
     return exe

@@ -1,4 +1,5 @@
-"""One exception type for bad user input, so the CLI can print one clear line."""
+"""The exceptions the CLI turns into one clear line: bad input (exit status 2) and faults of
+the machine, such as a full disk (exit status 1); and the Ctrl-C handler (exit status 130)."""
 import os
 import sys
 
@@ -12,6 +13,18 @@ class InputError(ValueError):
         self.where = where
         loc = f" at {where}" if where else ""
         super().__init__(f"{self.source}: {problem}{loc}")
+
+
+class FaultError(RuntimeError):
+    """A fault of the machine while writing ``path`` (a full disk, a file that became
+    unwritable): names the file, the system's error and what to do.  Every write is atomic
+    (io.write_atomic), so the file, and any checkpoint, is as it was before the write."""
+
+    def __init__(self, path, error: OSError):
+        self.path = str(path)
+        reason = error.strerror or str(error)
+        super().__init__(f"{self.path}: cannot write it ({reason}); free space or make it writable, then rerun "
+                         "the same command to resume")
 
 
 # Ctrl-C in the console command.  Raising KeyboardInterrupt is not safe at every moment: in a

@@ -16,7 +16,7 @@ if sys.version_info >= (3, 11):
 else:  # Python 3.10: the same parser, as a package
     import tomli as tomllib
 
-from .errors import REMOVE_ON_INTERRUPT, InputError
+from .errors import REMOVE_ON_INTERRUPT, FaultError, InputError
 
 
 def read_toml(path, what) -> dict:
@@ -61,7 +61,10 @@ def write_atomic(path, write):
     ``path``'s suffix, so writers that add one, such as ``np.savez``, leave it as it is)."""
     path = Path(path)
     make_folder(path.parent)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=path.suffix)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=path.suffix)
+    except OSError as e:
+        raise FaultError(path, e) from None
     os.close(fd)
     REMOVE_ON_INTERRUPT.add(tmp)
     try:
@@ -71,6 +74,9 @@ def write_atomic(path, write):
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
+    except OSError as e:   # a full disk, a quota, an I/O error: one line, the old file kept
+        Path(tmp).unlink(missing_ok=True)
+        raise FaultError(path, e) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

@@ -2,9 +2,10 @@
 
 ``load(DIR)``: one row per run (per seed for ``run``, per parameter set x seed for ``sweep``,
 per query x seed for ``plan``) with a ``param_id`` (runs with the same parameters share it)
-and every resolved model parameter as a column.  ``load_series(DIR)``: the per-snapshot series
+and every resolved model parameter as a column; for a ``tune`` folder, one row per
+generation (``generations.csv``).  ``load_series(DIR)``: the per-snapshot series
 of a ``run`` folder in long form (seed, param_id, t, metric, value).  The columns are listed
-in the README (Analysis).  pandas is the ``analysis`` extra: the simulator does not need it.
+in docs/outputs.md.  pandas is the ``analysis`` extra: the simulator does not need it.
 """
 from __future__ import annotations
 
@@ -31,10 +32,12 @@ def _read_json(path):
 
 
 def _kind(folder):
-    for name, kind in (("plans.json", "plan"), ("results.csv", "sweep"), ("metrics.json", "run")):
+    for name, kind in (("plans.json", "plan"), ("results.csv", "sweep"), ("metrics.json", "run"),
+                       ("generations.csv", "tune")):
         if (folder / name).exists():
             return kind
-    raise InputError(folder, "holds no run, sweep or plan output (metrics.json, results.csv or plans.json)")
+    raise InputError(folder, "holds no run, sweep, plan or tune output (metrics.json, results.csv, plans.json "
+                             "or generations.csv)")
 
 
 def load(folder):
@@ -42,6 +45,8 @@ def load(folder):
     pd = _pandas()
     folder = Path(folder)
     kind = _kind(folder)
+    if kind == "tune":   # one row per generation
+        return pd.read_csv(folder / "generations.csv")
     man = _read_json(folder / "manifest.json") if (folder / "manifest.json").exists() else {}
     if kind == "sweep":
         df = pd.read_csv(folder / "results.csv")

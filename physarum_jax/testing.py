@@ -89,3 +89,15 @@ def state_field(state, name):
     """A State's field by name, the agents' fields (pos, heading, ids, alive, moved) included."""
     agent_fields = {f.name for f in dataclasses.fields(Agents)}
     return getattr(state.agents if name in agent_fields else state, name)
+
+
+def two_source_arena(h=60, w=100):
+    """A walled 60 x 100 room with two 3 x 3 sources on its middle row, centres 79 px apart
+    (the band tests of the statistics and the tuning objective)."""
+    from .arena import arena_from_masks
+    k = np.full((h, w), HABITABLE, np.uint8)
+    k[:2, :] = k[-2:, :] = WALL
+    k[:, :2] = k[:, -2:] = WALL
+    k[29:32, 9:12] = SOURCE
+    k[29:32, 88:91] = SOURCE
+    return arena_from_masks(k, population=100)

@@ -1,59 +1,90 @@
-"""Evolution-strategies tuning with optax.
+"""Tuning continuous parameters with evolution strategies from evosax.
 
 Spec (TOML, paths relative to it)::
 
     arena = "../arenas/fig1.png"
     steps = 3000               # the budget: the objective is read at this step
+    strategy = "cma_es"        # cma_es | open_es | snes | pgpe | random_search
     generations = 8
-    pairs = 4                  # antithetic pairs per generation
-    seeds = 1                  # seeds per candidate (fresh every generation)
-    sigma = 0.1                # perturbation, in units of each parameter's [lo, hi] range
-    learning_rate = 0.1        # adam
-    penalty = 1.0              # objective = octile length_ratio, or 1 + penalty with no path
-    heldout_seeds = 8
+    population_size = 8        # candidates per generation (even for open_es and pgpe)
+    seeds = 2                  # seeds per candidate: the same for every candidate of a generation
+    sigma = 0.15               # initial search width, in units of each parameter's [lo, hi]
+    learning_rate = 0.1        # open_es (optax.adam) and pgpe
+    penalty = 1.0              # objective.py: no path scores above 1 + penalty
+    validation_seeds = 4       # each generation's best candidate is re-evaluated on these
+    heldout_seeds = 16         # best, last and defaults are compared on these at the end
+    seed = 0
     [tune]
     sensor_offset = { init = 7.0, lo = 3.0, hi = 12.0 }
 
-Each generation is one vmapped batch of 2 * pairs * seeds runs; the objective comes from the
-JAX-native metrics of the final states (no host analysis in the loop).  The ES gradient uses
-centred-rank fitness shaping; optax's adam takes the step in normalised coordinates.
+Each generation is one vmapped batch of ``population_size * seeds`` runs, scored by the
+JAX-native objective of their final frames (``objective.py``), in normalised coordinates
+(each parameter's [lo, hi] mapped to [0, 1]). Within a generation every candidate sees the
+same seeds (common random numbers), and every generation draws fresh ones. The fitness
+shaping is the strategy's own. The best candidate is the one with the lowest mean over the
+validation seeds, which are the same for every generation; the initial point is evaluated on
+them first, so the best is never worse than the start there. At the end, best, last (the
+strategy's mean; for random search, the best) and the defaults (the ``init`` values, the
+paper's unless the spec says otherwise) are compared on held-out seeds, with paired
+t-intervals. Where the best does not beat the defaults, the output says so in one line and
+recommends the defaults.
+
+The run is resumable: after every generation the strategy's state, the history and the best
+go to ``OUT/checkpoint/``, keyed by the spec's content; the same command resumes with
+bit-identical results.
 """
 from __future__ import annotations
 
+import csv
+import hashlib
+import io
 import json
+import math
 from pathlib import Path
+import sys
 
 import jax
 import jax.numpy as jnp
-from jax.scipy.stats import rankdata
 import numpy as np
 import optax
+from scipy import stats
 from tqdm import tqdm
 
 from .arena import load_arena
-from .batch import run_batch
+from .batch import COMPACT_STEPS, divisor_at_most, run_batch
+from .checkpoint import load_checkpoint, save_checkpoint
 from .errors import InputError
-from .io import check_out, make_folder, read_toml, write_json
+from .io import OutputLock, check_out, make_folder, read_toml, write_json, write_text
+from .manifest import file_sha256
+from .objective import make_objective
 from .params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
 from .report import seed_metrics
 from .spec import OPTIONAL, REQUIRED, resolve_file, validate
 from .stats.metrics import ArenaOptimum
-from .stats.native import make_headline
 from .step import Model
 
+STRATEGIES = ("cma_es", "open_es", "snes", "pgpe", "random_search")
 # key: (kind for spec.check, lo, hi, default).
 SCHEMA = {"arena": ("str", None, None, REQUIRED), "steps": ("int", 1, 2 ** 31 - 1, REQUIRED),
-          "generations": ("int", 1, 10 ** 6, 8), "pairs": ("int", 1, 10 ** 6, 4), "seeds": ("int", 1, 10 ** 6, 1),
-          "sigma": ("float", 1e-9, 1e3, 0.1), "learning_rate": ("float", 1e-9, 1e3, 0.1),
-          "penalty": ("float", 0.0, 1e6, 1.0), "heldout_seeds": ("int", 1, 10 ** 6, 8),
-          "population": ("int", 1, 2 ** 31 - 1, OPTIONAL), "seed": ("int", 0, 2 ** 32 - 1, 0),
-          "tune": ("table", None, None, REQUIRED), "params": ("table", None, None, {})}
+          "strategy": ("str", None, None, "cma_es"), "generations": ("int", 1, 10 ** 6, 8),
+          "population_size": ("int", 2, 10 ** 5, 8), "seeds": ("int", 1, 10 ** 5, 2),
+          "sigma": ("float", 1e-6, 10.0, 0.15), "learning_rate": ("float", 1e-9, 1e3, 0.1),
+          "penalty": ("float", 0.0, 1e6, 1.0), "validation_seeds": ("int", 1, 10 ** 5, 4),
+          "heldout_seeds": ("int", 2, 10 ** 5, 16), "population": ("int", 1, 2 ** 31 - 1, OPTIONAL),
+          "seed": ("int", 0, 2 ** 31 - 1, 0), "tune": ("table", None, None, REQUIRED),
+          "params": ("table", None, None, {})}
+VALIDATION0, HELDOUT0 = 2 * 10 ** 6, 10 ** 6   # first seed of each fixed set; training seeds are drawn anew
 
 
 def load_tune_spec(path):
     path = Path(path)
     spec = validate(path, read_toml(path, "tune spec"), SCHEMA)
     spec["arena"] = resolve_file(path, spec["arena"], "arena")
+    if spec["strategy"] not in STRATEGIES:
+        raise InputError(path, f"unknown strategy {spec['strategy']!r}; choose from {', '.join(STRATEGIES)}", "strategy")
+    if spec["strategy"] in ("open_es", "pgpe") and spec["population_size"] % 2:
+        raise InputError(path, f"{spec['strategy']} samples antithetic pairs: population_size must be even, "
+                         f"got {spec['population_size']}", "population_size")
     check_param_overrides(path, spec["params"], "[params]")
     if not spec["tune"]:
         raise InputError(path, "[tune] names no parameter")
@@ -63,7 +94,7 @@ def load_tune_spec(path):
             raise InputError(path, f"{name!r} is not a continuous model parameter", where)
         if not isinstance(d, dict) or set(d) - {"init", "lo", "hi"} or not {"lo", "hi"} <= set(d):
             raise InputError(path, "expected { init = x, lo = a, hi = b }", where)
-        d.setdefault("init", PAPER_DEFAULTS[name][0])
+        d.setdefault("init", spec["params"].get(name, PAPER_DEFAULTS[name][0]))
         for k in ("init", "lo", "hi"):
             check_param_overrides(path, {name: d[k]}, where)
         if not d["lo"] < d["hi"] or not d["lo"] <= d["init"] <= d["hi"]:
@@ -71,17 +102,47 @@ def load_tune_spec(path):
     return spec
 
 
-def centred_ranks(x):
-    """Ranks scaled to [-0.5, 0.5] (fitness shaping); tied values share their mean rank, so
-    equal objectives carry no signal (all ties: all zero, and the ES step is zero)."""
-    return (rankdata(x, method="average").astype(jnp.float32) - 1.0) / (x.size - 1) - 0.5
+def _evosax():
+    try:
+        import evosax.algorithms as algorithms
+    except ImportError:
+        raise InputError("tune", "needs evosax: pip install 'physarum-jax[tune]'") from None
+    return algorithms
 
 
-def es_gradient(objective, eps, sigma):
-    """Antithetic ES gradient from objectives (2P,) = [f(+eps_i) ..., f(-eps_i) ...] and eps (P, D)."""
-    p = eps.shape[0]
-    r = centred_ranks(objective)
-    return ((r[:p] - r[p:])[:, None] * eps).sum(0) / (2 * p * sigma)
+def make_strategy(name, dims, population_size, sigma, learning_rate):
+    """(evosax strategy, its params) searching ``dims`` normalised coordinates."""
+    algorithms = _evosax()
+    solution = jnp.zeros(dims)
+    if name == "cma_es":
+        es = algorithms.CMA_ES(population_size, solution)
+        return es, es.default_params.replace(std_init=sigma)
+    if name == "open_es":
+        es = algorithms.Open_ES(population_size, solution, optimizer=optax.adam(learning_rate),
+                                std_schedule=optax.constant_schedule(sigma))
+        return es, es.default_params
+    if name == "snes":
+        es = algorithms.SNES(population_size, solution)
+        return es, es.default_params.replace(std_init=sigma)
+    if name == "pgpe":
+        es = algorithms.PGPE(population_size, solution, optimizer=optax.adam(learning_rate))
+        return es, es.default_params.replace(std_init=sigma)
+    if name == "random_search":
+        es = algorithms.RandomSearch(population_size, solution,
+                                     sampling_fn=lambda key: jax.random.uniform(key, (dims,)))
+        return es, es.default_params
+    raise InputError("strategy", f"unknown strategy {name!r}; choose from {', '.join(STRATEGIES)}")
+
+
+def t_interval(x, level=0.95):
+    """(mean, lo, hi) of the finite values of ``x``: the Student-t interval of the mean."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    m = float(x.mean()) if x.size else math.nan
+    if x.size < 2:
+        return m, math.nan, math.nan
+    h = float(stats.t.ppf(0.5 + level / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    return m, m - h, m + h
 
 
 class Tuner:
@@ -95,68 +156,162 @@ class Tuner:
         self.names = list(spec["tune"])
         self.lo = np.array([spec["tune"][n]["lo"] for n in self.names], np.float32)
         self.hi = np.array([spec["tune"][n]["hi"] for n in self.names], np.float32)
-        self.headline = jax.vmap(make_headline(self.arena))
+        self.z0 = np.array([(spec["tune"][n]["init"] - lo) / (hi - lo)
+                            for n, lo, hi in zip(self.names, self.lo, self.hi)], np.float32)
+        self.score = jax.jit(jax.vmap(make_objective(self.arena, spec["penalty"])))
+        self.es, self.es_params = make_strategy(spec["strategy"], len(self.names), spec["population_size"],
+                                                spec["sigma"], spec["learning_rate"])
 
     def to_params(self, z):
-        vals = self.lo + np.clip(np.asarray(z), 0, 1) * (self.hi - self.lo)
+        """Model parameters of a point in normalised coordinates (clipped into [lo, hi])."""
+        vals = self.lo + np.clip(np.asarray(z, np.float32), 0, 1) * (self.hi - self.lo)
         return {n: float(v) for n, v in zip(self.names, vals)}
 
     def objective(self, param_dicts, seeds, frames=False):
-        """Objective per run (lower is better) from native metrics of the final states."""
+        """Objective per run (lower is better) from the final frames, and the batch result."""
         base = self.spec.get("params", {})
         plist = [self.model.params({**base, **d}) for d in param_dicts]
-        res = run_batch(self.model, plist, seeds, self.spec["steps"], self.spec["steps"], frames=frames)
-        h = self.headline(jnp.asarray(res.state.occ))
-        # A blob that is not a thin network (filled, barely shrunk) scores as no path.
-        f = jnp.where(h["path_found"], h["octile_ratio"], 1.0 + self.spec["penalty"])
-        return np.asarray(f), res
+        steps = self.spec["steps"]
+        # Snapshots about COMPACT_STEPS apart, so the batch compacts as the blob shrinks (with one
+        # snapshot at the end it ran at full capacity throughout); the final states are the same.
+        every = divisor_at_most(steps, COMPACT_STEPS)
+        res = run_batch(self.model, plist, seeds, steps, every, frames=frames)
+        return np.asarray(self.score(jnp.asarray(res.state.occ))["objective"]), res
 
-    def run(self, progress=True, log=None):
+    def evaluate(self, points, seeds):
+        """(len(points), len(seeds)) objectives of every point on every seed, as one batch."""
+        dicts = [self.to_params(z) for z in points for _ in seeds]
+        f, _ = self.objective(dicts, list(seeds) * len(points))
+        return np.asarray(f, np.float64).reshape(len(points), len(seeds))
+
+    def training_seeds(self, generation):
+        rng = np.random.default_rng([self.spec["seed"], generation])
+        return [int(s) for s in rng.integers(0, VALIDATION0, self.spec["seeds"])]
+
+    def validation_seeds(self):
+        return list(range(VALIDATION0, VALIDATION0 + self.spec["validation_seeds"]))
+
+    def fresh(self):
+        """The strategy's initial state and the tuning record before any generation."""
+        key = jax.random.key(self.spec["seed"])
+        state = self.es.init(key, jnp.asarray(self.z0), self.es_params)
+        start = float(self.evaluate([self.z0], self.validation_seeds()).mean())
+        return state, {"generations_done": 0, "history": [], "evaluations": self.spec["validation_seeds"],
+                       "defaults_validation": start,
+                       "best": {"z": self.z0.tolist(), "validation": start, "generation": -1}}
+
+    def generation(self, g, state, record):
+        """One generation: ask, evaluate on the generation's seeds, tell, re-evaluate its best."""
         s = self.spec
-        d = len(self.names)
-        z = jnp.asarray([(s["tune"][n]["init"] - lo) / (hi - lo) for n, lo, hi in zip(self.names, self.lo, self.hi)])
-        opt = optax.adam(s["learning_rate"])
-        state = opt.init(z)
-        rng = np.random.default_rng(s["seed"])
-        history = []
-        it = range(s["generations"])
-        if progress:
-            it = tqdm(it, desc="tune", unit="gen")
-        for g in it:
-            eps = rng.standard_normal((s["pairs"], d)).astype(np.float32)
-            cand = np.concatenate([z + s["sigma"] * eps, z - s["sigma"] * eps])
-            seeds = [int(x) for x in rng.integers(0, 2**31 - 1, s["seeds"])]
-            dicts = [self.to_params(c) for c in cand for _ in seeds]
-            f, _ = self.objective(dicts, seeds * len(cand))
-            f_cand = f.reshape(len(cand), len(seeds)).mean(1)
-            if np.ptp(f_cand) > 0:   # equal objectives carry no information: no step at all
-                grad = es_gradient(jnp.asarray(f_cand), jnp.asarray(eps), s["sigma"])
-                upd, state = opt.update(grad, state, z)
-                z = jnp.clip(optax.apply_updates(z, upd), 0.0, 1.0)
-            row = {"generation": g, "mean_objective": float(f_cand.mean()), "best_objective": float(f_cand.min()),
-                   "params": self.to_params(z)}
-            history.append(row)
-            if log:
-                log(row)
-        return self.to_params(z), history
+        k_ask, k_tell = jax.random.split(jax.random.fold_in(jax.random.key(s["seed"]), g))
+        pop, state = self.es.ask(k_ask, state, self.es_params)
+        pop = np.asarray(pop, np.float32)
+        f = self.evaluate(pop, self.training_seeds(g)).mean(1)
+        state, _ = self.es.tell(k_tell, jnp.asarray(pop), jnp.asarray(f, jnp.float32), state, self.es_params)
+        i = int(np.argmin(f))
+        val = float(self.evaluate([pop[i]], self.validation_seeds()).mean())
+        if val < record["best"]["validation"]:
+            record["best"] = {"z": pop[i].tolist(), "validation": val, "generation": g}
+        mean = self.last_point(state, record)
+        record["evaluations"] += len(pop) * s["seeds"] + s["validation_seeds"]
+        record["history"].append({
+            "generation": g, "evaluations": record["evaluations"], "mean_objective": float(f.mean()),
+            "best_objective": float(f[i]), "generation_best_validation": val,
+            "best_validation": record["best"]["validation"],
+            **{f"best_{k}": v for k, v in self.to_params(record["best"]["z"]).items()},
+            **{f"mean_{k}": v for k, v in self.to_params(mean).items()}})
+        record["generations_done"] = g + 1
+        return state, record
 
-    def heldout(self, tuned: dict):
-        """Defaults vs tuned on held-out seeds: native objective and host Euclidean metrics."""
+    def last_point(self, state, record):
+        """Where the strategy stands: its mean (random search has none: the best so far)."""
+        mean = np.asarray(getattr(state, "mean", np.full(len(self.names), np.nan)), np.float32)
+        return mean if np.all(np.isfinite(mean)) else np.asarray(record["best"]["z"], np.float32)
+
+    def run(self, progress=True, checkpoint=None, log=None):
+        """Every generation (resuming from ``checkpoint``, a folder, where it holds some);
+        returns (state, record)."""
+        store = _Checkpoint(checkpoint, self) if checkpoint else None
+        state, record = store.resume() if store else (None, None)
+        if state is None:
+            state, record = self.fresh()
+        todo = range(record["generations_done"], self.spec["generations"])
+        bar = tqdm(todo, desc=f"tune {self.spec['strategy']}", unit="gen", disable=not progress,
+                   initial=record["generations_done"], total=self.spec["generations"])
+        for g in bar:
+            state, record = self.generation(g, state, record)
+            if store:
+                store.save(state, record)
+            if log:
+                log(record["history"][-1])
+            bar.set_postfix(best=f"{record['best']['validation']:.4f}")
+        return state, record
+
+    def heldout(self, points: dict):
+        """Each labelled point on the held-out seeds: objectives, paths found, median Euclidean ratio."""
         n = self.spec["heldout_seeds"]
-        seeds = list(range(10**6, 10**6 + n))   # never drawn in training (those are random 31-bit)
-        defaults = {k: self.spec["tune"][k]["init"] for k in self.names}
-        out = {}
+        seeds = list(range(HELDOUT0, HELDOUT0 + n))
         opt = ArenaOptimum(self.arena)
-        for label, d in (("defaults", defaults), ("tuned", tuned)):
+        out = {}
+        for label, z in points.items():
+            d = self.to_params(z)
             f, res = self.objective([d] * n, seeds, frames=True)
             rows = seed_metrics(res, opt)
             ratios = [r["length_ratio"] for r in rows if r.get("length_ratio") is not None]
-            out[label] = {"params": d, "objective_mean": float(np.mean(f)), "objective": f.tolist(),
+            out[label] = {"params": d, "objective": np.asarray(f, float).tolist(),
+                          "objective_mean": float(np.mean(f)),
                           "path_found_fraction": float(np.mean([bool(r["path_found"]) for r in rows])),
                           "median_length_ratio": float(np.median(ratios)) if ratios else None}
         return out
 
 
+def compare(held, level=0.95):
+    """Paired differences of each point against ``defaults`` on the same held-out seeds."""
+    base = np.asarray(held["defaults"]["objective"])
+    out = {}
+    for label in held:
+        if label != "defaults":
+            m, lo, hi = t_interval(np.asarray(held[label]["objective"]) - base, level)
+            out[f"{label}_minus_defaults"] = {"mean": m, "lo": lo, "hi": hi, "level": level}
+    return out
+
+
+class _Checkpoint:
+    """The tuning run's state after each generation, keyed by the spec's content."""
+
+    def __init__(self, folder, tuner):
+        self.dir = Path(folder)
+        spec = {k: v for k, v in tuner.spec.items() if k != "arena"}
+        self.key = hashlib.sha256(json.dumps({"spec": spec, "arena": file_sha256(tuner.spec["arena"]),
+                                              "static": repr(tuner.model.static)},
+                                             sort_keys=True, default=str).encode()).hexdigest()
+        self.tuner = tuner
+
+    def resume(self):
+        path = self.dir / "generation.npz"
+        if not path.exists():
+            return None, None
+        like = self.tuner.es.init(jax.random.key(0), jnp.asarray(self.tuner.z0), self.tuner.es_params)
+        state, meta = load_checkpoint(path, like)
+        if meta.get("key") != self.key:
+            raise InputError(self.dir, "holds a different tuning run (the spec or the arena changed); use a new "
+                             "folder, or --restart to discard it")
+        return state, meta["record"]
+
+    def save(self, state, record):
+        make_folder(self.dir)
+        save_checkpoint(self.dir / "generation.npz", state, {"key": self.key, "record": record})
+
+
+def write_generations(path, history):
+    """generations.csv: one row per generation (physarum_jax.results.load reads it)."""
+    if not history:
+        return
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(history[0]))
+    w.writeheader()
+    w.writerows(history)
+    write_text(path, buf.getvalue())
 
 
 def _cmd(args):
@@ -164,9 +319,28 @@ def _cmd(args):
     spec = load_tune_spec(args.spec)
     tuner = Tuner(spec)
     out = Path(args.out)
-    make_folder(out)
-    tuned, hist = tuner.run(progress=not args.quiet, log=lambda r: print(json.dumps(r), flush=True))
-    held = tuner.heldout(tuned)
-    result = {"spec": {k: v for k, v in spec.items()}, "history": hist, "tuned": tuned, "heldout": held}
-    write_json(out / "tune.json", result)
-    print(json.dumps(held, indent=1))
+    with OutputLock(out):
+        if args.restart:
+            import shutil
+            shutil.rmtree(out / "checkpoint", ignore_errors=True)
+        state, record = tuner.run(progress=not args.quiet, checkpoint=out / "checkpoint")
+        points = {"defaults": tuner.z0, "best": np.asarray(record["best"]["z"], np.float32),
+                  "last": tuner.last_point(state, record)}
+        held = tuner.heldout(points)
+        cmp = compare(held)
+        d = cmp["best_minus_defaults"]
+        beats = bool(np.isfinite(d["hi"]) and d["hi"] < 0)
+        recommended = "best" if beats else "defaults"
+        result = {"spec": spec, "strategy": spec["strategy"], "history": record["history"],
+                  "defaults_validation": record["defaults_validation"], "best": record["best"],
+                  "heldout": held, "comparison": cmp,
+                  "recommendation": {"from": recommended, "params": held[recommended]["params"],
+                                     "beats_defaults": beats}}
+        write_generations(out / "generations.csv", record["history"])
+        write_json(out / "tune.json", result)
+    print(json.dumps({"recommendation": result["recommendation"], "best_minus_defaults": d}))
+    if not beats:
+        print(f"physarum-jax: tuned parameters do not beat the defaults on {spec['heldout_seeds']} held-out "
+              f"seeds (paired difference {d['mean']:+.4f}, {100 * d['level']:.0f} % interval [{d['lo']:+.4f}, "
+              f"{d['hi']:+.4f}]); recommending the defaults {held['defaults']['params']}", file=sys.stderr)
+    print(f"wrote {out}/tune.json, generations.csv")

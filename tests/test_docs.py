@@ -105,8 +105,10 @@ def test_results_index_lists_every_result_file():
 
 
 # The repository speaks of the software, not of how it was developed.
-PROCESS_WORDS = re.compile(r"\b[Ss]ession \d+|\bsessions \d|\b[Ss]ession-\d|\bthis session\b|\bthe issue (asks|names|calls)"
-                           r"|device tool|tool said .not drawn|was lent|\b(?:round|session) \d+'s code")
+# (Written with [ ] so that this file does not match its own patterns.)
+PROCESS_WORDS = re.compile(r"\b[Ss]ession[ ]\d+|\bsessions[ ]\d|\b[Ss]ession-\d|\bthis[ ]session\b"
+                           r"|\bthe[ ]issue[ ](asks|names|calls)|device[ ]tool|tool[ ]said[ ].not[ ]drawn|was[ ]lent"
+                           r"|\b(?:round|session)[ ]\d+'s[ ]code")
 
 
 def test_no_development_diary_in_the_repository():

@@ -115,14 +115,19 @@ def no_simulation(monkeypatch):
 
 
 @FAST
-@given(cmd=st.sampled_from(["run", "plan", "optimum", "reproduce", "study"]), flag=flags, value=bad_numbers,
+@given(cmd=st.sampled_from(["run", "plan", "optimum", "reproduce", "study", "tune", "sweep"]), flag=flags,
+       value=bad_numbers,
        extra=st.lists(st.sampled_from(["--quiet", "--bogus", "--until", "converged", "--engine", "x"]), max_size=2))
 def test_fuzzed_command_lines(room, tmp_path_factory, capsys, no_simulation, cmd, flag, value, extra):
     out = tmp_path_factory.mktemp("cli") / "never"
+    spec = room.parent / f"{cmd}_spec.toml"   # a valid spec: only the flags can be wrong
+    spec.write_text(f'arena = "{room.name}"\nsteps = 20\n' + (
+        "[tune]\nsensor_offset = { lo = 5.0, hi = 9.0 }\n" if cmd == "tune" else "every = 10\n"))
     target = {"run": str(room), "plan": str(Path(__file__).parent / "data" / "arena.map"),
-              "optimum": str(room), "reproduce": "fig1", "study": str(room)}[cmd]
+              "optimum": str(room), "reproduce": "fig1", "study": str(room), "tune": str(spec),
+              "sweep": str(spec)}[cmd]
     argv = [cmd, target, flag, value, *extra]
-    if cmd in ("run", "plan", "reproduce"):
+    if cmd in ("run", "plan", "reproduce", "tune", "sweep"):
         argv += ["--out", str(out)]
     if flag == "--param":
         argv[3] = f"damping={value}"

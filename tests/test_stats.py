@@ -9,6 +9,7 @@ from physarum_jax.arena import HABITABLE, SOURCE, WALL, arena_from_masks
 from physarum_jax.stats import blob, native
 from physarum_jax.stats.geodesic import octile_distances
 from physarum_jax.stats.metrics import ArenaOptimum, frame_summary, network_metrics, path_metrics, series_metrics
+from physarum_jax.testing import two_source_arena
 
 
 def ring(mask, cx, cy, r0, r1):
@@ -29,15 +30,6 @@ def test_loops_on_rings():
     cut[:, 28:32] = False                                           # two arcs, no loop
     assert blob.loops(cut) == 0
     assert blob.loops(np.ones((10, 10), bool)) == 0
-
-
-def two_source_arena(h=60, w=100):
-    k = np.full((h, w), HABITABLE, np.uint8)
-    k[:2, :] = k[-2:, :] = WALL
-    k[:, :2] = k[:, -2:] = WALL
-    k[29:32, 9:12] = SOURCE
-    k[29:32, 88:91] = SOURCE
-    return arena_from_masks(k, population=100)
 
 
 @pytest.fixture(scope="module")
@@ -216,7 +208,7 @@ def test_arena_optimum_is_kept_per_machine(monkeypatch, tmp_path):
     monkeypatch.setattr(Geodesic, "shortest", lambda self, a, b: calls.append(1) or real(self, a, b))
     again = ArenaOptimum(arena).pair(0, 1)
     assert not calls and again[0] == first[0] and np.array_equal(again[1], first[1])
-    (entry,) = (tmp_path / "optima").glob("*.npz")
+    (entry,) = (tmp_path / "optima").glob("*.opt")
     entry.write_bytes(b"garbage")
     fresh = ArenaOptimum(arena).pair(0, 1)
     assert calls == [1] and fresh[0] == first[0] and np.array_equal(fresh[1], first[1])

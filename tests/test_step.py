@@ -415,7 +415,11 @@ def test_executable_store_loads_what_it_stored(small_model, monkeypatch, tmp_pat
         f.write_bytes(b"garbage")
     compile_cache.forget_loaded()
     _equal_runs(again(), first)
-    assert len(traced) == 2
+    # Each damaged entry is compiled afresh: XLA's cache hands its copy back, which cannot be
+    # stored, so the program is traced once more under a fresh name and stored again.
+    assert len(traced) == 4
+    from physarum_jax import store
+    assert all(store.unseal(f, f.stem) is not None for f in stored)
     other = Model.build(small_model.arena, wall_depth=2)
     args = (np.zeros((1, 2), np.uint32),)
     assert (compile_cache.executable_key(("init", other.fingerprint), args)

@@ -1,5 +1,7 @@
-"""ES gradient, optax tuning, seed studies, and jax.grad through the field vs finite differences."""
+"""Tuning with evosax strategies, the tuning objective, seed studies, and jax.grad through the
+field vs finite differences."""
 import dataclasses
+import json
 
 import jax
 import jax.numpy as jnp
@@ -11,30 +13,7 @@ import pytest
 from physarum_jax.gradients import record_agents, replay_field
 from physarum_jax.rollout import seed_keys
 from physarum_jax.studies import bootstrap_ci, seed_study, seeds_needed
-from physarum_jax.tune import centred_ranks, es_gradient, load_tune_spec, Tuner
-
-
-def test_es_gradient_points_downhill_on_a_quadratic():
-    rng = np.random.default_rng(0)
-    target = np.array([0.2, -0.5, 0.9])
-    z = np.zeros(3)
-    grads = []
-    for _ in range(200):
-        eps = rng.standard_normal((16, 3))
-        cand = np.concatenate([z + 0.1 * eps, z - 0.1 * eps])
-        f = ((cand - target) ** 2).sum(1)
-        grads.append(np.asarray(es_gradient(jnp.asarray(f), jnp.asarray(eps), 0.1)))
-    g = np.mean(grads, 0)
-    true = 2 * (z - target)
-    assert np.dot(g, true) / (np.linalg.norm(g) * np.linalg.norm(true)) > 0.95
-
-
-def test_centred_ranks_are_tie_aware():
-    assert np.allclose(centred_ranks(jnp.array([3.0, 1.0, 2.0])), [0.5, -0.5, 0.0])
-    # Tied objectives share a rank; all equal carry no signal and give no ES gradient.
-    assert np.allclose(centred_ranks(jnp.array([2.0, 1.0, 1.0, 3.0])), [1 / 6, -1 / 3, -1 / 3, 0.5])
-    assert np.allclose(centred_ranks(jnp.ones(6)), 0.0)
-    assert np.allclose(es_gradient(jnp.ones(6), jnp.ones((3, 2)), 0.1), 0.0)
+from physarum_jax.tune import STRATEGIES, Tuner, compare, load_tune_spec
 
 
 def test_intervals_and_seeds_needed():
@@ -81,34 +60,116 @@ def test_field_gradient_matches_finite_differences(small_model):
         assert abs(g[i] - fd) <= 2e-2 * abs(fd), (i, g[i], fd)
 
 
-def test_tune_one_generation(tmp_path):
-    tiny_room(tmp_path, population=500, name="t")
-    (tmp_path / "spec.toml").write_text("""
+SPEC = """
 arena = "t.png"
-steps = 100
-generations = 2
-pairs = 2
+steps = 60
+strategy = "{strategy}"
+generations = {generations}
+population_size = 4
+seeds = 1
+validation_seeds = 2
 heldout_seeds = 2
 [tune]
-sensor_offset = { init = 7.0, lo = 3.0, hi = 12.0 }
-""")
-    tuner = Tuner(load_tune_spec(tmp_path / "spec.toml"))
-    tuned, hist = tuner.run(progress=False)
-    assert len(hist) == 2 and all(np.isfinite(r["mean_objective"]) and r["best_objective"] <= r["mean_objective"]
-                                  for r in hist)
-    held = tuner.heldout(tuned)
-    assert set(held) == {"defaults", "tuned"} and len(held["tuned"]["objective"]) == 2
-    # On a flat objective (every candidate scores the same) the parameters do not move.
-    tuner.objective = lambda dicts, seeds, frames=False: (np.ones(len(dicts)), None)
-    flat, _ = tuner.run(progress=False)
-    assert abs(flat["sensor_offset"] - 7.0) < 1e-5
-    # On a smooth objective with an interior minimum at 9.5 the tuner moves towards it.
+sensor_offset = {{ init = 7.0, lo = 3.0, hi = 12.0 }}
+"""
+
+
+def _tuner(tmp_path, strategy="cma_es", generations=2):
+    if not (tmp_path / "t.png").exists():
+        tiny_room(tmp_path, population=500, name="t")
+    (tmp_path / f"{strategy}.toml").write_text(SPEC.format(strategy=strategy, generations=generations))
+    return Tuner(load_tune_spec(tmp_path / f"{strategy}.toml"))
+
+
+def test_tune_runs_real_generations_and_compares_on_heldout_seeds(tmp_path):
+    tuner = _tuner(tmp_path)
+    state, record = tuner.run(progress=False)
+    hist = record["history"]
+    assert len(hist) == 2 and [r["generation"] for r in hist] == [0, 1]
+    assert all(np.isfinite(r["mean_objective"]) and r["best_objective"] <= r["mean_objective"] for r in hist)
+    assert record["best"]["validation"] <= record["defaults_validation"]     # never worse than the start
+    held = tuner.heldout({"defaults": tuner.z0, "best": np.asarray(record["best"]["z"])})
+    assert len(held["best"]["objective"]) == 2
+    cmp = compare(held)["best_minus_defaults"]
+    diff = np.asarray(held["best"]["objective"]) - np.asarray(held["defaults"]["objective"])
+    assert np.isclose(cmp["mean"], diff.mean()) and (np.isnan(cmp["lo"]) or cmp["lo"] <= cmp["mean"] <= cmp["hi"])
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_each_strategy_moves_towards_a_known_minimum(tmp_path, strategy):
+    """On a smooth objective with its minimum at 9.5 (inside [3, 12]; the start is 7), every
+    strategy's best ends closer to it than the start, and the best is never worse than the start."""
+    tuner = _tuner(tmp_path, strategy, generations=12)
     tuner.objective = lambda dicts, seeds, frames=False: (
         np.array([(d["sensor_offset"] - 9.5) ** 2 for d in dicts]), None)
-    tuner.spec = {**tuner.spec, "generations": 6}
-    moved, hist = tuner.run(progress=False)
-    assert abs(moved["sensor_offset"] - 9.5) < abs(7.0 - 9.5), moved
-    assert hist[-1]["mean_objective"] < hist[0]["mean_objective"]
+    _, record = tuner.run(progress=False)
+    best = tuner.to_params(record["best"]["z"])["sensor_offset"]
+    assert abs(best - 9.5) < abs(7.0 - 9.5) / 2, (strategy, best)
+    assert record["best"]["validation"] <= record["defaults_validation"] == (7.0 - 9.5) ** 2
+
+
+def test_tuning_resumes_bit_identically(tmp_path):
+    """Interrupted after its first generation, the same run resumes from its checkpoint and ends
+    where an uninterrupted run ends, bit for bit."""
+    whole = _tuner(tmp_path, generations=3)
+    _, expected = whole.run(progress=False, checkpoint=tmp_path / "ck_whole")
+    part = _tuner(tmp_path, generations=3)
+    real, calls = part.generation, []
+
+    def stop_at_second(g, state, record):
+        if g == 1:
+            raise KeyboardInterrupt
+        calls.append(g)
+        return real(g, state, record)
+    part.generation = stop_at_second
+    with pytest.raises(KeyboardInterrupt):
+        part.run(progress=False, checkpoint=tmp_path / "ck")
+    resumed = _tuner(tmp_path, generations=3)
+    _, got = resumed.run(progress=False, checkpoint=tmp_path / "ck")
+    assert calls == [0] and got == expected
+
+
+def test_tune_command_writes_its_outputs_and_says_when_it_loses(tmp_path, capsys):
+    from physarum_jax.cli import main
+    from physarum_jax.results import load
+    _tuner(tmp_path, generations=2)
+    assert main(["tune", str(tmp_path / "cma_es.toml"), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    res = json.loads((tmp_path / "o" / "tune.json").read_text())
+    assert set(res["heldout"]) == {"defaults", "best", "last"}
+    rec = res["recommendation"]
+    err = capsys.readouterr().err
+    if rec["beats_defaults"]:
+        assert rec["from"] == "best" and "do not beat" not in err
+    else:
+        assert rec["from"] == "defaults" and rec["params"] == res["heldout"]["defaults"]["params"]
+        assert len([ln for ln in err.splitlines() if "do not beat the defaults" in ln]) == 1
+    gens = load(tmp_path / "o")
+    assert list(gens.generation) == [0, 1] and "best_validation" in gens.columns
+
+
+def test_the_objective_ranks_constructed_blobs_honestly():
+    """A thin path beats a thick band, which beats a filled blob; a broken thin band beats every
+    blob that has not thinned; thinning a filled blob lowers its score."""
+    from physarum_jax.objective import make_objective
+    from physarum_jax.testing import two_source_arena
+    a = two_source_arena()
+    f = jax.jit(make_objective(a, penalty=1.0))
+    score = lambda occ: float(f(jnp.asarray(occ, jnp.uint8))["objective"])  # noqa: E731
+    filled = np.zeros(a.shape, np.uint8)
+    filled[2:-2, 2:-2] = 1
+    thick = np.zeros(a.shape, np.uint8)
+    thick[12:50, 8:92] = 1                   # 38 px wide: connected, not thin
+    half = np.zeros(a.shape, np.uint8)
+    half[2:-2, 2:60] = 1                     # a filled half: not thin, not connected
+    band = np.zeros(a.shape, np.uint8)
+    band[27:34, 8:92] = 1                    # a 7-px band joining the sources: a path
+    broken = band.copy()
+    broken[:, 45:55] = 0                     # the same band, cut
+    s = {k: score(v) for k, v in dict(filled=filled, thick=thick, half=half, band=band, broken=broken).items()}
+    assert s["band"] < 1.01
+    assert s["band"] < s["broken"] < s["thick"] < s["filled"], s
+    assert s["broken"] < s["half"]
+    assert 2.0 < s["broken"] <= 2.5 < s["thick"] <= 3.0 and s["filled"] <= 3.0
 
 
 def test_tune_spec_errors(tmp_path):
@@ -123,7 +184,9 @@ def test_tune_spec_errors(tmp_path):
     ("penalty = -5.0", "must be >= 0.0, got -5.0 at penalty"), ("penalty = nan", "must be finite, got nan at penalty"),
     ("seed = -1", "must be >= 0, got -1 at seed"), ("seed = 1.5", "must be an integer, got 1.5 at seed"),
     ("seeds = true", "must be an integer, got True at seeds"), ("heldout_seeds = 'x'", "must be an integer, got 'x' at heldout_seeds"),
-    ("sigma = 0", "must be >= 1e-09, got 0.0 at sigma"), ("generations = 0", "must be >= 1, got 0 at generations"),
+    ("sigma = 0", "must be >= 1e-06, got 0.0 at sigma"), ("generations = 0", "must be >= 1, got 0 at generations"),
+    ("strategy = 'adam'", "unknown strategy 'adam'; choose from cma_es, open_es, snes, pgpe, random_search at strategy"),
+    ("strategy = 'open_es'\npopulation_size = 5", "open_es samples antithetic pairs: population_size must be even, got 5 at population_size"),
     ("population = -3", "must be >= 1, got -3 at population"), ("params = 3", "must be a table { ... }, got 3 at [params]"),
 ])
 def test_tune_spec_values_are_checked(tmp_path, line, match):

@@ -108,7 +108,8 @@ def headline(occ, free_space, sources, a, b, optimal_octile, thin_width, max_spr
     width, :func:`band_width`), spread (its area per px of the optimal path), cover (its
     share of the free space), path_found (connected and thin: width <= ``thin_width``,
     spread <= ``max_spread``, cover <= ``max_cover``),
-    path_length (octile) and octile_ratio (inf unless a path is found).  The same reading as
+    path_length (octile), optimal_octile (the pair's octile optimum on the free space) and
+    octile_ratio (inf unless a path is found).  The same reading as
     the host's :func:`~physarum_jax.stats.metrics.frame_summary`."""
     mask = blob_mask(occ, free_space, sources)
     d = octile_field(mask, jnp.zeros(mask.size, bool).at[a].set(True).reshape(mask.shape))
@@ -121,7 +122,7 @@ def headline(occ, free_space, sources, a, b, optimal_octile, thin_width, max_spr
     found = connected & (width <= thin_width) & (spread <= max_spread) & (cover <= max_cover)
     return {"population": jnp.sum(occ), "area": jnp.sum(mask), "connected": connected, "width": width,
             "spread": spread, "cover": cover,
-            "path_found": found, "path_length": length,
+            "path_found": found, "path_length": length, "optimal_octile": jnp.float32(optimal_octile),
             "octile_ratio": jnp.where(found, length / optimal_octile, INF)}
 
 

@@ -4,16 +4,19 @@ run it measures, and it depends only on the free space and the two points.
 
 Entries live in ``optima/`` in the compilation cache's folder (compile_cache.py; ``off``
 turns them off with it), keyed by the package source, the free-space mask, the move radius
-and the points.  A damaged entry is computed afresh and replaced.
+and the points.  Each carries its key and checksum (``store.seal``): a damaged or
+mismatched entry is computed afresh and replaced, never trusted.
 """
 from __future__ import annotations
 
 import hashlib
+import io
 import math
 from pathlib import Path
 
 import numpy as np
 
+from .. import store
 from ..compile_cache import ensure_cache, source_hash
 from ..io import write_atomic
 from ..manifest import array_sha256
@@ -29,17 +32,22 @@ def shortest(geo, start, goal):
     folder = ensure_cache()
     if not folder:
         return geo.shortest(start, goal)
-    path = Path(folder) / "optima" / f"{key(geo.free, geo.radius, start, goal)}.npz"
-    try:
-        with np.load(path) as z:
-            length, poly = float(z["length"]), z["poly"]
-        return length, (None if not math.isfinite(length) else poly)
-    except Exception:   # absent or damaged: compute afresh
-        pass
+    k = key(geo.free, geo.radius, start, goal)
+    path = Path(folder) / "optima" / f"{k}.opt"
+    payload = store.unseal(path, k)
+    if payload is not None:
+        try:
+            with np.load(io.BytesIO(payload)) as z:
+                length, poly = float(z["length"]), z["poly"]
+            return length, (None if not math.isfinite(length) else poly)
+        except Exception:   # checked, yet unreadable (another numpy): compute afresh
+            pass
     length, poly = geo.shortest(start, goal)
     try:
-        write_atomic(path, lambda tmp: np.savez(tmp, length=length,
-                                                poly=np.zeros((0, 2)) if poly is None else poly))
+        buf = io.BytesIO()
+        np.savez(buf, length=length, poly=np.zeros((0, 2)) if poly is None else poly)
+        write_atomic(path, lambda tmp: Path(tmp).write_bytes(store.seal(k, buf.getvalue())))
+        store.evict(folder, keep=path)
     except Exception:
         pass   # an unwritable cache costs the next command the computation, not this one
     return length, poly

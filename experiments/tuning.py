@@ -1,0 +1,127 @@
+"""Tuning against the defaults and against random search, arena by arena.
+
+    python experiments/tuning.py --arenas fig1,gen:rooms:0,gen:pillars:1 [--strategy cma_es]
+        [--steps 3000] [--generations 6] [--population-size 6] [--seeds 2] [--heldout 16]
+        [--out results/tuning.json]
+
+For each arena (a figure's name, or ``gen:KIND:SEED`` from physarum_jax.generate, written to a
+PNG beside the output), the same tuning spec runs with ``--strategy`` and with
+``random_search``, on the same budget of runs. Both are then compared on the same held-out
+seeds: the strategy's best against the defaults, and against random search's best, by paired
+differences of the objective (objective.py) with 95 % t-intervals. Resumes from ``--out``
+arena by arena, and within an arena from each tuning run's checkpoint.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+SPEC = """arena = "{arena}"
+steps = {steps}
+strategy = "{strategy}"
+generations = {generations}
+population_size = {population_size}
+seeds = {seeds}
+validation_seeds = {validation}
+heldout_seeds = {heldout}
+seed = {seed}
+[tune]
+sensor_offset = {{ init = 7.0, lo = 3.0, hi = 15.0 }}
+rotation_angle = {{ init = 45.0, lo = 15.0, hi = 75.0 }}
+"""
+
+
+def arena_file(name, folder):
+    """The PNG of a figure arena or of a generated one (written into ``folder``)."""
+    from physarum_jax.reproduce import arena_path
+    if not name.startswith("gen:"):
+        return arena_path(name)
+    from PIL import Image
+
+    from physarum_jax.arena import HABITABLE, OBSTACLE, SOURCE, WALL
+    from physarum_jax.generate import generate
+    _, kind, seed = name.split(":")
+    k = generate(kind, int(seed))
+    grey = np.zeros(k.shape, np.uint8)
+    for code, value in ((HABITABLE, 0), (WALL, 100), (OBSTACLE, 190), (SOURCE, 255)):
+        grey[k == code] = value
+    path = folder / f"gen_{kind}_{seed}.png"
+    Image.fromarray(grey).save(path)
+    if kind == "obstacles":
+        path.with_suffix(".toml").write_text('[arena]\nobstacle_mode = "exposure"\n')
+    return path
+
+
+def tune_one(spec_path):
+    """Tune one spec, checkpointing every generation beside it (an interrupted run resumes)."""
+    from physarum_jax.tune import Tuner, load_tune_spec
+    t = Tuner(load_tune_spec(spec_path))
+    state, record = t.run(progress=True, checkpoint=spec_path.with_suffix(".checkpoint"))
+    return t, state, record
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--arenas", default="fig1")
+    ap.add_argument("--strategy", default="cma_es")
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--generations", type=int, default=6)
+    ap.add_argument("--population-size", type=int, default=6)
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--validation", type=int, default=4)
+    ap.add_argument("--heldout", type=int, default=16)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="results/tuning.json")
+    a = ap.parse_args(argv)
+    from physarum_jax.io import write_json
+    from physarum_jax.report import json_safe
+    from physarum_jax.tune import compare, t_interval
+    out = Path(a.out)
+    work = out.parent / (out.stem + "_arenas")
+    work.mkdir(parents=True, exist_ok=True)
+    results = json.loads(out.read_text())["results"] if out.exists() else []
+    done = {r["arena"] for r in results}
+    for name in a.arenas.split(","):
+        if name in done:
+            continue
+        t0 = time.perf_counter()
+        png = arena_file(name, work)
+        tuned = {}
+        for strategy in (a.strategy, "random_search"):
+            spec = work / f"{name.replace(':', '_')}_{strategy}.toml"
+            spec.write_text(SPEC.format(arena=png, steps=a.steps, strategy=strategy, generations=a.generations,
+                                        population_size=a.population_size, seeds=a.seeds, validation=a.validation,
+                                        heldout=a.heldout, seed=a.seed))
+            tuned[strategy] = tune_one(spec)
+        t, state, record = tuned[a.strategy]
+        rs, rs_state, rs_record = tuned["random_search"]
+        held = t.heldout({"defaults": t.z0, "best": np.asarray(record["best"]["z"], np.float32),
+                          "last": t.last_point(state, record),
+                          "random_search": np.asarray(rs_record["best"]["z"], np.float32)})
+        cmp = compare(held)
+        best_vs_rs = t_interval(np.asarray(held["best"]["objective"]) - np.asarray(held["random_search"]["objective"]))
+        row = {"arena": name, "strategy": a.strategy, "runs_per_strategy": record["evaluations"],
+               "heldout": held, "comparison": cmp,
+               "best_minus_random_search": dict(zip(("mean", "lo", "hi"), best_vs_rs)),
+               "history": record["history"], "random_search_history": rs_record["history"],
+               "wall_s": time.perf_counter() - t0}
+        results.append(row)
+        d = cmp["best_minus_defaults"]
+        print(f"{name}: defaults {held['defaults']['objective_mean']:.4f}, best {held['best']['objective_mean']:.4f} "
+              f"{held['best']['params']}, random search {held['random_search']['objective_mean']:.4f}; "
+              f"best - defaults {d['mean']:+.4f} [{d['lo']:+.4f}, {d['hi']:+.4f}], "
+              f"best - random {best_vs_rs[0]:+.4f} [{best_vs_rs[1]:+.4f}, {best_vs_rs[2]:+.4f}], "
+              f"{row['wall_s']:.0f} s", flush=True)
+        write_json(out, json_safe({"command": " ".join(sys.argv), "results": results}))
+
+
+if __name__ == "__main__":
+    main()
