@@ -3,7 +3,7 @@
     python experiments/geodesic_accuracy.py [--benchmarks benchmarks] [--out results/geodesic.json]
 
 Octile: every scenario of every Moving AI map.  Euclidean: every Anya/Polyanya query
-(Polyanya's length is the reference; the README explains why)."""
+(Polyanya's length is the reference; docs/accuracy.md explains why)."""
 import argparse
 import ast
 import json

@@ -1,4 +1,4 @@
-"""Markdown tables for the README from the JSON that the experiments wrote.
+"""Markdown tables for the docs from the JSON that the experiments wrote.
 
     python experiments/tables.py [--results results]
 """

@@ -15,14 +15,14 @@
 # # A study with pandas: populations, path quality against a parameter, convergence, the planner
 #
 # The outputs of `physarum-jax run`, `sweep` and `plan` load as DataFrames
-# (`physarum_jax.results.load`, `load_series`; the columns are listed in the README, Analysis).
+# (`physarum_jax.results.load`, `load_series`; the columns are listed in docs/outputs.md).
 # On the Fig. 1 arena (24,000 agents) we sweep the sensor offset over several seeds and look at
 #
 # 1. the population against time per parameter set, with bands across seeds;
 # 2. the length ratio (blob path / Euclidean geodesic optimum) against the offset, with
 #    Student-t 95 % intervals over seeds;
 # 3. the distribution of `converged_step` (the first snapshot from which one path holds, see
-#    the README's Readout);
+#    docs/outputs.md, *How a frame is read*);
 # 4. the planner's committed results on the Moving AI benchmark maps.
 #
 # Set `PHYSARUM_SMOKE=1` for a tiny, fast version on a 44 x 30 room (CI does); its numbers

@@ -35,7 +35,7 @@ from _common import SMOKE, arena_path
 from physarum_jax.tune import Tuner, compare, load_tune_spec
 
 work = Path(tempfile.mkdtemp())
-gens, size, steps, held, restarts = (2, 4, 60, 2, 1) if SMOKE else (5, 6, 3000, 8, 3)
+gens, size, steps, held, restarts = (2, 4, 60, 2, 1) if SMOKE else (4, 4, 3000, 8, 2)
 strategies = ["cma_es", "open_es", "snes", "random_search"]
 arena = arena_path()
 

@@ -209,7 +209,7 @@ def divisor_at_most(n, k):
 
 def group_size_for(n_runs, n_devices, platform):
     """Runs per compiled batch.  On several CPU devices, one run per device: a group of as many
-    runs as devices, groups in sequence (README, Performance: with more devices than cores,
+    runs as devices, groups in sequence (docs/performance.md, *Where the time goes*: with more devices than cores,
     several runs per device ran 2.5x slower than one).  Elsewhere, the whole batch at once."""
     if platform == "cpu" and 1 < n_devices < n_runs:
         return n_devices

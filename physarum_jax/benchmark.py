@@ -60,7 +60,7 @@ def prepare_case(arena, batch, claim, steps):
     every = 10
     params, axes = stack_params([model.params()] * batch)
     # As many devices as divide the batch: on a CPU with host devices, one run per device is
-    # what fills the cores (README, Performance).
+    # what fills the cores (docs/performance.md, *Where the time goes*).
     ndev = divisor_at_most(batch, jax.device_count())
     runner = Batch(model, axes, every, steps // every, frames=False, n_devices=ndev)
     keys = runner.keys(list(range(batch)))

@@ -89,8 +89,8 @@ def read_scen(path) -> list[Scenario]:
     return out
 
 
-SOURCE_RADIUS = 3   # ours: px radius of the source disc of a point query (README, Model notes)
-# Ours, chosen on the planner's training set (README, Planner): ``--scale auto`` draws a map at
+SOURCE_RADIUS = 3   # ours: px radius of the source disc of a point query (docs/cli.md, *plan*)
+# Ours, chosen on the planner's training set (docs/planner.md, *How the preset was chosen*): ``--scale auto`` draws a map at
 # the least k with k * corridor_width(map) >= AUTO_SCALE_WIDTH lattice px, at most AUTO_SCALE_MAX
 # (scale 3 found no more paths than 2 on the training maps it would be chosen for, at 2.25x the cost).
 AUTO_SCALE_WIDTH = 20.0

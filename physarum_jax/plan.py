@@ -39,7 +39,7 @@ class Query:
 
 
 # Named parameter sets for ``plan --preset``: "paper" is the appendix (params.PAPER_DEFAULTS)
-# at lattice scale 1; "planner" is what the planner's training set chose (README, Planner):
+# at lattice scale 1; "planner" is what the planner's training set chose (docs/planner.md, *Presets*):
 # walls joined to the lattice edge as field sinks that sensors do not see through (rays
 # sampled every px at the paper's offset), and maps drawn at the automatic lattice scale, their
 # wall islands exposure obstacles where that scale is coarser than the map (movingai.ISLANDS).

@@ -1,6 +1,6 @@
 """The sequential model: agents updated one at a time in random order, as in Jones's original
 implementation.  It measures how far the parallel claim drifts from sequential semantics
-(README, Model notes) and runs as ``physarum-jax run --engine sequential``.
+(docs/model.md, *Where we chose, and why*) and runs as ``physarum-jax run --engine sequential``.
 
 It shares only the arena geometry with the JAX model.  Stimuli, diffusion and the rule
 details (sensor clamping, own-cell moves, window counts including the agent) are written
@@ -187,7 +187,7 @@ class SequentialModel:
     the sidecar's events are followed (sources removed, repellent factors).
 
     Two switches take one parallel mechanism into the sequential update, to measure the drift
-    it causes (README, Model notes): ``vacated="closed"``: a cell occupied at the start of the
+    it causes (docs/fidelity.md): ``vacated="closed"``: a cell occupied at the start of the
     step stays closed to others during it; ``adapt="parallel"``: division and removal count
     windows on the occupancy from before their stage, as the parallel model once did
     (``"parallel-division"``, ``"parallel-removal"``: one of them)."""

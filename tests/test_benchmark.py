@@ -1,4 +1,4 @@
-"""The benchmark harness on a tiny case: every field the README table and JSON promise."""
+"""The benchmark harness on a tiny case: every field the docs' tables and JSON promise."""
 import json
 
 from physarum_jax import benchmark
@@ -34,7 +34,7 @@ def test_main_writes_json(tmp_path, monkeypatch):
 
 def test_whole_run_case_reports_both_settings(monkeypatch):
     """The run case on a short Fig. 1: one row per compaction setting, live agent-steps/s from
-    the populations, and the ratio of wall times (the numbers themselves go to the README)."""
+    the populations, and the ratio of wall times (the numbers themselves go to docs/performance.md)."""
     monkeypatch.setattr(benchmark, "RUN_CASES", (("fig1", 2, 500),))
     on, off = benchmark.time_runs(1)
     assert (on["compaction"], off["compaction"]) == ("on", "off") and on["figure"] == "fig1"

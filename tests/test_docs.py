@@ -125,3 +125,24 @@ def test_no_development_diary_in_the_repository():
             if PROCESS_WORDS.search(line):
                 hits.append(f"{f}:{k}: {line.strip()[:80]}")
     assert not hits, "\n".join(hits[:20])
+
+
+def test_pointers_into_the_docs_name_real_headings():
+    """Code, tests and notebooks point into the docs as ``docs/PAGE.md, *Heading*``: each such
+    page and heading exists."""
+    files = subprocess.run(["git", "ls-files", "physarum_jax", "tests", "experiments", "notebooks"], cwd=ROOT,
+                           capture_output=True, text=True).stdout.split()
+    if not files:
+        pytest.skip("not a git checkout")
+    refs = set()
+    for f in files:
+        if f.endswith(".py"):
+            text = re.sub(r"\s*\n\s*#?\s*", " ", (ROOT / f).read_text())   # pointers may wrap
+            refs |= set(re.findall(r"docs/([a-z_]+\.md), \*([^*]+)\*", text))
+    assert len(refs) >= 5
+    missing = []
+    for page, heading in sorted(refs):
+        headings = re.findall(r"^#+ (.+)$", (DOCS / page).read_text(), flags=re.M)
+        if heading not in headings:
+            missing.append(f"{page}: {heading}")
+    assert not missing, missing

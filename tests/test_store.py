@@ -147,20 +147,30 @@ def test_a_full_disk_is_one_line_and_the_run_resumes(tmp_path, monkeypatch, caps
         assert (tmp_path / "o" / name).read_bytes() == (tmp_path / "clean" / name).read_bytes()
 
 
-@pytest.mark.parametrize("cmd", ["plan", "sweep", "reproduce"])
-def test_a_full_disk_is_one_line_in_every_command(tmp_path, monkeypatch, capsys, cmd):
+@pytest.mark.parametrize("cmd, output", [("plan", "plans.json"), ("sweep", "results.csv"),
+                                         ("reproduce", "fig1/metrics.json"), ("tune", "tune.json")])
+def test_a_full_disk_is_one_line_in_every_command(tmp_path, monkeypatch, capsys, cmd, output):
+    """Each command whose first write fails stops with one line and exit status 1, leaves no
+    temporary file, and the same command then finishes with the output of a clean run."""
     from physarum_jax.testing import tiny_room
     png = tiny_room(tmp_path, population=300, name="t")
     (tmp_path / "spec.toml").write_text('arena = "t.png"\nsteps = 40\nevery = 20\nseeds = [0]\n'
                                         '[grid]\nsensor_offset = [5.0]\n')
-    argv = {"plan": ["plan", str(png), "--max-steps", "40", "--every", "20", "--out", str(tmp_path / "o"), "--quiet"],
-            "sweep": ["sweep", str(tmp_path / "spec.toml"), "--out", str(tmp_path / "o"), "--quiet"],
-            "reproduce": ["reproduce", "fig1", "--smoke", "--seeds", "1", "--out", str(tmp_path / "o"),
-                          "--quiet"]}[cmd]
+    (tmp_path / "tune.toml").write_text('arena = "t.png"\nsteps = 40\ngenerations = 1\npopulation_size = 2\n'
+                                        'seeds = 1\nvalidation_seeds = 1\nheldout_seeds = 2\n'
+                                        '[tune]\nsensor_offset = { lo = 5.0, hi = 9.0 }\n')
+    argv = lambda out: {  # noqa: E731
+        "plan": ["plan", str(png), "--max-steps", "40", "--every", "20", "--out", str(out), "--quiet"],
+        "sweep": ["sweep", str(tmp_path / "spec.toml"), "--out", str(out), "--quiet"],
+        "reproduce": ["reproduce", "fig1", "--smoke", "--seeds", "1", "--out", str(out), "--quiet"],
+        "tune": ["tune", str(tmp_path / "tune.toml"), "--out", str(out), "--quiet"]}[cmd]
+    assert main(argv(tmp_path / "clean")) == 0
+    capsys.readouterr()
     with monkeypatch.context() as mp:
         _fail_writes(mp, 0)
-        assert main(argv) == 1
+        assert main(argv(tmp_path / "o")) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "No space left on device" in err[0], err
     assert not list((tmp_path / "o").rglob(".*"))      # no temporary or lock file (or no folder at all)
-    assert main(argv) == 0
+    assert main(argv(tmp_path / "o")) == 0
+    assert (tmp_path / "o" / output).read_bytes() == (tmp_path / "clean" / output).read_bytes()

@@ -12,7 +12,7 @@ Two metrics:
   primitive move of Chebyshev length <= ``radius`` whose segment stays in free space, then
   greedy line-of-sight string pulling of the found path.  Pinch points are split into one
   node per free quadrant so no path squeezes through them.  Accuracy against Polyanya is
-  measured in tests and stated in the README.
+  measured in tests and stated in docs/accuracy.md.
 
 Coordinates are continuous ``(x, y)``: x along columns, y along rows; the centre of cell
 (col c, row r) is (c + 0.5, r + 0.5).  ``free`` is an (H, W) bool mask.
@@ -91,7 +91,7 @@ def route_reach(free, start_cell, goal_cell):
     """Octile distance from the optimal route between two cells (col, row) (every cell on some
     octile shortest path) to the free cell of their component furthest from it; inf if they
     are disconnected.  How far a dead end can reach from the path: a shrinking blob keeps
-    each dead end's band until its tip has withdrawn to the route (README, Planner)."""
+    each dead end's band until its tip has withdrawn to the route (docs/planner.md, *Known limits, and why*)."""
     free = np.asarray(free, bool)
     ds, dg = octile_distances(free, start_cell), octile_distances(free, goal_cell)
     best = ds[goal_cell[1], goal_cell[0]]

@@ -14,7 +14,7 @@ CONVERGED_TOL = 0.005   # converged: ratio changes by < 0.5 % for the rest of th
 # scores about the arena's breadth.  The component also holds at most MAX_SPREAD px of area
 # per px of the optimal path and at most MAX_COVER of the free space, which a blob filling
 # an obstacle field or a small map (thin between the obstacles) fails.  Chosen on the
-# training arenas (README, Model notes).
+# training arenas (docs/accuracy.md, *How the readout's thresholds were chosen*).
 THIN_WIDTH = 16.0
 MAX_SPREAD = 40.0
 MAX_COVER = 0.3
