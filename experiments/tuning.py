@@ -83,7 +83,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     from physarum_jax.io import write_json
     from physarum_jax.report import json_safe
-    from physarum_jax.tune import compare, t_interval
+    from physarum_jax.studies import t_interval
+    from physarum_jax.tune import compare
     out = Path(a.out)
     work = out.parent / (out.stem + "_arenas")
     work.mkdir(parents=True, exist_ok=True)

@@ -39,7 +39,6 @@ import csv
 import hashlib
 import io
 import json
-import math
 from pathlib import Path
 import sys
 
@@ -47,7 +46,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-from scipy import stats
 from tqdm import tqdm
 
 from .arena import load_arena
@@ -61,6 +59,7 @@ from .params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
 from .report import seed_metrics
 from .spec import OPTIONAL, REQUIRED, resolve_file, validate
 from .stats.metrics import ArenaOptimum
+from .studies import t_interval
 from .step import Model
 
 STRATEGIES = ("cma_es", "open_es", "snes", "pgpe", "random_search")
@@ -132,17 +131,6 @@ def make_strategy(name, dims, population_size, sigma, learning_rate):
                                      sampling_fn=lambda key: jax.random.uniform(key, (dims,)))
         return es, es.default_params
     raise InputError("strategy", f"unknown strategy {name!r}; choose from {', '.join(STRATEGIES)}")
-
-
-def t_interval(x, level=0.95):
-    """(mean, lo, hi) of the finite values of ``x``: the Student-t interval of the mean."""
-    x = np.asarray(x, float)
-    x = x[np.isfinite(x)]
-    m = float(x.mean()) if x.size else math.nan
-    if x.size < 2:
-        return m, math.nan, math.nan
-    h = float(stats.t.ppf(0.5 + level / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
-    return m, m - h, m + h
 
 
 class Tuner:
