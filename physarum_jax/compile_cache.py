@@ -19,8 +19,8 @@ The folder is ``$PHYSARUM_JAX_CACHE`` if set (``off`` turns both caches off), el
 ``jax_compilation_cache_dir`` is left as it is and used the same way.  A damaged or
 unreadable entry, or one whose key or checksum is not its own (``store.unseal``), is compiled
 afresh with one warning line and stored again (:func:`compiled`); with several processes
-(``jax.distributed``)
-executables are not stored.  The folder is kept under its size cap (``store.evict``).
+(``jax.distributed``) executables are not stored.  The folder is kept under its size cap
+(``store.evict``).
 """
 from __future__ import annotations
 
