@@ -40,18 +40,20 @@ def small_run(small_model):
 
 
 # In CI (``CI`` set) every extra the suite uses is installed and the benchmark maps are in the
-# repository, so a skipped test means a check silently not made: the run fails.
-_SKIPPED = []
+# repository, so a skipped test (or module) is a check silently not made: it is reported as a failure.
+def _fail_skips_in_ci(report):
+    if os.environ.get("CI") and report.skipped and not hasattr(report, "wasxfail"):
+        report.outcome = "failed"
+        report.longrepr = f"skipped in CI, where nothing should be: {report.longrepr}"
 
 
-def pytest_runtest_logreport(report):
-    if report.skipped:
-        _SKIPPED.append(report.nodeid)
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    _fail_skips_in_ci(outcome.get_result())
 
 
-def pytest_sessionfinish(session, exitstatus):
-    if os.environ.get("CI") and _SKIPPED and not hasattr(session.config, "workerinput"):
-        tr = session.config.pluginmanager.get_plugin("terminalreporter")
-        if tr is not None:
-            tr.write_line(f"CI: {len(_SKIPPED)} test(s) skipped, none expected: {', '.join(_SKIPPED[:5])}", red=True)
-        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    outcome = yield
+    _fail_skips_in_ci(outcome.get_result())

@@ -106,9 +106,9 @@ def test_results_index_lists_every_result_file():
 
 # The repository speaks of the software, not of how it was developed.
 # (Written with [ ] so that this file does not match its own patterns.)
-PROCESS_WORDS = re.compile(r"\b[Ss]ession[ ]\d+|\bsessions[ ]\d|\b[Ss]ession-\d|\bthis[ ]session\b"
+PROCESS_WORDS = re.compile(r"\b[Ss]es[s]ion[ ]\d+|\bses[s]ions[ ]\d|\b[Ss]es[s]ion-\d|\bthis[ ]ses[s]ion\b"
                            r"|\bthe[ ]issue[ ](asks|names|calls)|device[ ]tool|tool[ ]said[ ].not[ ]drawn|was[ ]lent"
-                           r"|\b(?:round|session)[ ]\d+'s[ ]code")
+                           r"|\b(?:round|ses[s]ion)[ ]\d+'s[ ]code")
 
 
 def test_no_development_diary_in_the_repository():
