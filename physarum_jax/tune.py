@@ -308,9 +308,8 @@ def _cmd(args):
     tuner = Tuner(spec)
     out = Path(args.out)
     with OutputLock(out):
-        if args.restart:
-            import shutil
-            shutil.rmtree(out / "checkpoint", ignore_errors=True)
+        from .cli import _restart
+        _restart(out, args)
         state, record = tuner.run(progress=not args.quiet, checkpoint=out / "checkpoint")
         points = {"defaults": tuner.z0, "best": np.asarray(record["best"]["z"], np.float32),
                   "last": tuner.last_point(state, record)}
