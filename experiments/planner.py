@@ -6,7 +6,8 @@
 
 Arena specs:
 
-- ``gen:KIND:SEED``: a generated arena (physarum_jax.generate), its own two sources;
+- ``gen:KIND:SEED[:HxW]``: a generated arena (physarum_jax.generate; 160x240 px unless HxW), its
+  own two sources;
 - ``fig:NAME``: a figure arena of the paper (its first two sources);
 - ``map:NAME:K:SEED``: K scenarios of benchmarks/movingai/NAME.map.scen with
   optimal length >= 100, sampled with numpy's default_rng(SEED), all K in one vmapped batch;
@@ -48,8 +49,9 @@ def arena_batches(spec, scale, source_radius, islands="auto", exposure_min_width
     kind, _, rest = spec.partition(":")
     if kind == "gen":
         from physarum_jax.generate import generated_arena
-        g, seed = rest.split(":")
-        arenas = [generated_arena(g, int(seed))]
+        g, seed, *more = rest.split(":")
+        shape = tuple(int(v) for v in more[0].split("x")) if more else (160, 240)
+        arenas = [generated_arena(g, int(seed), shape)]
     elif kind == "fig":
         from physarum_jax.arena import load_arena
         from physarum_jax.reproduce import FIGURES, arena_path
@@ -69,6 +71,9 @@ def arena_batches(spec, scale, source_radius, islands="auto", exposure_min_width
         return on_map(*sample_queries(name, int(k), int(seed)))
     else:
         raise SystemExit(f"planner: unknown arena spec {spec!r}")
+    if islands == "exposure":   # as plan reads a PNG: wall islands as exposure obstacles ("auto": wall at scale 1)
+        from physarum_jax.arena import wall_islands_as_obstacles
+        arenas = [wall_islands_as_obstacles(a) for a in arenas]
     pts = [np.floor(a.source_points()[:2]).astype(int) for a in arenas]
     return [(spec, arenas, [Query(tuple(p[0].tolist()), tuple(p[1].tolist())) for p in pts])]
 
@@ -147,10 +152,12 @@ def _generated_map(kind, seed, d, shape=(160, 240), folder=ROOT / "results" / "p
 
 
 def evaluate(spec, args, params, static):
-    from physarum_jax.plan import run_plans
+    from physarum_jax.plan import grow_arenas, run_plans
     out = []
     for label, arenas, queries in arena_batches(spec, args.scale, args.source_radius, args.islands,
                                                  args.exposure_min_width):
+        if args.mode == "grow":
+            arenas = grow_arenas(arenas)
         t0 = time.perf_counter()
         rows, res, conv = run_plans(arenas, queries, list(range(args.seeds)), args.max_steps, args.every,
                                     args.until == "converged", params, progress=not args.quiet,
@@ -169,7 +176,7 @@ def evaluate(spec, args, params, static):
             # Octile ratios (the stopping rule's own) at the convergence and at twice its step:
             # how much the path still straightens after the rule has stopped it.
             r.update(arena=label, population_start=int(res.population[b, 0]),
-                     population_end=int(res.population[b, -1]), holds_at_twice=twice,
+                     population_end=int(res.population[b, -1]), population_peak=int(res.population[b].max()), holds_at_twice=twice,
                      octile_ratio_converged=None if c is None else conv.rows[b][c]["octile_ratio"],
                      octile_ratio_at_twice=ratio_twice, wall_s=wall,
                      # At the last snapshot: do the sources join if the blob may cross exposure
@@ -224,6 +231,11 @@ def summary(rows):
     pruned = [r["single_path_step"] for r in rows if r.get("single_path_step") is not None]
     return {"runs": len(rows), "path_found": float(np.mean(found)), "single_path": float(np.mean(single)),
             "median_ratio": float(np.median(ratios)) if ratios else None,
+            # Read at the last snapshot, not the best one: a path still held where the run ended.
+            "path_at_end": float(np.mean([bool(r["final_reading"]["path_found"]) for r in rows])),
+            # The route the shortest one: a blob path within 5 % of the optimum.
+            "within_5pct": float(np.mean([bool(r["path_found"] and r["length_ratio"] <= 1.05) for r in rows])),
+            "median_peak_population": float(np.median([r["population_peak"] for r in rows])),
             "converged": len(conv) / len(rows),
             "median_converged_step": float(np.median([r["converged_step"] for r in conv])) if conv else None,
             "holds_at_twice": float(np.mean(held)) if held else None, "holds_checked": len(held),
@@ -258,6 +270,8 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--preset", choices=["paper", "planner"], default="paper",
                     help="plan's presets (plan.PRESETS); --scale, --param, --occlusion and --occluders override them")
+    ap.add_argument("--mode", choices=["shrink", "grow"], default=None,
+                    help="plan's modes (plan.MODES); default: the preset's")
     ap.add_argument("--scale", default=None, help="lattice px per map cell (k or 1/n), or auto (movingai.auto_scale)")
     ap.add_argument("--source-radius", type=int, default=3)
     ap.add_argument("--islands", choices=["wall", "exposure", "auto"], default=None,
@@ -294,6 +308,7 @@ def main(argv=None):
     preset = PRESETS[args.preset]
     args.scale = args.scale or str(preset["scale"])
     args.islands = args.islands or preset["islands"]
+    args.mode = args.mode or preset["mode"]
     params = {**preset["params"], **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
     static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
     if args.exposure_window is not None:

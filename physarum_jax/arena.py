@@ -54,6 +54,9 @@ class Arena:
     reference: np.ndarray | None = None   # (H_map, W_map) bool: the map's free cells where the
                                           # lattice is coarser than the map (scale < 1); the
                                           # optimum is measured on them, not on the lattice
+    emitter: int = 0            # grow mode: source k (1-based) emits the long-range chemo-attractant
+                                # (chemotaxis.py), and the initial blob fills source 1, the
+                                # start (state.init_state); 0 = none, the paper's filled blob
 
     @property
     def shape(self):
@@ -315,6 +318,17 @@ def _check_events(side, events, n_sources):
             raise InputError(side, f"step {ev['step']} is beyond the int32 step counter", where)
         out.append(dict(ev))
     return tuple(sorted(out, key=lambda e: e["step"]))
+
+
+def wall_islands_as_obstacles(arena: Arena) -> Arena:
+    """``arena`` with its wall islands (wall px not 8-joined to a wall px on the lattice edge)
+    as exposure obstacles (Fig. 7's mechanism: repellent once the blob uncovers them), in
+    exposure mode; what ``plan --islands exposure`` makes of a PNG arena."""
+    from .state import border_walls
+    wall = arena.kind == WALL
+    kind = arena.kind.copy()
+    kind[wall & ~border_walls(wall)] = OBSTACLE
+    return dataclasses.replace(arena, kind=kind, obstacle_mode="exposure")
 
 
 def arena_from_masks(kind: np.ndarray, name="<array>", **kw) -> Arena:

@@ -383,7 +383,7 @@ def _run_group(model, plist, seeds, plan: RunPlan, hooks: Hooks, *, ndev, runner
     With compaction the batch is re-packed before each segment into the capacity bucket of its
     largest live population (:func:`capacity_for`), each bucket's program compiled once.  A
     segment that loses children for want of a slot at a reduced capacity is run again from its
-    start at the next larger bucket, so overflow happens only where it would at full capacity
+    start at a larger bucket, so overflow happens only where it would at full capacity
     and the results equal those without compaction."""
     g = _Group.prepare(model, plist, seeds, plan, ndev, runners, timing, checkpoint_dir)
     g.drive(hooks, desc, first)
@@ -487,7 +487,7 @@ class _Group:
     def _segment(self):
         """Advance one segment in the capacity bucket of the live population (compaction) or at
         the state's own; a segment that loses children at a reduced capacity runs again from
-        its start one bucket up.  Returns (snapshots, capacity)."""
+        its start at a larger bucket.  Returns (snapshots, capacity)."""
         full = self.model.static.capacity
         cap = np.shape(self.state.agents.alive)[-1]
         if self.plan.compaction:
@@ -500,7 +500,10 @@ class _Group:
             if cap >= full or int(np.max(np.asarray(state.overflow) - np.asarray(start.overflow))) == 0:
                 self.state = state
                 return sn, cap
-            cap = bucket_above(cap, full)   # children lost for want of a slot: redo one bucket up
+            # Children lost for want of a slot: redo the segment at a bucket that holds twice the
+            # population it reached (a growing blob, grow mode, fills one bucket after another).
+            reached = int(np.asarray(state.agents.alive).sum(-1).max())
+            cap = max(bucket_above(cap, full), capacity_for(2 * reached, full))
             start = self._placed(start, cap)
 
     def _placed(self, state, cap):

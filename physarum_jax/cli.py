@@ -192,9 +192,13 @@ def cmd_plan(args):
         raise InputError("--source-radius", f"must be in 0..32 px, got {r}")
     path = Path(args.arena)
     kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
-    from .plan import PRESETS, preset_static
+    from .plan import PRESETS, grow_arenas, pick_shortest, preset_static, summarise_picks
     preset = PRESETS[args.preset]
     islands = args.islands or preset["islands"]
+    mode = args.mode or preset["mode"]
+    if mode == "grow" and kw:
+        raise InputError("--population" if "population" in kw else "--density",
+                         "grow mode's initial blob fills the start disc; --population/--density are for shrink mode")
     from .movingai import parse_scale
     scale = parse_scale(args.scale if args.scale is not None else str(preset["scale"]))
     if scale != 1 and not str(path).endswith(".map"):
@@ -208,18 +212,24 @@ def cmd_plan(args):
         queries = read_queries(args, free)
         arenas = query_arenas(path, queries, r, free=free, islands=islands, **kw)
     else:
-        if args.start or args.goal or args.scen or args.islands is not None:
-            raise InputError(path, "a PNG arena's own sources are its query and its obstacles are drawn; "
-                                   "--start/--goal/--scen/--islands are for .map files")
-        from .arena import load_arena
+        if args.start or args.goal or args.scen:
+            raise InputError(path, "a PNG arena's own sources are its query; --start/--goal/--scen are for .map files")
+        from .arena import load_arena, wall_islands_as_obstacles
         a = load_arena(path, **kw)
+        if islands == "exposure":   # "auto" on a PNG (drawn at scale 1) keeps walls, as on a .map
+            a = wall_islands_as_obstacles(a)
         if a.n_sources < 2:
             raise InputError(path, f"plan needs two sources, the arena has {a.n_sources}")
         pts = np.floor(a.source_points()).astype(int)
         queries, arenas = [Query(tuple(pts[0].tolist()), tuple(pts[1].tolist()))], [a]
+    if mode == "grow":
+        arenas = grow_arenas(arenas)
     overrides = {**preset["params"], **_param_pairs(args.param)}
     _check_occlusion(args.occlusion)
     static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
+    from .params import make_params
+    for a in arenas:   # every query's parameters (and grow mode's field) checked before anything is written
+        make_params(a, overrides, "--param")
     out = Path(args.out)
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
     with OutputLock(out):
@@ -228,16 +238,19 @@ def cmd_plan(args):
                                  overrides, progress=not args.quiet, checkpoint_dir=out / "checkpoint",
                                  static=static)
         summary = summarise(rows)
+        if args.pick == "shortest":
+            picks = pick_shortest(rows)
+            summary["picked"] = summarise_picks(picks)
+            write_json(out / "picks.json", json_safe(picks))
         write_json(out / "plans.json", json_safe(rows))
         write_json(out / "summary.json", json_safe(summary))
         draw_plans(out / "plans.png", arenas, rows, res)
-        from .params import make_params
         _write_manifest(out, [path, args.scen], params_to_dict(make_params(arenas[0], overrides)), seeds,
                         args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
-                        until=args.until, source_radius=r, preset=args.preset, scale=kw.get("scale", 1),
-                        islands=islands, **static)
+                        until=args.until, source_radius=r, preset=args.preset, mode=mode, pick=args.pick,
+                        scale=kw.get("scale", 1), islands=islands, **static)
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
-    print(f"wrote {out}/plans.json, summary.json, plans.png")
+    print(f"wrote {out}/plans.json, {'picks.json, ' if args.pick else ''}summary.json, plans.png")
 
 
 def cmd_optimum(args):
@@ -425,8 +438,15 @@ def build_parser():
     q.add_argument("--preset", choices=["paper", "planner"], default="paper",
                    help="paper: the appendix's values; planner: walls as field sinks that sensors do not "
                         "see through, and --scale auto (docs/planner.md)")
+    q.add_argument("--mode", choices=["shrink", "grow"], default=None,
+                   help="shrink: the paper's blob fills the map and shrinks onto the path; grow: a small "
+                        "blob at the start grows along the goal's chemo-attractant gradient, then adapts "
+                        "(docs/planner.md); default: the preset's")
+    q.add_argument("--pick", choices=["shortest"], default=None,
+                   help="with --seeds K: also report per query the shortest blob path among the K seeds "
+                        "(picks.json, summary's picked)")
     q.add_argument("--islands", choices=["wall", "exposure", "auto"], default=None,
-                   help="a .map's blocked cells not joined to its border: wall, exposure obstacles that "
+                   help="blocked cells (a .map's) or walls (a PNG's) not joined to the border: wall, exposure obstacles that "
                         "repel once uncovered, as in Fig. 7, or auto (exposure on a map drawn at a scale "
                         "1/n, else wall); default: the preset's (paper: wall, planner: auto; docs/planner.md)")
     q.add_argument("--occlusion", type=_int, default=None, metavar="N",

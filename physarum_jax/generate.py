@@ -9,6 +9,10 @@ OBSTACLE, SOURCE) with a wall margin, and two source discs far apart in free spa
 - ``obstacles``: an open arena with a field of small obstacles (exposure mode, as Fig. 7);
 - ``maze``: a perfect maze (one route between any two cells) of corridors 14-30 px wide
   behind walls 1-3 px thick, the geometry where sensors 7 px ahead read across a wall;
+- ``loops``: a maze with loops: a perfect maze of corridors 14-24 px wide behind walls 4-10
+  px thick, with 2-5 walls between neighbouring cells knocked out, so that two routes or more
+  join the sources (route choice: Nakagaki et al., Nature 407, 2000);
+- ``doors``: two or three rooms side by side whose walls each have two or three doors;
 - ``blocks``: a street map: rectangular blocks 20-100 px on a side between streets 8-40 px
   wide (some split by an alley, some left open as squares); a block may touch the border.
 - ``city``: an old-town map: buildings scattered over open ground at one street angle of the
@@ -25,7 +29,7 @@ from scipy import ndimage
 
 from .arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
 
-KINDS = ("rooms", "pillars", "corridors", "obstacles", "maze", "blocks", "city")
+KINDS = ("rooms", "pillars", "corridors", "obstacles", "maze", "loops", "doors", "blocks", "city")
 MARGIN = 8          # wall px around the arena
 SOURCE_RADIUS = 3   # px
 
@@ -35,14 +39,14 @@ def _disc(shape, cx, cy, r):
     return (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
 
 
-def _rooms(rng, h, w):
+def _rooms(rng, h, w, doors=(1, 3)):
     k = np.full((h, w), HABITABLE, np.uint8)
     n = int(rng.integers(2, 4))
     xs = np.linspace(MARGIN, w - MARGIN, n + 1)[1:-1] + rng.integers(-w // 12, w // 12 + 1, n - 1)
     for x in xs.astype(int):
         t = int(rng.integers(4, 11))
         k[:, x - t // 2:x + (t + 1) // 2] = WALL
-        for _ in range(int(rng.integers(1, 3))):
+        for _ in range(int(rng.integers(*doors))):
             dw = int(rng.integers(8, 41))
             y0 = int(rng.integers(MARGIN, h - MARGIN - dw))
             k[y0:y0 + dw, x - t // 2:x + (t + 1) // 2] = HABITABLE
@@ -86,9 +90,20 @@ def _obstacles(rng, h, w):
     return k
 
 
-def _maze(rng, h, w):
-    """Cells of pitch cw + t on a grid, carved by a randomised depth-first search."""
-    cw, t = int(rng.integers(14, 31)), int(rng.integers(1, 4))
+def _doors(rng, h, w):
+    return _rooms(rng, h, w, doors=(2, 4))
+
+
+def _loops(rng, h, w):
+    cw, t = int(rng.integers(14, 25)), int(rng.integers(4, 11))
+    return _maze(rng, h, w, cw, t, knock=int(rng.integers(2, 6)))
+
+
+def _maze(rng, h, w, cw=None, t=None, knock=0):
+    """Cells of pitch cw + t on a grid, carved by a randomised depth-first search; then
+    ``knock`` walls between neighbouring cells not yet joined are knocked out (loops)."""
+    if cw is None:
+        cw, t = int(rng.integers(14, 31)), int(rng.integers(1, 4))
     pitch = cw + t
     nx, ny = (w - 2 * MARGIN - t) // pitch, (h - 2 * MARGIN - t) // pitch
     k = np.full((h, w), WALL, np.uint8)
@@ -120,6 +135,14 @@ def _maze(rng, h, w):
         seen[i + di, j + dj] = True
         carve(i + di, j + dj)
         stack.append((i + di, j + dj))
+    if not knock:
+        return k
+    # The walls still standing between neighbouring cells: (i, j, di, dj) towards +i or +j.
+    closed = [(i, j, di, dj) for i in range(ny) for j in range(nx) for di, dj in ((1, 0), (0, 1))
+              if i + di < ny and j + dj < nx
+              and k[y0 + i * pitch + di * cw, x0 + j * pitch + dj * cw] == WALL]
+    for c in rng.permutation(len(closed))[:knock]:
+        carve(*closed[c])
     return k
 
 
@@ -210,7 +233,7 @@ def _city(rng, h, w):
 
 
 _DRAW = {"rooms": _rooms, "pillars": _pillars, "corridors": _corridors, "obstacles": _obstacles, "maze": _maze,
-         "blocks": _blocks, "city": _city}
+         "loops": _loops, "doors": _doors, "blocks": _blocks, "city": _city}
 
 
 def generate(kind: str, seed: int, shape=(160, 240)) -> np.ndarray:

@@ -42,6 +42,15 @@ PAPER_DEFAULTS = {
     "removal_min": (0.0, "6.3 an agent survives if its 9x9 count is in [min, max]: min", (0.0, 81.0)),
     "removal_max": (79.0, "6.3 upper end of the survival range", (0.0, 81.0)),
     "random_side": (0.0, "ours: P(random side) when F is weakest; 0 = Jones's code, 1 = 2010 papers", (0.0, 1.0)),
+    # Grow mode (plan --mode grow; chemotaxis.py): read only where the arena has an emitting target.
+    "chemo_decay": (20.0, "ours: decay length of the target's chemo-attractant (screened diffusion), chosen on "
+                    "the planner's training set", (1.0, 1e4)),
+    "chemo_gain": (0.5, "ours: weight of the attractant's log field in what agents sense while the target is "
+                   "uncovered, chosen on the planner's training set", (0.0, 1e3)),
+    "chemo_covered": (0.0, "ours: share of chemo_gain left once the blob covers the target; 0 = the pull stops",
+                      (0.0, 1.0)),
+    "grow_division_max": (20.0, "ours: upper end of the division range while the target is uncovered (about a "
+                          "quarter of the 9x9 window, so the front outgrows the tail)", (0.0, 81.0)),
 }
 INT_PARAMS = {"division_interval", "removal_interval"}
 # The unit of each traced parameter (attractant "units" are the paper's trail units).
@@ -50,7 +59,8 @@ UNITS = {"sensor_angle": "deg", "rotation_angle": "deg", "sensor_offset": "px", 
          "obstacle_exposed": "units/step", "obstacle_covered": "units/step", "obstacle_factor": "-",
          "exposure_threshold": "agents", "damping": "-", "wall_absorption": "fraction", "division_interval": "steps",
          "division_min": "agents", "division_max": "agents", "removal_interval": "steps", "removal_min": "agents",
-         "removal_max": "agents", "random_side": "probability"}
+         "removal_max": "agents", "random_side": "probability",
+         "chemo_decay": "px", "chemo_gain": "units/px", "chemo_covered": "fraction", "grow_division_max": "agents"}
 
 
 @jax.tree_util.register_dataclass
@@ -95,9 +105,16 @@ class Params:
     removal_min: jax.Array
     removal_max: jax.Array
     random_side: jax.Array
+    chemo_decay: jax.Array
+    chemo_gain: jax.Array
+    chemo_covered: jax.Array
+    grow_division_max: jax.Array
     # Sources (data, so that K queries on one arena run as one vmapped batch).
     source_labels: jax.Array         # (H, W) int32: 0 none, k = source k (1-based)
     events: Schedule
+    # Grow mode: (H, W) float32, px, the log of the target's chemo-attractant (chemotaxis.log_field,
+    # from chemo_decay); (1, 1) zeros on an arena without an emitting target.
+    target_field: jax.Array
 
 
 SCALAR_FIELDS = tuple(PAPER_DEFAULTS)
@@ -127,7 +144,13 @@ def make_params(arena=None, overrides: dict | None = None, src="parameters") -> 
         check_param_overrides(src, overrides, where="")
         values.update(overrides)
     scal = {k: jnp.asarray(v, jnp.int32 if k in INT_PARAMS else jnp.float32) for k, v in values.items()}
-    return Params(**scal, source_labels=jnp.asarray(labels, jnp.int32), events=make_schedule(events, n_sources))
+    field = np.zeros((1, 1), np.float32)
+    if arena is not None and getattr(arena, "emitter", 0):
+        from .chemotaxis import log_field
+        field = log_field(arena.free_space, arena.sources == arena.emitter, values["chemo_decay"],
+                          where=f"{src}: chemo_decay")
+    return Params(**scal, source_labels=jnp.asarray(labels, jnp.int32), events=make_schedule(events, n_sources),
+                  target_field=jnp.asarray(field))
 
 
 def make_schedule(events, n_sources) -> Schedule:
@@ -164,7 +187,7 @@ def params_to_dict(p: Params) -> dict:
 
 def array_digests(p: Params) -> dict:
     """sha256 of every non-scalar field (sources, event schedule): keys a resume by content."""
-    out = {"source_labels": array_sha256(p.source_labels)}
+    out = {"source_labels": array_sha256(p.source_labels), "target_field": array_sha256(p.target_field)}
     for f in dataclasses.fields(p.events):
         out[f"events.{f.name}"] = array_sha256(getattr(p.events, f.name))
     return out
@@ -200,6 +223,8 @@ class Static:
                                      "ray (sensing.sensor_cells); 0 = Jones (they see through)")
     occluders: str = _doc("all", "ours: with occlusion, what blocks a sensor's view: every impassable px (all) "
                                  "or walls joined to the lattice edge (edge)")
+    chemotaxis_source: int = _doc(0, "ours: grow mode, source k (1-based) emits the long-range chemo-attractant "
+                                     "whose log field agents sense (chemotaxis.py); 0 = none (from the arena)")
     fusion_boundaries: bool = _doc(True, "CPU tactic: gather indices in buffers of their own (step.py); "
                                          "Model.build turns it on only on the CPU backend; no decision changes")
 

@@ -45,9 +45,9 @@ class Query:
 # wall islands exposure obstacles where that scale is coarser than the map (movingai.ISLANDS).
 # ``reproduce`` always uses the paper's values.
 PRESETS = {
-    "paper": {"params": {}, "static": {}, "scale": 1, "islands": "wall"},
-    "planner": {"params": {"wall_absorption": 1.0}, "static": {"occlusion_samples": 7, "occluders": "edge"},
-                "scale": "auto", "islands": "auto"},
+    "paper": {"mode": "shrink", "params": {}, "static": {}, "scale": 1, "islands": "wall"},
+    "planner": {"mode": "shrink", "params": {"wall_absorption": 1.0},
+                "static": {"occlusion_samples": 7, "occluders": "edge"}, "scale": "auto", "islands": "auto"},
 }
 
 
@@ -123,6 +123,18 @@ def query_arenas(path, queries, source_radius, free=None, **kw):
     return out
 
 
+MODES = ("shrink", "grow")
+
+
+def grow_arenas(arenas):
+    """The queries' arenas in grow mode (chemotaxis.py): the goal (source 2) emits the
+    long-range chemo-attractant, and the initial blob fills the start's disc (source 1).  The
+    population is the largest start disc's px count, so every query's disc is filled and the
+    queries share one program."""
+    n = max(int(((a.sources == 1) & a.passable).sum()) for a in arenas)
+    return [dataclasses.replace(a, emitter=2, population=n) for a in arenas]
+
+
 def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, params=None, progress=True,
               checkpoint_dir=None, chunk_steps=None, window=WINDOW, static=None):
     """Run every (query, seed) as one batch; returns (rows, result, convergence).
@@ -179,7 +191,8 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
     return rows, res, conv
 
 
-READING = ("connected", "width", "spread", "cover", "n_loops", "single_path", "population")
+READING = ("path_found", "octile_ratio", "connected", "width", "spread", "cover", "n_loops", "single_path",
+           "population")
 
 
 def _reading(summary):
@@ -199,6 +212,34 @@ def summarise(rows):
     if buckets:
         out["buckets"] = {str(bk): block([r for r in rows if r["bucket"] == bk]) for bk in buckets}
     return out
+
+
+PICKS = ("shortest",)
+
+
+def pick_shortest(rows):
+    """Per query, the shortest blob path among its seeds (``plan --pick shortest``): one object
+    per query with the seeds run, how many found a path, and the picked seed's row fields
+    (None where no seed found one).  A seed ensemble is one batch, so K seeds cost one run's
+    compile and K runs' steps."""
+    out = []
+    for k in sorted({r["query"] for r in rows}):
+        rs = [r for r in rows if r["query"] == k]
+        found = [r for r in rs if r["path_found"] and r["path_length"] is not None]
+        best = min(found, key=lambda r: (r["path_length"], r["seed"])) if found else None
+        out.append({"query": k, "start": rs[0]["start"], "goal": rs[0]["goal"], "bucket": rs[0]["bucket"],
+                    "seeds": [r["seed"] for r in rs], "seeds_with_path": len(found),
+                    "seed": None if best is None else best["seed"], "path_found": best is not None,
+                    "path_length": None if best is None else best["path_length"],
+                    "length_ratio": None if best is None else best["length_ratio"],
+                    "optimal_length": rs[0]["optimal_length"]})
+    return out
+
+
+def summarise_picks(picks):
+    ratios = [p["length_ratio"] for p in picks if p["path_found"] and p["length_ratio"] is not None]
+    return {"queries": len(picks), "path_found_fraction": float(np.mean([p["path_found"] for p in picks])),
+            "median_length_ratio": float(np.median(ratios)) if ratios else None}
 
 
 def draw_plans(path, arenas, rows, result, max_panels=16):

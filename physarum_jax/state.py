@@ -105,14 +105,17 @@ def dead_heading(n, xp=jnp):
 
 
 def init_state(key, geom: Geometry, static, params: Params, population: int) -> State:
-    """Scatter ``population`` agents over distinct coverable cells with random headings."""
+    """Scatter ``population`` agents over distinct coverable cells with random headings.  In
+    grow mode (``static.chemotaxis_source``) the coverable cells are the start's (source 1,
+    a run's data), and where it has fewer than ``population`` the rest of the slots stay dead."""
     h, w = static.height, static.width
     cap = static.capacity
     k_cells, k_off, k_head = jax.random.split(key, 3)
-    flat = geom.coverable.reshape(-1)
+    grow = static.chemotaxis_source
+    flat = ((params.source_labels == 1) & geom.passable if grow else geom.coverable).reshape(-1)
     # Random distinct cells: the `population` highest random scores among coverable cells.
     score = jnp.where(flat, jax.random.uniform(k_cells, (h * w,)), -1.0)
-    _, cells = jax.lax.top_k(score, population)
+    top, cells = jax.lax.top_k(score, population)
     xy = jnp.stack([cells % w, cells // w]).astype(jnp.float32)
     xy = xy + jax.random.uniform(k_off, xy.shape, maxval=0.999)
     pos = jnp.zeros((2, cap), jnp.float32).at[:, :population].set(xy)
@@ -120,7 +123,12 @@ def init_state(key, geom: Geometry, static, params: Params, population: int) -> 
     # Padded with dead slots heading +x: nothing about the initial blob depends on the capacity.
     heading = dead_heading(cap).at[:, :population].set(jnp.stack([jnp.cos(angle), jnp.sin(angle)]))
     alive = jnp.arange(cap) < population
-    occ = jnp.zeros(h * w, bool).at[cells].set(True).reshape(h, w)
+    if grow:
+        placed = top >= 0
+        alive = alive.at[:population].set(placed)
+        cells = jnp.where(placed, cells, h * w)
+        pos = jnp.where(alive, pos, 0.0)
+    occ = jnp.zeros(h * w, bool).at[cells].set(True, mode="drop").reshape(h, w)
     agents = Agents(pos=pos, heading=heading, ids=jnp.arange(cap, dtype=jnp.uint32), alive=alive,
                     moved=jnp.zeros(cap, bool))
     return State(agents=agents, occ=occ, trail=jnp.zeros((h, w), jnp.float32), t=jnp.int32(0),

@@ -7,7 +7,7 @@ import functools
 import jax
 from jax import lax
 
-from . import field, motion, population, sensing
+from . import chemotaxis, field, motion, population, sensing
 from .manifest import array_sha256
 from .params import Params, Static, make_params
 from .rng import draws
@@ -50,6 +50,9 @@ def make_step(static: Static, geom: Geometry):
         p, s = state.params, state.t + 1   # s: the step being executed, 1-based
         d = draws(key)
         own = fusion_boundary(s, static.fusion_boundaries)
+        grow = static.chemotaxis_source
+        if grow:   # grow mode: is the emitting target covered at the start of the step?
+            reached = chemotaxis.covered(state.occ, p.source_labels, grow)
 
         trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window, static.exposure_box,
                               static.exposure_unit, own)
@@ -57,12 +60,14 @@ def make_step(static: Static, geom: Geometry):
             agents=state.agents, occ=state.occ, passable=geom.passable, step_size=p.step_size, draws=d,
             claim=static.claim, rounds=static.claim_rounds, own=own)
         trail = field.deposit(trail, entered, p.deposit)
-        agents = sensing.sensory_stage(trail=trail, agents=agents, params=p, draws=d, edge=static.edge, own=own,
+        sensed = trail + chemotaxis.pull(p, reached) * p.target_field if grow else trail
+        agents = sensing.sensory_stage(trail=sensed, agents=agents, params=p, draws=d, edge=static.edge, own=own,
                                        clear=see_through(geom, static.occluders), occlusion=static.occlusion_samples)
         trail = field.diffuse(trail, p.damping, static.diffusion_window, static.edge, geom.absorbing,
                               p.wall_absorption, own)
         agents, next_id, occ, lost = population.adapt_stage(
-            step=s, agents=agents, next_id=state.next_id, occ=occ, passable=geom.passable, params=p, draws=d,
+            step=s, agents=agents, next_id=state.next_id, occ=occ, passable=geom.passable, draws=d,
+            params=dataclasses.replace(p, division_max=chemotaxis.division_limit(p, reached)) if grow else p,
             window=static.adapt_window, claim=static.claim, removal=static.removal, own=own)
 
         return State(agents=agents, occ=occ, trail=trail, t=s, overflow=state.overflow + lost, next_id=next_id,
@@ -84,7 +89,10 @@ class Model:
         """``static_kw``: other :class:`Static` fields (windows, ``wall_depth``, ...)."""
         h, w = arena.shape
         # Ours: 5 % headroom for divisions (the blob only shrinks on the whole); overflow is counted.
-        cap = capacity or int(arena.population * 1.05) + 64
+        # A growing blob (grow mode) may come to hold every passable px; compaction keeps the
+        # cost to the live population (batch.py).
+        cap = capacity or (int(arena.passable.sum()) if arena.emitter else int(arena.population * 1.05) + 64)
+        static_kw.setdefault("chemotaxis_source", arena.emitter)
         static_kw.setdefault("exposure_box", obstacle_box(arena.obstacle))
         # The fusion boundaries were measured on XLA:CPU only; elsewhere they stay off.
         static_kw.setdefault("fusion_boundaries", jax.default_backend() == "cpu")

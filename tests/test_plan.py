@@ -255,9 +255,9 @@ def test_wall_islands_as_exposure_obstacles(tmp_path, capsys):
         map_arena(p, (1, 1), (9, 8), islands="pillars")
     out = tmp_path / "o"
     png = Path(__file__).parents[1] / "arenas" / "fig1.png"
-    assert main(["plan", str(png), "--islands", "exposure", "--out", str(out)]) == 2
+    assert main(["plan", str(png), "--start", "1,1", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--islands" in err[0] and not out.exists()
+    assert len(err) == 1 and "--start" in err[0] and not out.exists()
 
 
 def test_queries_on_one_map_share_one_visibility_graph():
