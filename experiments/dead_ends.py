@@ -117,11 +117,12 @@ def main(argv=None):
 
     from physarum_jax.arena import arena_from_masks
     from physarum_jax.batch import run_batch
-    from physarum_jax.plan import PRESETS, preset_static
+    from physarum_jax.plan import PRESETS, preset_params, preset_static
     from physarum_jax.stats.metrics import ArenaOptimum, frame_summary
     from physarum_jax.step import Model
     preset = PRESETS[args.preset]
-    params = {**preset["params"], **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
+    params = {**preset_params(preset, "shrink"),   # a dead end of the shrinking blob
+              **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
     kind, box = tee(args.width, args.length)
     arena = arena_from_masks(kind, f"tee:{args.width}x{args.length}", obstacle_mode="solid")
     model = Model.build(arena, **preset_static(preset))

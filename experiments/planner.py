@@ -304,12 +304,12 @@ def main(argv=None):
         return None
     if not args.arenas:
         ap.error("--arenas is required")
-    from physarum_jax.plan import PRESETS, preset_static
+    from physarum_jax.plan import PRESETS, preset_params, preset_static
     preset = PRESETS[args.preset]
     args.scale = args.scale or str(preset["scale"])
     args.islands = args.islands or preset["islands"]
     args.mode = args.mode or preset["mode"]
-    params = {**preset["params"], **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
+    params = {**preset_params(preset, args.mode), **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
     static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
     if args.exposure_window is not None:
         static["exposure_window"] = args.exposure_window

@@ -192,7 +192,7 @@ def cmd_plan(args):
         raise InputError("--source-radius", f"must be in 0..32 px, got {r}")
     path = Path(args.arena)
     kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
-    from .plan import PRESETS, grow_arenas, pick_shortest, preset_static, summarise_picks
+    from .plan import PRESETS, grow_arenas, pick_shortest, preset_params, preset_static, summarise_picks
     preset = PRESETS[args.preset]
     islands = args.islands or preset["islands"]
     mode = args.mode or preset["mode"]
@@ -224,7 +224,7 @@ def cmd_plan(args):
         queries, arenas = [Query(tuple(pts[0].tolist()), tuple(pts[1].tolist()))], [a]
     if mode == "grow":
         arenas = grow_arenas(arenas)
-    overrides = {**preset["params"], **_param_pairs(args.param)}
+    overrides = {**preset_params(preset, mode), **_param_pairs(args.param)}
     _check_occlusion(args.occlusion)
     static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
     from .params import make_params

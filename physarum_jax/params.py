@@ -43,12 +43,12 @@ PAPER_DEFAULTS = {
     "removal_max": (79.0, "6.3 upper end of the survival range", (0.0, 81.0)),
     "random_side": (0.0, "ours: P(random side) when F is weakest; 0 = Jones's code, 1 = 2010 papers", (0.0, 1.0)),
     # Grow mode (plan --mode grow; chemotaxis.py): read only where the arena has an emitting target.
-    "chemo_decay": (20.0, "ours: decay length of the target's chemo-attractant (screened diffusion), chosen on "
+    "chemo_decay": (10.0, "ours: decay length of the target's chemo-attractant (screened diffusion), chosen on "
                     "the planner's training set", (1.0, 1e4)),
     "chemo_gain": (0.5, "ours: weight of the attractant's log field in what agents sense while the target is "
                    "uncovered, chosen on the planner's training set", (0.0, 1e3)),
-    "chemo_covered": (0.0, "ours: share of chemo_gain left once the blob covers the target; 0 = the pull stops",
-                      (0.0, 1.0)),
+    "chemo_covered": (0.2, "ours: share of chemo_gain left once the blob covers the target (0: the pull "
+                      "stops), chosen on the planner's training set", (0.0, 1.0)),
     "grow_division_max": (20.0, "ours: upper end of the division range while the target is uncovered (about a "
                           "quarter of the 9x9 window, so the front outgrows the tail)", (0.0, 81.0)),
 }

@@ -39,16 +39,23 @@ class Query:
 
 
 # Named parameter sets for ``plan --preset``: "paper" is the appendix (params.PAPER_DEFAULTS)
-# at lattice scale 1; "planner" is what the planner's training set chose (docs/planner.md, *Presets*):
-# walls joined to the lattice edge as field sinks that sensors do not see through (rays
-# sampled every px at the paper's offset), and maps drawn at the automatic lattice scale, their
-# wall islands exposure obstacles where that scale is coarser than the map (movingai.ISLANDS).
-# ``reproduce`` always uses the paper's values.
+# at lattice scale 1, in shrink mode; "planner" is what the planner's training sets chose
+# (docs/planner.md, *Presets*): grow mode, walls joined to the lattice edge as field sinks that
+# sensors do not see through (rays sampled every px at the paper's offset), and maps drawn at
+# the automatic lattice scale, their wall islands exposure obstacles where that scale is coarser
+# than the map (movingai.ISLANDS).  ``mode_params`` adds values for one mode only, so that
+# ``--preset planner --mode shrink`` is the shrink planner as it was chosen.  ``reproduce``
+# always uses the paper's values.
 PRESETS = {
-    "paper": {"mode": "shrink", "params": {}, "static": {}, "scale": 1, "islands": "wall"},
-    "planner": {"mode": "shrink", "params": {"wall_absorption": 1.0},
+    "paper": {"mode": "shrink", "params": {}, "mode_params": {}, "static": {}, "scale": 1, "islands": "wall"},
+    "planner": {"mode": "grow", "params": {"wall_absorption": 1.0}, "mode_params": {"grow": {"division_max": 20.0}},
                 "static": {"occlusion_samples": 7, "occluders": "edge"}, "scale": "auto", "islands": "auto"},
 }
+
+
+def preset_params(preset, mode) -> dict:
+    """The parameter overrides of ``preset`` (a PRESETS entry) in ``mode``."""
+    return {**preset["params"], **preset["mode_params"].get(mode, {})}
 
 
 PRESET_STATIC = ("occlusion_samples", "occluders")   # the Static options a preset sets

@@ -214,7 +214,8 @@ def test_planner_preset_draws_the_map_at_its_auto_scale(tmp_path):
         assert man["preset"] == preset and man["scale"] == (2 if preset == "planner" else 1)
         assert (man["occlusion_samples"], man["occluders"]) == ((7, "edge") if preset == "planner" else (0, "all"))
         assert set(outs[preset]["final_reading"]) >= {"connected", "spread", "single_path"}
-    assert man["params"]["wall_absorption"] == 1.0
+        assert man["mode"] == ("grow" if preset == "planner" else "shrink")
+    assert man["params"]["wall_absorption"] == 1.0 and man["params"]["division_max"] == 20
     assert outs["planner"]["scale"] == 2 and outs["paper"]["scale"] == 1
     assert outs["planner"]["octile_optimum"] == pytest.approx(outs["paper"]["octile_optimum"], rel=1e-12)
     assert outs["planner"]["optimal_length"] == pytest.approx(outs["paper"]["optimal_length"], rel=1e-9)
