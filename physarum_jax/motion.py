@@ -92,10 +92,6 @@ class ClaimRecord:
         """(n,) bool: the cells claimed so far (one mover entered each)."""
         return self.grid[:self.n] != NO_PRIORITY if self.claim == "scatter" else self.grid
 
-    def entered_at(self, cells):
-        """(C,) bool: :attr:`entered` read at the flat ``cells`` only (no lattice pass)."""
-        return self.grid[cells] != NO_PRIORITY if self.claim == "scatter" else self.grid[cells]
-
 
 def cell_xy(pos):
     """Integer cell coordinates (cx, cy), each (C,) int32, of (2, C) positions."""
@@ -166,11 +162,10 @@ def motor(pos, heading, proposal, alive, occ, passable, prio, random_heading, cl
         won = moved & ~same
     for _ in range(1, rounds):
         # Each cell left so far holds its leaver's priority (its place in the order); a cell
-        # entered since, or never left, holds the top value, which no priority exceeds.  Read
-        # at the agents' targets only: a round costs agent-sized gathers, not lattice passes.
+        # entered since, or never left, holds the top value, which no priority exceeds.
         left_by = left_by.at[jnp.where(won, start, n)].set(prio)
-        after = jnp.where(record.entered_at(cells), top, left_by[cells])
-        retry = reachable & ~moved & (prio > after)
+        after = jnp.where(record.entered, top, left_by[:n])
+        retry = reachable & ~moved & (prio > after[cells])
         won = record.add(cells, prio, retry)
         moved = moved | won
     pos = jnp.where(moved, new, pos)
