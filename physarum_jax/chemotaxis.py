@@ -25,7 +25,7 @@ import functools
 
 import jax.numpy as jnp
 import numpy as np
-from scipy import sparse
+from scipy import ndimage, sparse
 from scipy.sparse.linalg import splu
 
 from .errors import InputError
@@ -99,7 +99,6 @@ def _log_field(space, emitter, decay, where):
     if not emitter.any():
         raise InputError(where, "the emitting source has no free px")
     c = steady_state(space, emitter, decay)
-    from scipy import ndimage
     lab, _ = ndimage.label(space)   # 4-connected, as the diffusion's neighbours
     reached = np.isin(lab, np.unique(lab[emitter]))
     if not (c[reached] > np.finfo(np.float64).tiny).all():
