@@ -271,7 +271,7 @@ def main(argv=None):
     ap.add_argument("--preset", choices=["paper", "planner"], default="paper",
                     help="plan's presets (plan.PRESETS); --scale, --param, --occlusion and --occluders override them")
     ap.add_argument("--mode", choices=["shrink", "grow"], default=None,
-                    help="plan's modes (plan.MODES); default: the preset's")
+                    help="plan --mode: shrink (the paper's blob) or grow (plan.grow_arenas); default: the preset's")
     ap.add_argument("--scale", default=None, help="lattice px per map cell (k or 1/n), or auto (movingai.auto_scale)")
     ap.add_argument("--source-radius", type=int, default=3)
     ap.add_argument("--islands", choices=["wall", "exposure", "auto"], default=None,

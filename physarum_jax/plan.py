@@ -130,9 +130,6 @@ def query_arenas(path, queries, source_radius, free=None, **kw):
     return out
 
 
-MODES = ("shrink", "grow")
-
-
 def grow_arenas(arenas):
     """The queries' arenas in grow mode (chemotaxis.py): the goal (source 2) emits the
     long-range chemo-attractant, and the initial blob fills the start's disc (source 1).  The
@@ -219,9 +216,6 @@ def summarise(rows):
     if buckets:
         out["buckets"] = {str(bk): block([r for r in rows if r["bucket"] == bk]) for bk in buckets}
     return out
-
-
-PICKS = ("shortest",)
 
 
 def pick_shortest(rows):
