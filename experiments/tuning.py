@@ -2,19 +2,24 @@
 
     python experiments/tuning.py --arenas fig1,gen:rooms:0,gen:pillars:1 [--strategy cma_es]
         [--steps 3000] [--generations 6] [--population-size 6] [--seeds 2] [--heldout 16]
-        [--out results/tuning.json]
+        [--test-seed 100] [--out results/tuning.json]
 
-For each arena (a figure's name, or ``gen:KIND:SEED`` from physarum_jax.generate, written to a
-PNG beside the output), the same tuning spec runs with ``--strategy`` and with
+For each training arena (a figure's name, or ``gen:KIND:SEED`` from physarum_jax.generate,
+written to a PNG beside the output), the same tuning spec runs with ``--strategy`` and with
 ``random_search``, on the same budget of runs. Both are then compared on the same held-out
 seeds: the strategy's best against the defaults, and against random search's best, by paired
-differences of the objective (objective.py) with 95 % t-intervals. Resumes from ``--out``
-arena by arena, and within an arena from each tuning run's checkpoint.
+differences of the objective (objective.py) with 95 % t-intervals. For a generated training
+arena ``gen:KIND:SEED`` the defaults and the strategy's best then run on ``gen:KIND:TEST``
+(``--test-seed``), an arena of the same kind never used in tuning, on the same number of
+held-out seeds. The final blobs of the first 4 held-out seeds, defaults above best, go to
+``<out>_arenas/<arena>_final.png``. Resumes from ``--out`` arena by arena, and within an
+arena from each tuning run's checkpoint.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -23,6 +28,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+    # One XLA:CPU device per core, as the CLI does, so each generation's batch fills the cores.
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                               f" --xla_force_host_platform_device_count={os.cpu_count() or 1}").strip()
 
 SPEC = """arena = "{arena}"
 steps = {steps}
@@ -60,6 +69,16 @@ def arena_file(name, folder):
     return path
 
 
+def look(arena, finals, path, seeds=4):
+    """The final blobs of the first ``seeds`` held-out seeds, one row per labelled point."""
+    from physarum_jax.io import save_image
+    from physarum_jax.viz import frame_rgb, label, montage, upscale
+    scale = max(1, 240 // max(arena.kind.shape))
+    panels = [label(upscale(frame_rgb(arena.kind, occ), scale), f"{name} seed {i}")
+              for name, occs in finals.items() for i, occ in enumerate(occs[:seeds])]
+    save_image(path, montage(panels, seeds))
+
+
 def tune_one(spec_path):
     """Tune one spec, checkpointing every generation beside it (an interrupted run resumes)."""
     from physarum_jax.tune import Tuner, load_tune_spec
@@ -79,6 +98,7 @@ def main(argv=None):
     ap.add_argument("--validation", type=int, default=4)
     ap.add_argument("--heldout", type=int, default=16)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--test-seed", type=int, default=100)
     ap.add_argument("--out", default="results/tuning.json")
     a = ap.parse_args(argv)
     from physarum_jax.io import write_json
@@ -104,23 +124,42 @@ def main(argv=None):
             tuned[strategy] = tune_one(spec)
         t, state, record = tuned[a.strategy]
         rs, rs_state, rs_record = tuned["random_search"]
-        held = t.heldout({"defaults": t.z0, "best": np.asarray(record["best"]["z"], np.float32),
-                          "last": t.last_point(state, record),
-                          "random_search": np.asarray(rs_record["best"]["z"], np.float32)})
+        best = np.asarray(record["best"]["z"], np.float32)
+        finals = {}
+        held = t.heldout({"defaults": t.z0, "best": best,
+                          "random_search": np.asarray(rs_record["best"]["z"], np.float32)}, finals)
+        look(t.arena, {k: finals[k] for k in ("defaults", "best")}, work / f"{name.replace(':', '_')}_final.png")
         cmp = compare(held)
         best_vs_rs = t_interval(np.asarray(held["best"]["objective"]) - np.asarray(held["random_search"]["objective"]))
         row = {"arena": name, "strategy": a.strategy, "runs_per_strategy": record["evaluations"],
                "heldout": held, "comparison": cmp,
                "best_minus_random_search": dict(zip(("mean", "lo", "hi"), best_vs_rs)),
-               "history": record["history"], "random_search_history": rs_record["history"],
-               "wall_s": time.perf_counter() - t0}
-        results.append(row)
+               "history": record["history"], "random_search_history": rs_record["history"]}
         d = cmp["best_minus_defaults"]
         print(f"{name}: defaults {held['defaults']['objective_mean']:.4f}, best {held['best']['objective_mean']:.4f} "
               f"{held['best']['params']}, random search {held['random_search']['objective_mean']:.4f}; "
               f"best - defaults {d['mean']:+.4f} [{d['lo']:+.4f}, {d['hi']:+.4f}], "
-              f"best - random {best_vs_rs[0]:+.4f} [{best_vs_rs[1]:+.4f}, {best_vs_rs[2]:+.4f}], "
-              f"{row['wall_s']:.0f} s", flush=True)
+              f"best - random {best_vs_rs[0]:+.4f} [{best_vs_rs[1]:+.4f}, {best_vs_rs[2]:+.4f}]", flush=True)
+        if name.startswith("gen:"):
+            kind = name.split(":")[1]
+            test = f"gen:{kind}:{a.test_seed}"
+            spec = work / f"{test.replace(':', '_')}_test.toml"
+            spec.write_text(SPEC.format(arena=arena_file(test, work), steps=a.steps, strategy=a.strategy,
+                                        generations=a.generations, population_size=a.population_size, seeds=a.seeds,
+                                        validation=a.validation, heldout=a.heldout, seed=a.seed))
+            from physarum_jax.tune import Tuner, load_tune_spec
+            tt = Tuner(load_tune_spec(spec))
+            finals = {}
+            th = tt.heldout({"defaults": tt.z0, "best": best}, finals)
+            look(tt.arena, finals, work / f"{test.replace(':', '_')}_final.png")
+            row["test"] = {"arena": test, "heldout": th, "comparison": compare(th)}
+            d = row["test"]["comparison"]["best_minus_defaults"]
+            print(f"  test {test}: defaults {th['defaults']['objective_mean']:.4f} "
+                  f"({th['defaults']['path_found_fraction']:.2f} found), best {th['best']['objective_mean']:.4f} "
+                  f"({th['best']['path_found_fraction']:.2f} found); best - defaults {d['mean']:+.4f} "
+                  f"[{d['lo']:+.4f}, {d['hi']:+.4f}]", flush=True)
+        row["wall_s"] = time.perf_counter() - t0
+        results.append(row)
         write_json(out, json_safe({"command": " ".join(sys.argv), "results": results}))
 
 

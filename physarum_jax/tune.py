@@ -235,8 +235,9 @@ class Tuner:
             bar.set_postfix(best=f"{record['best']['validation']:.4f}")
         return state, record
 
-    def heldout(self, points: dict):
-        """Each labelled point on the held-out seeds: objectives, paths found, median Euclidean ratio."""
+    def heldout(self, points: dict, finals=None):
+        """Each labelled point on the held-out seeds: objectives, paths found, median Euclidean ratio.
+        Where ``finals`` is a dict, it receives each label's final occupancy, (seeds, H, W) bool."""
         n = self.spec["heldout_seeds"]
         seeds = list(range(HELDOUT0, HELDOUT0 + n))
         opt = ArenaOptimum(self.arena)
@@ -245,6 +246,8 @@ class Tuner:
             d = self.to_params(z)
             f, res = self.objective([d] * n, seeds, frames=True)
             rows = seed_metrics(res, opt)
+            if finals is not None:
+                finals[label] = np.asarray(res.state.occ).astype(bool)
             ratios = [r["length_ratio"] for r in rows if r.get("length_ratio") is not None]
             out[label] = {"params": d, "objective": np.asarray(f, float).tolist(),
                           "objective_mean": float(np.mean(f)),
