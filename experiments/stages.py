@@ -7,15 +7,18 @@ Case (a): one run, 416x416, 70,000 agents; case (c): a vmapped batch of 8 on 200
 steps of the real model, so the blob is as the benchmark's repeats see it.  Each stage is then
 jitted on its own, with the inputs the step gives it at that state, and timed as the minimum
 over ``--repeats`` calls (each call blocks until done): project, motor (its claim rounds
-included), deposit, sense, diffuse, division (a division step) and removal (a removal step).
-The per-step cost weighs division by 1/``division_interval`` and removal by
-1/``removal_interval``; ``step`` is the whole step, jitted as the model runs it, timed on each
-kind of step (with or without each test) and weighted by how often each kind falls.  Stages timed alone lose the
-fusions XLA makes across them, so their sum need not equal the step.
+included; ``motor_first_round`` is the same stage with the first claim round alone), deposit,
+sense, diffuse, division (a division step) and removal (a removal step).  The per-step cost
+weighs division by 1/``division_interval`` and removal by 1/``removal_interval``; ``step`` is
+the whole step, jitted as the model runs it, timed on each kind of step (with or without each
+test) and weighted by how often each kind falls.  Stages timed alone lose the fusions XLA
+makes across them, so their sum need not equal the step.  One XLA device (the batch of case
+(c) is vmapped on it).
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import time
 
@@ -56,10 +59,10 @@ def stage_functions(model):
         return field.project(state.trail, geom, state.occ, p, s, st.exposure_window, st.exposure_box,
                              st.exposure_unit, own)
 
-    def motor(state, key):
+    def motor(state, key, rounds=st.claim_rounds):
         p, s, d, own = parts(state, key)
         return motion.motor_stage(agents=state.agents, occ=state.occ, passable=geom.passable, step_size=p.step_size,
-                                  draws=d, claim=st.claim, rounds=st.claim_rounds, own=own)
+                                  draws=d, claim=st.claim, rounds=rounds, own=own)
 
     def deposit(state, key):
         return field.deposit(state.trail, state.occ, state.params.deposit)
@@ -84,7 +87,8 @@ def stage_functions(model):
         prio = population.priorities(d.removal, state.agents.ids) if st.removal == "sequential" else None
         return population.remove(state.agents.pos, state.agents.alive, state.occ, p, st.adapt_window, prio, own=own)
 
-    return {"project": project, "motor": motor, "deposit": deposit, "sense": sense, "diffuse": diffuse,
+    return {"project": project, "motor": motor, "motor_first_round": functools.partial(motor, rounds=1),
+            "deposit": deposit, "sense": sense, "diffuse": diffuse,
             "division": divide, "removal": remove}
 
 
@@ -124,7 +128,7 @@ def measure(case, warm, repeats):
         out["ms"][label] = ms
         step_ms += ms * len(ts) / period
     ms = out["ms"]
-    out["per_step_ms"] = {k: ms[k] for k in ("project", "motor", "deposit", "sense", "diffuse")}
+    out["per_step_ms"] = {k: ms[k] for k in ("project", "motor", "motor_first_round", "deposit", "sense", "diffuse")}
     out["per_step_ms"]["division"] = ms["division"] / div_i
     out["per_step_ms"]["removal"] = ms["removal"] / rem_i
     out["per_step_ms"]["step"] = step_ms
