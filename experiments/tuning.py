@@ -114,7 +114,7 @@ def main(argv=None):
         if name in done:
             continue
         t0 = time.perf_counter()
-        png = arena_file(name, work)
+        png = arena_file(name, work).resolve()
         tuned = {}
         for strategy in (a.strategy, "random_search"):
             spec = work / f"{name.replace(':', '_')}_{strategy}.toml"
@@ -144,7 +144,7 @@ def main(argv=None):
             kind = name.split(":")[1]
             test = f"gen:{kind}:{a.test_seed}"
             spec = work / f"{test.replace(':', '_')}_test.toml"
-            spec.write_text(SPEC.format(arena=arena_file(test, work), steps=a.steps, strategy=a.strategy,
+            spec.write_text(SPEC.format(arena=arena_file(test, work).resolve(), steps=a.steps, strategy=a.strategy,
                                         generations=a.generations, population_size=a.population_size, seeds=a.seeds,
                                         validation=a.validation, heldout=a.heldout, seed=a.seed))
             from physarum_jax.tune import Tuner, load_tune_spec
