@@ -75,6 +75,33 @@ def repro_table(d):
     return "\n".join(out)
 
 
+def tuning_table(d):
+    """One row per training arena of experiments/tuning.py, and one per test arena."""
+    out = ["| arena | set | defaults: objective, found, ratio | tuned: objective, found, ratio | random search: objective, found | tuned - defaults [95 %] | tuned - random search [95 %] | tuned values (SO, RA) |",
+           "|---|---|---|---|---|---|---|---|"]
+
+    def found(h):
+        n = len(h["objective"])
+        return f"{round(n * h['path_found_fraction'])}/{n}"
+
+    def pt(h):
+        return f"{fmt(h['objective_mean'])}, {found(h)}, {fmt(h['median_length_ratio'])}"
+
+    def iv(c):
+        return f"{c['mean']:+.3f} [{c['lo']:+.3f}, {c['hi']:+.3f}]"
+    for r in d["results"]:
+        h, p = r["heldout"], r["heldout"]["best"]["params"]
+        out.append(f"| `{r['arena']}` | training | {pt(h['defaults'])} | {pt(h['best'])} | "
+                   f"{fmt(h['random_search']['objective_mean'])}, {found(h['random_search'])} | "
+                   f"{iv(r['comparison']['best_minus_defaults'])} | {iv(r['best_minus_random_search'])} | "
+                   f"{p['sensor_offset']:.2f}, {p['rotation_angle']:.2f} |")
+        if "test" in r:
+            t = r["test"]["heldout"]
+            out.append(f"| `{r['test']['arena']}` | test | {pt(t['defaults'])} | {pt(t['best'])} | - | "
+                       f"{iv(r['test']['comparison']['best_minus_defaults'])} | - | (from `{r['arena']}`) |")
+    return "\n".join(out)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--results", default="results")
@@ -84,6 +111,8 @@ def main():
         print(f"\n{f}:\n" + bench_table(json.loads(f.read_text())))
     if (r / "geodesic.json").exists():
         print("\n" + geodesic_table(json.loads((r / "geodesic.json").read_text())))
+    if (r / "tuning.json").exists():
+        print("\n" + tuning_table(json.loads((r / "tuning.json").read_text())))
     if (r / "repro").exists():
         print("\n" + repro_table(r / "repro"))
 
