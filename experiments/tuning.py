@@ -2,7 +2,7 @@
 
     python experiments/tuning.py --arenas fig1,gen:rooms:0,gen:pillars:1 [--strategy cma_es]
         [--steps 3000] [--generations 6] [--population-size 6] [--seeds 2] [--heldout 16]
-        [--test-seed 100] [--out results/tuning.json]
+        [--test-seed 100] [--pool] [--out results/tuning.json]
 
 For each training arena (a figure's name, or ``gen:KIND:SEED`` from physarum_jax.generate,
 written to a PNG beside the output), the same tuning spec runs with ``--strategy`` and with
@@ -12,7 +12,10 @@ differences of the objective (objective.py) with 95 % t-intervals. For a generat
 arena ``gen:KIND:SEED`` the defaults and the strategy's best then run on ``gen:KIND:TEST``
 (``--test-seed``), an arena of the same kind never used in tuning, on the same number of
 held-out seeds. The final blobs of the first 4 held-out seeds, defaults above best, go to
-``<out>_arenas/<arena>_final.png``. Resumes from ``--out`` arena by arena, and within an
+``<out>_arenas/<arena>_final.png``.  With ``--pool`` the arenas are tuned together instead (every
+candidate runs on each, the objective pooled over arenas and seeds), and the tuned point is
+tested on the unseen arenas of the generated ones' kinds, pooled likewise, with each arena's
+figures beside them (``per_arena``). Resumes from ``--out`` arena by arena, and within an
 arena from each tuning run's checkpoint.
 """
 from __future__ import annotations
@@ -33,7 +36,7 @@ if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", "")
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
                                f" --xla_force_host_platform_device_count={os.cpu_count() or 1}").strip()
 
-SPEC = """arena = "{arena}"
+SPEC = """arena = {arena}
 steps = {steps}
 strategy = "{strategy}"
 generations = {generations}
@@ -99,6 +102,7 @@ def main(argv=None):
     ap.add_argument("--heldout", type=int, default=16)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--test-seed", type=int, default=100)
+    ap.add_argument("--pool", action="store_true", help="tune once on all the arenas together")
     ap.add_argument("--out", default="results/tuning.json")
     a = ap.parse_args(argv)
     from physarum_jax.io import write_json
@@ -110,25 +114,34 @@ def main(argv=None):
     work.mkdir(parents=True, exist_ok=True)
     results = json.loads(out.read_text())["results"] if out.exists() else []
     done = {r["arena"] for r in results}
-    for name in a.arenas.split(","):
+    names = a.arenas.split(",")
+    # One tuning per arena, or with --pool one tuning on all of them together.
+    groups = [(f"pool:{a.arenas}", names)] if a.pool else [(n, [n]) for n in names]
+
+    def spec_file(path, arenas, strategy):
+        files = [str(arena_file(n, work).resolve()) for n in arenas]
+        path.write_text(SPEC.format(arena=json.dumps(files[0] if len(files) == 1 else files), steps=a.steps,
+                                    strategy=strategy, generations=a.generations, population_size=a.population_size,
+                                    seeds=a.seeds, validation=a.validation, heldout=a.heldout, seed=a.seed))
+        return path
+
+    def looks(tuner, finals, labels, stem):
+        for i, name in enumerate(stem):
+            look(tuner.arenas[i], {k: finals[k][i] for k in labels}, work / f"{name.replace(':', '_')}_final.png")
+
+    for name, arenas in groups:
         if name in done:
             continue
         t0 = time.perf_counter()
-        png = arena_file(name, work).resolve()
-        tuned = {}
-        for strategy in (a.strategy, "random_search"):
-            spec = work / f"{name.replace(':', '_')}_{strategy}.toml"
-            spec.write_text(SPEC.format(arena=png, steps=a.steps, strategy=strategy, generations=a.generations,
-                                        population_size=a.population_size, seeds=a.seeds, validation=a.validation,
-                                        heldout=a.heldout, seed=a.seed))
-            tuned[strategy] = tune_one(spec)
+        tag = "pool" if a.pool else name.replace(":", "_")
+        tuned = {s: tune_one(spec_file(work / f"{tag}_{s}.toml", arenas, s)) for s in (a.strategy, "random_search")}
         t, state, record = tuned[a.strategy]
         rs, rs_state, rs_record = tuned["random_search"]
         best = np.asarray(record["best"]["z"], np.float32)
         finals = {}
         held = t.heldout({"defaults": t.z0, "best": best,
                           "random_search": np.asarray(rs_record["best"]["z"], np.float32)}, finals)
-        look(t.arena, {k: finals[k] for k in ("defaults", "best")}, work / f"{name.replace(':', '_')}_final.png")
+        looks(t, finals, ("defaults", "best"), arenas)
         cmp = compare(held)
         best_vs_rs = t_interval(np.asarray(held["best"]["objective"]) - np.asarray(held["random_search"]["objective"]))
         row = {"arena": name, "strategy": a.strategy, "runs_per_strategy": record["evaluations"],
@@ -140,21 +153,16 @@ def main(argv=None):
               f"{held['best']['params']}, random search {held['random_search']['objective_mean']:.4f}; "
               f"best - defaults {d['mean']:+.4f} [{d['lo']:+.4f}, {d['hi']:+.4f}], "
               f"best - random {best_vs_rs[0]:+.4f} [{best_vs_rs[1]:+.4f}, {best_vs_rs[2]:+.4f}]", flush=True)
-        if name.startswith("gen:"):
-            kind = name.split(":")[1]
-            test = f"gen:{kind}:{a.test_seed}"
-            spec = work / f"{test.replace(':', '_')}_test.toml"
-            spec.write_text(SPEC.format(arena=arena_file(test, work).resolve(), steps=a.steps, strategy=a.strategy,
-                                        generations=a.generations, population_size=a.population_size, seeds=a.seeds,
-                                        validation=a.validation, heldout=a.heldout, seed=a.seed))
+        tests = [f"gen:{n.split(':')[1]}:{a.test_seed}" for n in arenas if n.startswith("gen:")]
+        if tests:
             from physarum_jax.tune import Tuner, load_tune_spec
-            tt = Tuner(load_tune_spec(spec))
+            tt = Tuner(load_tune_spec(spec_file(work / f"{tag}_test.toml", tests, a.strategy)))
             finals = {}
             th = tt.heldout({"defaults": tt.z0, "best": best}, finals)
-            look(tt.arena, finals, work / f"{test.replace(':', '_')}_final.png")
-            row["test"] = {"arena": test, "heldout": th, "comparison": compare(th)}
+            looks(tt, finals, ("defaults", "best"), tests)
+            row["test"] = {"arena": ",".join(tests), "heldout": th, "comparison": compare(th)}
             d = row["test"]["comparison"]["best_minus_defaults"]
-            print(f"  test {test}: defaults {th['defaults']['objective_mean']:.4f} "
+            print(f"  test {row['test']['arena']}: defaults {th['defaults']['objective_mean']:.4f} "
                   f"({th['defaults']['path_found_fraction']:.2f} found), best {th['best']['objective_mean']:.4f} "
                   f"({th['best']['path_found_fraction']:.2f} found); best - defaults {d['mean']:+.4f} "
                   f"[{d['lo']:+.4f}, {d['hi']:+.4f}]", flush=True)

@@ -2,7 +2,7 @@
 
 Spec (TOML, paths relative to it)::
 
-    arena = "../arenas/fig1.png"
+    arena = "../arenas/fig1.png"   # or a list: every candidate runs on each, the objective pooled
     steps = 3000               # the budget: the objective is read at this step
     strategy = "cma_es"        # cma_es | open_es | snes | pgpe | random_search
     generations = 8
@@ -64,7 +64,7 @@ from .step import Model
 
 STRATEGIES = ("cma_es", "open_es", "snes", "pgpe", "random_search")
 # key: (kind for spec.check, lo, hi, default).
-SCHEMA = {"arena": ("str", None, None, REQUIRED), "steps": ("int", 1, 2 ** 31 - 1, REQUIRED),
+SCHEMA = {"arena": (None, None, None, REQUIRED), "steps": ("int", 1, 2 ** 31 - 1, REQUIRED),
           "strategy": ("str", None, None, "cma_es"), "generations": ("int", 1, 10 ** 6, 8),
           "population_size": ("int", 2, 10 ** 5, 8), "seeds": ("int", 1, 10 ** 5, 2),
           "sigma": ("float", 1e-6, 10.0, 0.15), "learning_rate": ("float", 1e-9, 1e3, 0.1),
@@ -78,7 +78,10 @@ VALIDATION0, HELDOUT0 = 2 * 10 ** 6, 10 ** 6   # first seed of each fixed set; t
 def load_tune_spec(path):
     path = Path(path)
     spec = validate(path, read_toml(path, "tune spec"), SCHEMA)
-    spec["arena"] = resolve_file(path, spec["arena"], "arena")
+    a = spec["arena"]
+    if not (isinstance(a, str) or (isinstance(a, list) and a and all(isinstance(x, str) for x in a))):
+        raise InputError(path, f"must be a file name or a non-empty list of them, got {a!r}", "arena")
+    spec["arena"] = resolve_file(path, a, "arena") if isinstance(a, str) else [resolve_file(path, x, "arena") for x in a]
     if spec["strategy"] not in STRATEGIES:
         raise InputError(path, f"unknown strategy {spec['strategy']!r}; choose from {', '.join(STRATEGIES)}", "strategy")
     if spec["strategy"] in ("open_es", "pgpe") and spec["population_size"] % 2:
@@ -134,19 +137,25 @@ def make_strategy(name, dims, population_size, sigma, learning_rate):
 
 
 class Tuner:
+    """One tuning run.  ``spec["arena"]`` is one arena file or a list: with a list, every
+    candidate runs on every arena with the same seeds, and its objective is the mean over
+    arenas and seeds (the held-out comparison pairs runs by arena and seed)."""
+
     def __init__(self, spec):
         self.spec = spec
-        self.arena = load_arena(spec["arena"], population=spec.get("population"))
-        if self.arena.n_sources < 2:   # the objective is the path between sources 1 and 2
-            raise InputError(spec["arena"], f"has {self.arena.n_sources} source; tuning needs two (the objective "
-                             "is the path between sources 1 and 2)")
-        self.model = Model.build(self.arena)
+        self.files = spec["arena"] if isinstance(spec["arena"], list) else [spec["arena"]]
+        self.arenas = [load_arena(f, population=spec.get("population")) for f in self.files]
+        for f, arena in zip(self.files, self.arenas):
+            if arena.n_sources < 2:   # the objective is the path between sources 1 and 2
+                raise InputError(f, f"has {arena.n_sources} source; tuning needs two (the objective "
+                                 "is the path between sources 1 and 2)")
+        self.models = [Model.build(a) for a in self.arenas]
         self.names = list(spec["tune"])
         self.lo = np.array([spec["tune"][n]["lo"] for n in self.names], np.float32)
         self.hi = np.array([spec["tune"][n]["hi"] for n in self.names], np.float32)
         self.z0 = np.array([(spec["tune"][n]["init"] - lo) / (hi - lo)
                             for n, lo, hi in zip(self.names, self.lo, self.hi)], np.float32)
-        self.score = jax.jit(jax.vmap(make_objective(self.arena, spec["penalty"])))
+        self.scores = [jax.jit(jax.vmap(make_objective(a, spec["penalty"]))) for a in self.arenas]
         self.es, self.es_params = make_strategy(spec["strategy"], len(self.names), spec["population_size"],
                                                 spec["sigma"], spec["learning_rate"])
 
@@ -156,21 +165,28 @@ class Tuner:
         return {n: float(v) for n, v in zip(self.names, vals)}
 
     def objective(self, param_dicts, seeds, frames=False):
-        """Objective per run (lower is better) from the final frames, and the batch result."""
+        """Objective per run (lower is better) from the final frames, and the batch results:
+        every (parameters, seed) pair on every arena, one batch per arena, so the objectives are
+        (arenas * len(seeds),), arena by arena, with one batch result per arena."""
         base = self.spec.get("params", {})
-        plist = [self.model.params({**base, **d}) for d in param_dicts]
         steps = self.spec["steps"]
         # Snapshots about COMPACT_STEPS apart, so the batch compacts as the blob shrinks (with one
         # snapshot at the end it ran at full capacity throughout); the final states are the same.
         every = divisor_at_most(steps, COMPACT_STEPS)
-        res = run_batch(self.model, plist, seeds, steps, every, frames=frames)
-        return np.asarray(self.score(jnp.asarray(res.state.occ))["objective"]), res
+        fs, results = [], []
+        for model, score in zip(self.models, self.scores):
+            res = run_batch(model, [model.params({**base, **d}) for d in param_dicts], seeds, steps, every,
+                            frames=frames)
+            fs.append(np.asarray(score(jnp.asarray(res.state.occ))["objective"]))
+            results.append(res)
+        return np.concatenate(fs), results
 
     def evaluate(self, points, seeds):
-        """(len(points), len(seeds)) objectives of every point on every seed, as one batch."""
+        """(len(points), arenas * len(seeds)) objectives of every point on every arena and seed."""
         dicts = [self.to_params(z) for z in points for _ in seeds]
         f, _ = self.objective(dicts, list(seeds) * len(points))
-        return np.asarray(f, np.float64).reshape(len(points), len(seeds))
+        f = np.asarray(f, np.float64).reshape(-1, len(points), len(seeds))   # (arenas, points, seeds)
+        return f.transpose(1, 0, 2).reshape(len(points), -1)
 
     def training_seeds(self, generation):
         rng = np.random.default_rng([self.spec["seed"], generation])
@@ -236,23 +252,29 @@ class Tuner:
         return state, record
 
     def heldout(self, points: dict, finals=None):
-        """Each labelled point on the held-out seeds: objectives, paths found, median Euclidean ratio.
-        Where ``finals`` is a dict, it receives each label's final occupancy, (seeds, H, W) bool."""
+        """Each labelled point on the held-out seeds (of every arena): objectives, paths found,
+        median Euclidean ratio, and with several arenas the same per arena.  Where ``finals`` is a
+        dict, it receives each label's final occupancies, one (seeds, H, W) bool array per arena."""
         n = self.spec["heldout_seeds"]
         seeds = list(range(HELDOUT0, HELDOUT0 + n))
-        opt = ArenaOptimum(self.arena)
+        optima = [ArenaOptimum(a) for a in self.arenas]
+
+        def summary(f, rows):
+            ratios = [r["length_ratio"] for r in rows if r.get("length_ratio") is not None]
+            return {"objective": np.asarray(f, float).tolist(), "objective_mean": float(np.mean(f)),
+                    "path_found_fraction": float(np.mean([bool(r["path_found"]) for r in rows])),
+                    "median_length_ratio": float(np.median(ratios)) if ratios else None}
         out = {}
         for label, z in points.items():
             d = self.to_params(z)
-            f, res = self.objective([d] * n, seeds, frames=True)
-            rows = seed_metrics(res, opt)
+            f, results = self.objective([d] * n, seeds, frames=True)
+            rows = [seed_metrics(res, opt) for res, opt in zip(results, optima)]
+            out[label] = {"params": d, **summary(f, [r for rs in rows for r in rs])}
+            if len(self.arenas) > 1:
+                out[label]["per_arena"] = [{"arena": file, **summary(f[i * n:(i + 1) * n], rs)}
+                                           for i, (file, rs) in enumerate(zip(self.files, rows))]
             if finals is not None:
-                finals[label] = np.asarray(res.state.occ).astype(bool)
-            ratios = [r["length_ratio"] for r in rows if r.get("length_ratio") is not None]
-            out[label] = {"params": d, "objective": np.asarray(f, float).tolist(),
-                          "objective_mean": float(np.mean(f)),
-                          "path_found_fraction": float(np.mean([bool(r["path_found"]) for r in rows])),
-                          "median_length_ratio": float(np.median(ratios)) if ratios else None}
+                finals[label] = [np.asarray(res.state.occ).astype(bool) for res in results]
         return out
 
 
@@ -273,8 +295,11 @@ class _Checkpoint:
     def __init__(self, folder, tuner):
         self.dir = Path(folder)
         spec = {k: v for k, v in tuner.spec.items() if k != "arena"}
-        self.key = hashlib.sha256(json.dumps({"spec": spec, "arena": file_sha256(tuner.spec["arena"]),
-                                              "static": repr(tuner.model.static)},
+        one = len(tuner.files) == 1   # (a one-arena run keeps the key it had before lists)
+        digests = [file_sha256(f) for f in tuner.files]
+        statics = [repr(m.static) for m in tuner.models]
+        self.key = hashlib.sha256(json.dumps({"spec": spec, "arena": digests[0] if one else digests,
+                                              "static": statics[0] if one else statics},
                                              sort_keys=True, default=str).encode()).hexdigest()
         self.tuner = tuner
 

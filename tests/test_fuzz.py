@@ -110,8 +110,9 @@ def no_simulation(monkeypatch):
 
     def accepted(*a, **k):
         raise Accepted
-    for name in SIMULATING:
-        monkeypatch.setattr(importlib.import_module(f"physarum_jax.{name}"), "run_batch", accepted)
+    modules = [importlib.import_module(f"physarum_jax.{name}") for name in SIMULATING]   # all before any patch
+    for module in modules:
+        monkeypatch.setattr(module, "run_batch", accepted)
 
 
 @FAST

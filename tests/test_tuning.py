@@ -95,6 +95,26 @@ def test_tune_runs_real_generations_and_compares_on_heldout_seeds(tmp_path):
     assert np.isclose(cmp["mean"], diff.mean()) and (np.isnan(cmp["lo"]) or cmp["lo"] <= cmp["mean"] <= cmp["hi"])
 
 
+def test_a_pooled_spec_runs_every_candidate_on_every_arena(tmp_path):
+    """A spec naming two arenas: each point's objectives are its objectives on each arena alone,
+    side by side (the same seeds), and the held-out runs pair by arena and seed."""
+    tiny_room(tmp_path, population=500, name="t")
+    tiny_room(tmp_path, population=300, name="u")
+    text = SPEC.format(strategy="cma_es", generations=1)
+    (tmp_path / "u.toml.spec").write_text(text.replace('arena = "t.png"', 'arena = "u.png"'))
+    (tmp_path / "pool.toml").write_text(text.replace('arena = "t.png"', 'arena = ["t.png", "u.png"]'))
+    pooled = Tuner(load_tune_spec(tmp_path / "pool.toml"))
+    (tmp_path / "t.toml.spec").write_text(text)
+    alone = [Tuner(load_tune_spec(tmp_path / f"{n}.toml.spec")) for n in ("t", "u")]
+    points, seeds = [pooled.z0, np.array([0.8], np.float32)], [3, 4]
+    got = pooled.evaluate(points, seeds)
+    assert got.shape == (2, 4)
+    np.testing.assert_array_equal(got, np.concatenate([t.evaluate(points, seeds) for t in alone], axis=1))
+    held = pooled.heldout({"defaults": pooled.z0})["defaults"]
+    assert len(held["objective"]) == 4 and [a["arena"] for a in held["per_arena"]] == pooled.files
+    assert held["per_arena"][1]["objective"] == alone[1].heldout({"defaults": pooled.z0})["defaults"]["objective"]
+
+
 @pytest.mark.parametrize("strategy", STRATEGIES)
 def test_each_strategy_moves_towards_a_known_minimum(tmp_path, strategy):
     """On a smooth objective with its minimum at 9.5 (inside [3, 12]; the start is 7), every
