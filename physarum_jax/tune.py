@@ -200,7 +200,8 @@ class Tuner:
         key = jax.random.key(self.spec["seed"])
         state = self.es.init(key, jnp.asarray(self.z0), self.es_params)
         start = float(self.evaluate([self.z0], self.validation_seeds()).mean())
-        return state, {"generations_done": 0, "history": [], "evaluations": self.spec["validation_seeds"],
+        return state, {"generations_done": 0, "history": [],
+                       "evaluations": self.spec["validation_seeds"] * len(self.arenas),   # runs so far
                        "defaults_validation": start,
                        "best": {"z": self.z0.tolist(), "validation": start, "generation": -1}}
 
@@ -217,7 +218,7 @@ class Tuner:
         if val < record["best"]["validation"]:
             record["best"] = {"z": pop[i].tolist(), "validation": val, "generation": g}
         mean = self.last_point(state, record)
-        record["evaluations"] += len(pop) * s["seeds"] + s["validation_seeds"]
+        record["evaluations"] += (len(pop) * s["seeds"] + s["validation_seeds"]) * len(self.arenas)
         record["history"].append({
             "generation": g, "evaluations": record["evaluations"], "mean_objective": float(f.mean()),
             "best_objective": float(f[i]), "generation_best_validation": val,
