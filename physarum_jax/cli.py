@@ -551,6 +551,14 @@ def bench_arguments(ap):
 _DISTRIBUTED = ("--coordinator", "--num-processes", "--process-id")
 
 
+def host_devices(n=None):
+    """Split the CPU into ``n`` XLA devices (default: one per core), so that a batch shards over
+    them.  Only the CPU platform reads the flag, and only when JAX starts its backend, so call
+    this before any computation."""
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                               f" --xla_force_host_platform_device_count={n or os.cpu_count() or 1}").strip()
+
+
 def _host_devices(argv):
     """``--host-devices N`` (anywhere on the line): split the CPU into N XLA devices so that
     batches shard over them; one run per device fills the cores best (docs/performance.md).
@@ -570,8 +578,7 @@ def _host_devices(argv):
             i += 1 if "=" in tok else 2
             if not n.isdigit() or int(n) < 1:
                 raise InputError("--host-devices", f"expected a positive integer, got {n!r}")
-            os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                                       f" --xla_force_host_platform_device_count={n}").strip()
+            host_devices(int(n))
             continue
         if tok in ("--start", "--goal") and i + 1 < len(argv) and argv[i + 1].startswith("-"):
             out.append(f"{tok}={argv[i + 1]}")
@@ -580,10 +587,7 @@ def _host_devices(argv):
         out.append(tok)
         i += 1
     if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-        # Fast by default: one XLA:CPU device per core, so a batch uses every core
-        # (docs/performance.md).  Only the CPU platform reads this flag.
-        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                                   f" --xla_force_host_platform_device_count={os.cpu_count() or 1}").strip()
+        host_devices()   # fast by default: one XLA:CPU device per core (docs/performance.md)
     if dist:
         _distributed(dist)
     return out
