@@ -2,7 +2,7 @@
 
     python experiments/tuning.py --arenas fig1,gen:rooms:0,gen:pillars:1 [--strategy cma_es]
         [--steps 3000] [--generations 6] [--population-size 6] [--seeds 2] [--heldout 16]
-        [--test-seed 100] [--pool] [--out results/tuning.json]
+        [--test-seed 100] [--pool] [--space NAME=LO:HI ...] [--out results/tuning.json]
 
 For each training arena (a figure's name, or ``gen:KIND:SEED`` from physarum_jax.generate,
 written to a PNG beside the output), the same tuning spec runs with ``--strategy`` and with
@@ -45,9 +45,23 @@ validation_seeds = {validation}
 heldout_seeds = {heldout}
 seed = {seed}
 [tune]
-sensor_offset = {{ init = 7.0, lo = 3.0, hi = 15.0 }}
-rotation_angle = {{ init = 45.0, lo = 15.0, hi = 75.0 }}
+{space}
 """
+# The space tuned unless --space says otherwise: the two sensing parameters of tune_fig1.toml.
+SPACE = ("sensor_offset=3:15", "rotation_angle=15:75")
+
+
+def space_lines(items):
+    """The spec's [tune] lines for ``NAME=LO:HI`` items, each starting at the paper's default."""
+    from physarum_jax.params import PAPER_DEFAULTS
+    lines = []
+    for item in items:
+        name, _, rng = item.partition("=")
+        lo, _, hi = rng.partition(":")
+        if name not in PAPER_DEFAULTS or not lo or not hi:
+            raise SystemExit(f"tuning: --space {item!r}: expected NAME=LO:HI with a parameter name of params.py")
+        lines.append(f"{name} = {{ init = {float(PAPER_DEFAULTS[name][0])}, lo = {float(lo)}, hi = {float(hi)} }}")
+    return "\n".join(lines)
 
 
 def arena_file(name, folder):
@@ -102,6 +116,8 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--test-seed", type=int, default=100)
     ap.add_argument("--pool", action="store_true", help="tune once on all the arenas together")
+    ap.add_argument("--space", nargs="+", default=list(SPACE), metavar="NAME=LO:HI",
+                    help="the parameters tuned, each from its default within [LO, HI]")
     ap.add_argument("--out", default="results/tuning.json")
     a = ap.parse_args(argv)
     from physarum_jax.io import write_json
@@ -121,7 +137,8 @@ def main(argv=None):
         files = [str(arena_file(n, work).resolve()) for n in arenas]
         path.write_text(SPEC.format(arena=json.dumps(files[0] if len(files) == 1 else files), steps=a.steps,
                                     strategy=strategy, generations=a.generations, population_size=a.population_size,
-                                    seeds=a.seeds, validation=a.validation, heldout=a.heldout, seed=a.seed))
+                                    seeds=a.seeds, validation=a.validation, heldout=a.heldout, seed=a.seed,
+                                    space=space_lines(a.space)))
         return path
 
     def looks(tuner, finals, labels, stem):
