@@ -13,6 +13,10 @@ OBSTACLE, SOURCE) with a wall margin, and two source discs far apart in free spa
   px thick, with 2-5 walls between neighbouring cells knocked out, so that two routes or more
   join the sources (route choice: Nakagaki et al., Nature 407, 2000);
 - ``doors``: two or three rooms side by side whose walls each have two or three doors;
+- ``roomgrid``: a grid of small square rooms (6-12 px) behind walls 1-2 px thick, with doors
+  1-3 px wide: a spanning tree of doors joins every room, and each other wall has a door with
+  a probability drawn for the map (0.4-0.9), as Moving AI's room maps (Sturtevant, IEEE TCIAIG
+  4(2), 2012) are drawn, where rooms are barely larger than the 9 x 9 adaptation window;
 - ``blocks``: a street map: rectangular blocks 20-100 px on a side between streets 8-40 px
   wide (some split by an alley, some left open as squares); a block may touch the border.
 - ``city``: an old-town map: buildings scattered over open ground at one street angle of the
@@ -29,7 +33,7 @@ from scipy import ndimage
 
 from .arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
 
-KINDS = ("rooms", "pillars", "corridors", "obstacles", "maze", "loops", "doors", "blocks", "city")
+KINDS = ("rooms", "pillars", "corridors", "obstacles", "maze", "loops", "doors", "roomgrid", "blocks", "city")
 MARGIN = 8          # wall px around the arena
 SOURCE_RADIUS = 3   # px
 
@@ -92,6 +96,51 @@ def _obstacles(rng, h, w):
 
 def _doors(rng, h, w):
     return _rooms(rng, h, w, doors=(2, 4))
+
+
+def _roomgrid(rng, h, w):
+    """Rooms of side s behind walls t thick; the doors: a random spanning tree (depth-first),
+    then every other wall with probability p, each door dw px wide at a random place."""
+    s, t = int(rng.integers(6, 13)), int(rng.integers(1, 3))
+    dw, p = int(rng.integers(1, 4)), float(rng.uniform(0.4, 0.9))
+    pitch = s + t
+    nx, ny = (w - 2 * MARGIN - t) // pitch, (h - 2 * MARGIN - t) // pitch
+    k = np.full((h, w), WALL, np.uint8)
+    x0, y0 = (w - nx * pitch - t) // 2 + t, (h - ny * pitch - t) // 2 + t
+    for i in range(ny):
+        for j in range(nx):
+            k[y0 + i * pitch:y0 + i * pitch + s, x0 + j * pitch:x0 + j * pitch + s] = HABITABLE
+
+    def door(i, j, di, dj):   # in the wall between room (i, j) and room (i + di, j + dj), di + dj = 1
+        o = int(rng.integers(0, s - dw + 1))
+        ys, xs = y0 + i * pitch, x0 + j * pitch
+        if di:
+            k[ys + s:ys + s + t, xs + o:xs + o + dw] = HABITABLE
+        else:
+            k[ys + o:ys + o + dw, xs + s:xs + s + t] = HABITABLE
+
+    walls = {(i, j, di, dj) for i in range(ny) for j in range(nx) for di, dj in ((1, 0), (0, 1))
+             if i + di < ny and j + dj < nx}
+    seen = np.zeros((ny, nx), bool)
+    stack = [(int(rng.integers(ny)), int(rng.integers(nx)))]
+    seen[stack[0]] = True
+    while stack:
+        i, j = stack[-1]
+        nxt = [(di, dj) for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1))
+               if 0 <= i + di < ny and 0 <= j + dj < nx and not seen[i + di, j + dj]]
+        if not nxt:
+            stack.pop()
+            continue
+        di, dj = nxt[int(rng.integers(len(nxt)))]
+        wall = (i, j, di, dj) if di > 0 or dj > 0 else (i + di, j + dj, -di, -dj)
+        door(*wall)
+        walls.discard(wall)
+        seen[i + di, j + dj] = True
+        stack.append((i + di, j + dj))
+    for wall in sorted(walls):
+        if rng.random() < p:
+            door(*wall)
+    return k
 
 
 def _loops(rng, h, w):
@@ -233,7 +282,7 @@ def _city(rng, h, w):
 
 
 _DRAW = {"rooms": _rooms, "pillars": _pillars, "corridors": _corridors, "obstacles": _obstacles, "maze": _maze,
-         "loops": _loops, "doors": _doors, "blocks": _blocks, "city": _city}
+         "loops": _loops, "doors": _doors, "roomgrid": _roomgrid, "blocks": _blocks, "city": _city}
 
 
 def generate(kind: str, seed: int, shape=(160, 240)) -> np.ndarray:
