@@ -98,6 +98,29 @@ def _doors(rng, h, w):
     return _rooms(rng, h, w, doors=(2, 4))
 
 
+def _spanning_tree(rng, ny, nx, on_open):
+    """The walls (i, j, di, dj) between cell (i, j) and (i + di, j + dj), di + dj = 1, that a
+    randomised depth-first search from a random cell opens to join all ny x nx cells;
+    ``on_open(*wall)`` is called as each opens (it may draw from ``rng`` too)."""
+    seen = np.zeros((ny, nx), bool)
+    stack = [(int(rng.integers(ny)), int(rng.integers(nx)))]
+    seen[stack[0]] = True
+    tree = []
+    while stack:
+        i, j = stack[-1]
+        nxt = [(di, dj) for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1))
+               if 0 <= i + di < ny and 0 <= j + dj < nx and not seen[i + di, j + dj]]
+        if not nxt:
+            stack.pop()
+            continue
+        di, dj = nxt[int(rng.integers(len(nxt)))]
+        tree.append((i, j, di, dj) if di > 0 or dj > 0 else (i + di, j + dj, -di, -dj))
+        on_open(*tree[-1])
+        seen[i + di, j + dj] = True
+        stack.append((i + di, j + dj))
+    return tree
+
+
 def _roomgrid(rng, h, w):
     """Rooms of side s behind walls t thick; the doors: a random spanning tree (depth-first),
     then every other wall with probability p, each door dw px wide at a random place."""
@@ -119,24 +142,9 @@ def _roomgrid(rng, h, w):
         else:
             k[ys + o:ys + o + dw, xs + s:xs + s + t] = HABITABLE
 
+    tree = _spanning_tree(rng, ny, nx, door)
     walls = {(i, j, di, dj) for i in range(ny) for j in range(nx) for di, dj in ((1, 0), (0, 1))
-             if i + di < ny and j + dj < nx}
-    seen = np.zeros((ny, nx), bool)
-    stack = [(int(rng.integers(ny)), int(rng.integers(nx)))]
-    seen[stack[0]] = True
-    while stack:
-        i, j = stack[-1]
-        nxt = [(di, dj) for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1))
-               if 0 <= i + di < ny and 0 <= j + dj < nx and not seen[i + di, j + dj]]
-        if not nxt:
-            stack.pop()
-            continue
-        di, dj = nxt[int(rng.integers(len(nxt)))]
-        wall = (i, j, di, dj) if di > 0 or dj > 0 else (i + di, j + dj, -di, -dj)
-        door(*wall)
-        walls.discard(wall)
-        seen[i + di, j + dj] = True
-        stack.append((i + di, j + dj))
+             if i + di < ny and j + dj < nx} - set(tree)
     for wall in sorted(walls):
         if rng.random() < p:
             door(*wall)
@@ -164,26 +172,10 @@ def _maze(rng, h, w, cw=None, t=None, knock=0):
         if di or dj:
             k[ys + di * cw:ys + di * cw + (t if di else cw), xs + dj * cw:xs + dj * cw + (t if dj else cw)] = HABITABLE
 
-    seen = np.zeros((ny, nx), bool)
-    stack = [(int(rng.integers(ny)), int(rng.integers(nx)))]
-    seen[stack[0]] = True
-    carve(*stack[0])
-    while stack:
-        i, j = stack[-1]
-        nxt = [(di, dj) for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1))
-               if 0 <= i + di < ny and 0 <= j + dj < nx and not seen[i + di, j + dj]]
-        if not nxt:
-            stack.pop()
-            continue
-        di, dj = nxt[int(rng.integers(len(nxt)))]
-        # The passage px lie between the cells: on the side of the lower-indexed one.
-        if di > 0 or dj > 0:
-            carve(i, j, di, dj)
-        else:
-            carve(i + di, j + dj, -di, -dj)
-        seen[i + di, j + dj] = True
-        carve(i + di, j + dj)
-        stack.append((i + di, j + dj))
+    for i in range(ny):
+        for j in range(nx):
+            carve(i, j)
+    _spanning_tree(rng, ny, nx, carve)   # the passages between them
     if not knock:
         return k
     # The walls still standing between neighbouring cells: (i, j, di, dj) towards +i or +j.
