@@ -1,6 +1,6 @@
 """Markdown tables for the docs from the JSON that the experiments wrote.
 
-    python experiments/tables.py [--results results]
+    python experiments/tables.py [--results results] [--tuning results/tuning.json]
 """
 import argparse
 import json
@@ -21,6 +21,8 @@ def bench_table(rows):
     out = ["| case | lattice | agents | batch | devices | claim | agent-steps/s (median) | best repeat | compile s | vs sequential |",
            "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        if r["case"] == "run":   # whole runs: run_table
+            continue
         best = f"{r['max_agent_steps_per_s'] / 1e6:.2f} M" if "max_agent_steps_per_s" in r else "-"
         # "used of visible" where the process had more devices than the case used
         visible = r.get("host_devices") or int(r.get("machine", "1x").split(", ")[-1].split("x")[0])
@@ -29,6 +31,20 @@ def bench_table(rows):
         out.append(f"| {r['case']} | {r['lattice']} | {r['agents']} | {r['batch']} | {devs} | {r['claim']} | "
                    f"{r['agent_steps_per_s'] / 1e6:.2f} M | {best} | {r['compile_s']:.1f} | "
                    f"{fmt(r.get('speedup_vs_sequential'), 0)}x |")
+    return "\n".join(out)
+
+
+def run_table(rows):
+    """The whole-run rows of a bench JSON (case ``run``), as docs/performance.md shows them."""
+    out = ["| run | agents -> final | compaction | wall s | compile s | run s | live agent-steps/s | wall vs off |",
+           "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r["case"] != "run":
+            continue
+        fin = r["final_population"]
+        out.append(f"| {r['figure']}, {r['seeds']} seeds, {r['steps']:,} steps | {r['agents']:,} -> "
+                   f"{min(fin):,}-{max(fin):,} | {r['compaction']} | {r['wall_s']:.1f} | {r['compile_s']:.1f} | "
+                   f"{r['run_s']:.1f} | {r['live_agent_steps_per_s'] / 1e6:.1f} M | {fmt(r.get('wall_vs_off'), 2)} |")
     return "\n".join(out)
 
 
@@ -75,9 +91,14 @@ def repro_table(d):
     return "\n".join(out)
 
 
+ABBREV = {"sensor_offset": "SO", "rotation_angle": "RA", "sensor_angle": "SA"}   # the paper's names
+
+
 def tuning_table(d):
     """One row per training arena of experiments/tuning.py, and one per test arena."""
-    out = ["| arena | set | defaults: objective, found, ratio | tuned: objective, found, ratio | random search: objective, found | tuned - defaults [95 %] | tuned - random search [95 %] | tuned values (SO, RA) |",
+    names = list(d["results"][0]["heldout"]["best"]["params"])
+    out = ["| arena | set | defaults: objective, found, ratio | tuned: objective, found, ratio | random search: objective, found | tuned - defaults [95 %] | tuned - random search [95 %] | tuned values "
+           f"({', '.join(ABBREV.get(n, n) for n in names)}) |",
            "|---|---|---|---|---|---|---|---|"]
 
     def found(h):
@@ -94,7 +115,7 @@ def tuning_table(d):
         out.append(f"| `{r['arena']}` | training | {pt(h['defaults'])} | {pt(h['best'])} | "
                    f"{fmt(h['random_search']['objective_mean'])}, {found(h['random_search'])} | "
                    f"{iv(r['comparison']['best_minus_defaults'])} | {iv(r['best_minus_random_search'])} | "
-                   f"{p['sensor_offset']:.2f}, {p['rotation_angle']:.2f} |")
+                   f"{', '.join(f'{p[n]:.2f}' for n in names)} |")
         if "test" in r:
             t = r["test"]["heldout"]
             out.append(f"| `{r['test']['arena']}` | test | {pt(t['defaults'])} | {pt(t['best'])} | - | "
@@ -105,10 +126,15 @@ def tuning_table(d):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--results", default="results")
+    ap.add_argument("--tuning", help="print only the tuning table of this experiments/tuning.py JSON")
     a = ap.parse_args()
+    if a.tuning:
+        print(tuning_table(json.loads(Path(a.tuning).read_text())))
+        return
     r = Path(a.results)
     for f in sorted(r.glob("bench*.json")):
-        print(f"\n{f}:\n" + bench_table(json.loads(f.read_text())))
+        rows = json.loads(f.read_text())
+        print(f"\n{f}:\n" + (run_table if rows and rows[0]["case"] == "run" else bench_table)(rows))
     if (r / "geodesic.json").exists():
         print("\n" + geodesic_table(json.loads((r / "geodesic.json").read_text())))
     if (r / "tuning.json").exists():
