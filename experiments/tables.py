@@ -134,7 +134,9 @@ def main():
     r = Path(a.results)
     for f in sorted(r.glob("bench*.json")):
         rows = json.loads(f.read_text())
-        print(f"\n{f}:\n" + (run_table if rows and rows[0]["case"] == "run" else bench_table)(rows))
+        tables = [t(rows) for t, want in ((bench_table, False), (run_table, True))
+                  if any((r["case"] == "run") == want for r in rows)]
+        print(f"\n{f}:\n" + "\n\n".join(tables))
     if (r / "geodesic.json").exists():
         print("\n" + geodesic_table(json.loads((r / "geodesic.json").read_text())))
     if (r / "tuning.json").exists():
