@@ -52,15 +52,20 @@ SPACE = ("sensor_offset=3:15", "rotation_angle=15:75")
 
 
 def space_lines(items):
-    """The spec's [tune] lines for ``NAME=LO:HI`` items, each starting at the paper's default."""
+    """The spec's [tune] lines for ``NAME=LO:HI`` items (each starts at its default: the spec
+    loader fills in ``init`` and checks the name and the range)."""
     from physarum_jax.params import PAPER_DEFAULTS
     lines = []
     for item in items:
         name, _, rng = item.partition("=")
         lo, _, hi = rng.partition(":")
-        if name not in PAPER_DEFAULTS or not lo or not hi:
+        try:
+            lo, hi = float(lo), float(hi)
+        except ValueError:
+            lo = None
+        if name not in PAPER_DEFAULTS or lo is None:
             raise SystemExit(f"tuning: --space {item!r}: expected NAME=LO:HI with a parameter name of params.py")
-        lines.append(f"{name} = {{ init = {float(PAPER_DEFAULTS[name][0])}, lo = {float(lo)}, hi = {float(hi)} }}")
+        lines.append(f"{name} = {{ lo = {lo}, hi = {hi} }}")
     return "\n".join(lines)
 
 
