@@ -2,7 +2,8 @@
 
     python experiments/tuning.py --arenas fig1,gen:rooms:0,gen:pillars:1 [--strategy cma_es]
         [--steps 3000] [--generations 6] [--population-size 6] [--seeds 2] [--heldout 16]
-        [--test-seed 100] [--pool] [--space NAME=LO:HI ...] [--out results/tuning.json]
+        [--test-seed 100] [--pool] [--best-rule pooled|every_arena] [--space NAME=LO:HI ...]
+        [--out results/tuning.json]
 
 For each training arena (a figure's name, or ``gen:KIND:SEED`` from physarum_jax.generate,
 written to a PNG beside the output), the same tuning spec runs with ``--strategy`` and with
@@ -43,6 +44,7 @@ population_size = {population_size}
 seeds = {seeds}
 validation_seeds = {validation}
 heldout_seeds = {heldout}
+best_rule = "{best_rule}"
 seed = {seed}
 [tune]
 {space}
@@ -123,6 +125,9 @@ def main(argv=None):
     ap.add_argument("--pool", action="store_true", help="tune once on all the arenas together")
     ap.add_argument("--space", nargs="+", default=list(SPACE), metavar="NAME=LO:HI",
                     help="the parameters tuned, each from its default within [LO, HI]")
+    ap.add_argument("--best-rule", choices=["pooled", "every_arena"], default="pooled",
+                    help="the tuning spec's best_rule (physarum_jax.tune): with every_arena a pooled best "
+                         "must also be no worse than the defaults on each training arena")
     ap.add_argument("--out", default="results/tuning.json")
     a = ap.parse_args(argv)
     from physarum_jax.io import write_json
@@ -143,7 +148,7 @@ def main(argv=None):
         path.write_text(SPEC.format(arena=json.dumps(files[0] if len(files) == 1 else files), steps=a.steps,
                                     strategy=strategy, generations=a.generations, population_size=a.population_size,
                                     seeds=a.seeds, validation=a.validation, heldout=a.heldout, seed=a.seed,
-                                    space=space_lines(a.space)))
+                                    best_rule=a.best_rule, space=space_lines(a.space)))
         return path
 
     def looks(tuner, finals, labels, stem):

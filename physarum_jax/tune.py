@@ -13,6 +13,7 @@ Spec (TOML, paths relative to it)::
     penalty = 1.0              # objective.py: no path scores above 1 + penalty
     validation_seeds = 4       # each generation's best candidate is re-evaluated on these
     heldout_seeds = 16         # best, last and defaults are compared on these at the end
+    best_rule = "pooled"       # or "every_arena": a best must also be no worse than the defaults on each arena
     seed = 0
     [tune]
     sensor_offset = { init = 7.0, lo = 3.0, hi = 12.0 }
@@ -23,7 +24,12 @@ JAX-native objective of their final frames (``objective.py``), in normalised coo
 same seeds (common random numbers), and every generation draws fresh ones. The fitness
 shaping is the strategy's own. The best candidate is the one with the lowest mean over the
 validation seeds, which are the same for every generation; the initial point is evaluated on
-them first, so the best is never worse than the start there. At the end, best, last (the
+them first, so the best is never worse than the start there.  With several arenas and
+``best_rule = "every_arena"`` a candidate becomes the best only if, in addition, its validation
+mean on each arena is no worse than the defaults' there: a pooled mean can otherwise buy large
+gains on some arenas with a loss on another.  The defaults then also run on each generation's
+seeds, and the candidate re-evaluated is the best of those no worse than them on each arena;
+the strategy itself still follows the pooled mean. At the end, best, last (the
 strategy's mean; for random search, the best) and the defaults (the ``init`` values, the
 paper's unless the spec says otherwise) are compared on held-out seeds, with paired
 t-intervals. Where the best does not beat the defaults, the output says so in one line and
@@ -63,6 +69,7 @@ from .studies import t_interval
 from .step import Model
 
 STRATEGIES = ("cma_es", "open_es", "snes", "pgpe", "random_search")
+BEST_RULES = ("pooled", "every_arena")
 # key: (kind for spec.check, lo, hi, default).
 SCHEMA = {"arena": (None, None, None, REQUIRED), "steps": ("int", 1, 2 ** 31 - 1, REQUIRED),
           "strategy": ("str", None, None, "cma_es"), "generations": ("int", 1, 10 ** 6, 8),
@@ -71,7 +78,7 @@ SCHEMA = {"arena": (None, None, None, REQUIRED), "steps": ("int", 1, 2 ** 31 - 1
           "penalty": ("float", 0.0, 1e6, 1.0), "validation_seeds": ("int", 1, 10 ** 5, 4),
           "heldout_seeds": ("int", 2, 10 ** 5, 16), "population": ("int", 1, 2 ** 31 - 1, OPTIONAL),
           "seed": ("int", 0, 2 ** 31 - 1, 0), "tune": ("table", None, None, REQUIRED),
-          "params": ("table", None, None, {})}
+          "params": ("table", None, None, {}), "best_rule": ("str", None, None, "pooled")}
 VALIDATION0, HELDOUT0 = 2 * 10 ** 6, 10 ** 6   # first seed of each fixed set; training seeds are drawn anew
 
 
@@ -84,6 +91,9 @@ def load_tune_spec(path):
     spec["arena"] = resolve_file(path, a, "arena") if isinstance(a, str) else [resolve_file(path, x, "arena") for x in a]
     if spec["strategy"] not in STRATEGIES:
         raise InputError(path, f"unknown strategy {spec['strategy']!r}; choose from {', '.join(STRATEGIES)}", "strategy")
+    if spec["best_rule"] not in BEST_RULES:
+        raise InputError(path, f"unknown best_rule {spec['best_rule']!r}; choose from {', '.join(BEST_RULES)}",
+                         "best_rule")
     if spec["strategy"] in ("open_es", "pgpe") and spec["population_size"] % 2:
         raise InputError(path, f"{spec['strategy']} samples antithetic pairs: population_size must be even, "
                          f"got {spec['population_size']}", "population_size")
@@ -199,11 +209,21 @@ class Tuner:
         """The strategy's initial state and the tuning record before any generation."""
         key = jax.random.key(self.spec["seed"])
         state = self.es.init(key, jnp.asarray(self.z0), self.es_params)
-        start = float(self.evaluate([self.z0], self.validation_seeds()).mean())
+        f = self.evaluate([self.z0], self.validation_seeds())
         return state, {"generations_done": 0, "history": [],
                        "evaluations": self.spec["validation_seeds"] * len(self.arenas),   # runs so far
-                       "defaults_validation": start,
-                       "best": {"z": self.z0.tolist(), "validation": start, "generation": -1}}
+                       "defaults_validation": float(f.mean()),
+                       "defaults_validation_per_arena": self.per_arena(f).tolist(),
+                       "best": {"z": self.z0.tolist(), "validation": float(f.mean()), "generation": -1}}
+
+    def per_arena(self, f):
+        """(arenas,) means of one point's (1, arenas * seeds) objectives, arena by arena."""
+        return np.asarray(f, np.float64).reshape(len(self.arenas), -1).mean(1)
+
+    def admissible(self, f, record):
+        """Whether a point with validation objectives ``f`` may become the best (``best_rule``)."""
+        return self.spec["best_rule"] == "pooled" or bool(
+            np.all(self.per_arena(f) <= np.asarray(record["defaults_validation_per_arena"])))
 
     def generation(self, g, state, record):
         """One generation: ask, evaluate on the generation's seeds, tell, re-evaluate its best."""
@@ -211,11 +231,21 @@ class Tuner:
         k_ask, k_tell = jax.random.split(jax.random.fold_in(jax.random.key(s["seed"]), g))
         pop, state = self.es.ask(k_ask, state, self.es_params)
         pop = np.asarray(pop, np.float32)
-        f = self.evaluate(pop, self.training_seeds(g)).mean(1)
+        seeds = self.training_seeds(g)
+        if s["best_rule"] == "pooled":
+            f = self.evaluate(pop, seeds).mean(1)
+            ok = np.ones(len(pop), bool)
+        else:   # the defaults run beside the candidates, so each arena's comparison shares its seeds
+            fa = self.evaluate(list(pop) + [self.z0], seeds)
+            f = fa[:-1].mean(1)
+            per = fa.reshape(len(fa), len(self.arenas), -1).mean(2)
+            ok = np.all(per[:-1] <= per[-1], axis=1)
+            record["evaluations"] += len(seeds) * len(self.arenas)
         state, _ = self.es.tell(k_tell, jnp.asarray(pop), jnp.asarray(f, jnp.float32), state, self.es_params)
-        i = int(np.argmin(f))
-        val = float(self.evaluate([pop[i]], self.validation_seeds()).mean())
-        if val < record["best"]["validation"]:
+        i = int(np.argmin(np.where(ok, f, np.inf))) if ok.any() else int(np.argmin(f))
+        fv = self.evaluate([pop[i]], self.validation_seeds())
+        val = float(fv.mean())
+        if val < record["best"]["validation"] and self.admissible(fv, record):
             record["best"] = {"z": pop[i].tolist(), "validation": val, "generation": g}
         mean = self.last_point(state, record)
         record["evaluations"] += (len(pop) * s["seeds"] + s["validation_seeds"]) * len(self.arenas)
@@ -295,7 +325,8 @@ class _Checkpoint:
 
     def __init__(self, folder, tuner):
         self.dir = Path(folder)
-        spec = {k: v for k, v in tuner.spec.items() if k != "arena"}
+        # (best_rule at its default is left out, so runs from before it keep their key)
+        spec = {k: v for k, v in tuner.spec.items() if k != "arena" and (k, v) != ("best_rule", "pooled")}
         one = len(tuner.files) == 1   # (a one-arena run keeps the key it had before lists)
         digests = [file_sha256(f) for f in tuner.files]
         statics = [repr(m.static) for m in tuner.models]

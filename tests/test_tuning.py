@@ -128,6 +128,28 @@ def test_each_strategy_moves_towards_a_known_minimum(tmp_path, strategy):
     assert record["best"]["validation"] <= record["defaults_validation"] == (7.0 - 9.5) ** 2
 
 
+@pytest.mark.parametrize("rule", ["pooled", "every_arena"])
+def test_every_arena_rule_keeps_the_best_no_worse_than_the_defaults_on_each_arena(tmp_path, rule):
+    """Two arenas, a smooth objective each: (SO - 9.5)^2 on the first, max(0, SO - 8)^2 on the
+    second, so the pooled minimum (8.75) is worse than the start (7) on the second arena.  Pooled,
+    the best goes past 8; under ``every_arena`` it stays at or below 8 and still improves on the
+    first arena."""
+    tiny_room(tmp_path, population=500, name="t")
+    tiny_room(tmp_path, population=300, name="u")
+    text = SPEC.format(strategy="cma_es", generations=12).replace('arena = "t.png"', 'arena = ["t.png", "u.png"]')
+    (tmp_path / "pool.toml").write_text(text.replace("[tune]", f'best_rule = "{rule}"\n[tune]'))
+    tuner = Tuner(load_tune_spec(tmp_path / "pool.toml"))
+    first = lambda so: (so - 9.5) ** 2          # noqa: E731
+    second = lambda so: max(0.0, so - 8.0) ** 2  # noqa: E731
+    tuner.objective = lambda dicts, seeds, frames=False: (
+        np.array([first(d["sensor_offset"]) for d in dicts] + [second(d["sensor_offset"]) for d in dicts]), None)
+    _, record = tuner.run(progress=False)
+    best = tuner.to_params(record["best"]["z"])["sensor_offset"]
+    assert record["defaults_validation_per_arena"] == [first(7.0), 0.0]
+    assert first(best) < first(7.0) and record["best"]["validation"] < record["defaults_validation"]
+    assert (best <= 8.0) if rule == "every_arena" else (best > 8.0), (rule, best)
+
+
 def test_tuning_resumes_bit_identically(tmp_path):
     """Interrupted after its first generation, the same run resumes from its checkpoint and ends
     where an uninterrupted run ends, bit for bit."""
