@@ -230,6 +230,7 @@ def test_tune_spec_errors(tmp_path):
     ("strategy = 'adam'", "unknown strategy 'adam'; choose from cma_es, open_es, snes, pgpe, random_search at strategy"),
     ("strategy = 'open_es'\npopulation_size = 5", "open_es samples antithetic pairs: population_size must be even, got 5 at population_size"),
     ("population = -3", "must be >= 1, got -3 at population"), ("params = 3", "must be a table { ... }, got 3 at [params]"),
+    ("best_rule = 'worst'", "unknown best_rule 'worst'; choose from pooled, every_arena at best_rule"),
 ])
 def test_tune_spec_values_are_checked(tmp_path, line, match):
     from physarum_jax.errors import InputError
