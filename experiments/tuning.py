@@ -128,6 +128,9 @@ def main(argv=None):
     ap.add_argument("--best-rule", choices=["pooled", "every_arena"], default="pooled",
                     help="the tuning spec's best_rule (physarum_jax.tune): with every_arena a pooled best "
                          "must also be no worse than the defaults on each training arena")
+    ap.add_argument("--retest", metavar="FILE",
+                    help="tune nothing: run each row of FILE (this script's output) on gen:KIND:TEST "
+                         "(--test-seed), the defaults against that row's best, as its test is run")
     ap.add_argument("--out", default="results/tuning.json")
     a = ap.parse_args(argv)
     from physarum_jax.io import write_json
@@ -155,6 +158,40 @@ def main(argv=None):
         for i, name in enumerate(stem):
             look(tuner.arenas[i], {k: finals[k][i] for k in labels}, work / f"{name.replace(':', '_')}_final.png")
 
+    def test_row(arenas, best_of, tag):
+        """The defaults against a best point (a function of the test tuner) on the unseen arenas
+        of the generated ones' kinds; None where there are none."""
+        tests = [f"gen:{n.split(':')[1]}:{a.test_seed}" for n in arenas if n.startswith("gen:")]
+        if not tests:
+            return None
+        from physarum_jax.tune import Tuner, load_tune_spec
+        tt = Tuner(load_tune_spec(spec_file(work / f"{tag}_test.toml", tests, a.strategy)))
+        finals = {}
+        th = tt.heldout({"defaults": tt.z0, "best": best_of(tt)}, finals)
+        looks(tt, finals, ("defaults", "best"), tests)
+        test = {"arena": ",".join(tests), "heldout": th, "comparison": compare(th)}
+        d = test["comparison"]["best_minus_defaults"]
+        print(f"  test {test['arena']}: defaults {th['defaults']['objective_mean']:.4f} "
+              f"({th['defaults']['path_found_fraction']:.2f} found), best {th['best']['objective_mean']:.4f} "
+              f"({th['best']['path_found_fraction']:.2f} found); best - defaults {d['mean']:+.4f} "
+              f"[{d['lo']:+.4f}, {d['hi']:+.4f}]", flush=True)
+        return test
+
+    if a.retest:
+        for old in json.loads(Path(a.retest).read_text())["results"]:
+            if old["arena"] in done:
+                continue
+            params = old["heldout"]["best"]["params"]
+            arenas = old["arena"].removeprefix("pool:").split(",")
+            t0 = time.perf_counter()
+            test = test_row(arenas, lambda tt: np.array([(params[n] - lo) / (hi - lo) for n, lo, hi
+                                                        in zip(tt.names, tt.lo, tt.hi)], np.float32),
+                            "retest_" + old["arena"].replace(":", "_").replace(",", "+"))
+            results.append({"arena": old["arena"], "retest_of": a.retest, "best_params": params, "test": test,
+                            "wall_s": time.perf_counter() - t0})
+            write_json(out, json_safe({"command": " ".join(sys.argv), "results": results}))
+        return
+
     for name, arenas in groups:
         if name in done:
             continue
@@ -179,19 +216,9 @@ def main(argv=None):
               f"{held['best']['params']}, random search {held['random_search']['objective_mean']:.4f}; "
               f"best - defaults {d['mean']:+.4f} [{d['lo']:+.4f}, {d['hi']:+.4f}], "
               f"best - random {best_vs_rs[0]:+.4f} [{best_vs_rs[1]:+.4f}, {best_vs_rs[2]:+.4f}]", flush=True)
-        tests = [f"gen:{n.split(':')[1]}:{a.test_seed}" for n in arenas if n.startswith("gen:")]
-        if tests:
-            from physarum_jax.tune import Tuner, load_tune_spec
-            tt = Tuner(load_tune_spec(spec_file(work / f"{tag}_test.toml", tests, a.strategy)))
-            finals = {}
-            th = tt.heldout({"defaults": tt.z0, "best": best}, finals)
-            looks(tt, finals, ("defaults", "best"), tests)
-            row["test"] = {"arena": ",".join(tests), "heldout": th, "comparison": compare(th)}
-            d = row["test"]["comparison"]["best_minus_defaults"]
-            print(f"  test {row['test']['arena']}: defaults {th['defaults']['objective_mean']:.4f} "
-                  f"({th['defaults']['path_found_fraction']:.2f} found), best {th['best']['objective_mean']:.4f} "
-                  f"({th['best']['path_found_fraction']:.2f} found); best - defaults {d['mean']:+.4f} "
-                  f"[{d['lo']:+.4f}, {d['hi']:+.4f}]", flush=True)
+        test = test_row(arenas, lambda tt: best, tag)
+        if test:
+            row["test"] = test
         row["wall_s"] = time.perf_counter() - t0
         results.append(row)
         write_json(out, json_safe({"command": " ".join(sys.argv), "results": results}))
