@@ -111,6 +111,7 @@ def tune_one(spec_path):
 
 
 def main(argv=None):
+    from physarum_jax.tune import BEST_RULES
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--arenas", default="fig1")
     ap.add_argument("--strategy", default="cma_es")
@@ -125,7 +126,7 @@ def main(argv=None):
     ap.add_argument("--pool", action="store_true", help="tune once on all the arenas together")
     ap.add_argument("--space", nargs="+", default=list(SPACE), metavar="NAME=LO:HI",
                     help="the parameters tuned, each from its default within [LO, HI]")
-    ap.add_argument("--best-rule", choices=["pooled", "every_arena"], default="pooled",
+    ap.add_argument("--best-rule", choices=BEST_RULES, default="pooled",
                     help="the tuning spec's best_rule (physarum_jax.tune): with every_arena a pooled best "
                          "must also be no worse than the defaults on each training arena")
     ap.add_argument("--retest", metavar="FILE",
@@ -184,8 +185,7 @@ def main(argv=None):
             params = old["heldout"]["best"]["params"]
             arenas = old["arena"].removeprefix("pool:").split(",")
             t0 = time.perf_counter()
-            test = test_row(arenas, lambda tt: np.array([(params[n] - lo) / (hi - lo) for n, lo, hi
-                                                        in zip(tt.names, tt.lo, tt.hi)], np.float32),
+            test = test_row(arenas, lambda tt: tt.to_point(params),
                             "retest_" + old["arena"].replace(":", "_").replace(",", "+"))
             results.append({"arena": old["arena"], "retest_of": a.retest, "best_params": params, "test": test,
                             "wall_s": time.perf_counter() - t0})

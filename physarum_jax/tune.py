@@ -163,11 +163,15 @@ class Tuner:
         self.names = list(spec["tune"])
         self.lo = np.array([spec["tune"][n]["lo"] for n in self.names], np.float32)
         self.hi = np.array([spec["tune"][n]["hi"] for n in self.names], np.float32)
-        self.z0 = np.array([(spec["tune"][n]["init"] - lo) / (hi - lo)
-                            for n, lo, hi in zip(self.names, self.lo, self.hi)], np.float32)
+        self.z0 = self.to_point({n: spec["tune"][n]["init"] for n in self.names})
         self.scores = [jax.jit(jax.vmap(make_objective(a, spec["penalty"]))) for a in self.arenas]
         self.es, self.es_params = make_strategy(spec["strategy"], len(self.names), spec["population_size"],
                                                 spec["sigma"], spec["learning_rate"])
+
+    def to_point(self, params):
+        """The point in normalised coordinates of a dict of the tuned parameters' values."""
+        return np.array([(params[n] - lo) / (hi - lo) for n, lo, hi in zip(self.names, self.lo, self.hi)],
+                        np.float32)
 
     def to_params(self, z):
         """Model parameters of a point in normalised coordinates (clipped into [lo, hi])."""
@@ -213,17 +217,18 @@ class Tuner:
         return state, {"generations_done": 0, "history": [],
                        "evaluations": self.spec["validation_seeds"] * len(self.arenas),   # runs so far
                        "defaults_validation": float(f.mean()),
-                       "defaults_validation_per_arena": self.per_arena(f).tolist(),
+                       "defaults_validation_per_arena": self.per_arena(f)[0].tolist(),
                        "best": {"z": self.z0.tolist(), "validation": float(f.mean()), "generation": -1}}
 
     def per_arena(self, f):
-        """(arenas,) means of one point's (1, arenas * seeds) objectives, arena by arena."""
-        return np.asarray(f, np.float64).reshape(len(self.arenas), -1).mean(1)
+        """(points, arenas) means of (points, arenas * seeds) objectives, arena by arena."""
+        f = np.asarray(f, np.float64)
+        return f.reshape(len(f), len(self.arenas), -1).mean(2)
 
     def admissible(self, f, record):
         """Whether a point with validation objectives ``f`` may become the best (``best_rule``)."""
         return self.spec["best_rule"] == "pooled" or bool(
-            np.all(self.per_arena(f) <= np.asarray(record["defaults_validation_per_arena"])))
+            np.all(self.per_arena(f)[0] <= np.asarray(record["defaults_validation_per_arena"])))
 
     def generation(self, g, state, record):
         """One generation: ask, evaluate on the generation's seeds, tell, re-evaluate its best."""
@@ -238,7 +243,7 @@ class Tuner:
         else:   # the defaults run beside the candidates, so each arena's comparison shares its seeds
             fa = self.evaluate(list(pop) + [self.z0], seeds)
             f = fa[:-1].mean(1)
-            per = fa.reshape(len(fa), len(self.arenas), -1).mean(2)
+            per = self.per_arena(fa)
             ok = np.all(per[:-1] <= per[-1], axis=1)
             record["evaluations"] += len(seeds) * len(self.arenas)
         state, _ = self.es.tell(k_tell, jnp.asarray(pop), jnp.asarray(f, jnp.float32), state, self.es_params)
