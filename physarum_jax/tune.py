@@ -28,8 +28,9 @@ them first, so the best is never worse than the start there.  With several arena
 ``best_rule = "every_arena"`` a candidate becomes the best only if, in addition, its validation
 mean on each arena is no worse than the defaults' there: a pooled mean can otherwise buy large
 gains on some arenas with a loss on another.  The defaults then also run on each generation's
-seeds, and the candidate re-evaluated is the best of those no worse than them on each arena;
-the strategy itself still follows the pooled mean. At the end, best, last (the
+seeds; the candidate re-evaluated is the best of those no worse than them on each arena, and
+the strategy ranks those first (by pooled mean), the others after them by how much worse they
+are (Deb's feasibility rule). At the end, best, last (the
 strategy's mean; for random search, the best) and the defaults (the ``init`` values, the
 paper's unless the spec says otherwise) are compared on held-out seeds, with paired
 t-intervals. Where the best does not beat the defaults, the output says so in one line and
@@ -239,14 +240,19 @@ class Tuner:
         seeds = self.training_seeds(g)
         if s["best_rule"] == "pooled":
             f = self.evaluate(pop, seeds).mean(1)
-            ok = np.ones(len(pop), bool)
+            ok, excess = np.ones(len(pop), bool), np.zeros(len(pop))
         else:   # the defaults run beside the candidates, so each arena's comparison shares its seeds
             fa = self.evaluate(list(pop) + [self.z0], seeds)
             f = fa[:-1].mean(1)
             per = self.per_arena(fa)
-            ok = np.all(per[:-1] <= per[-1], axis=1)
+            excess = np.maximum(per[:-1] - per[-1], 0).sum(1)   # worse than the defaults, summed over arenas
+            ok = excess == 0
             record["evaluations"] += len(seeds) * len(self.arenas)
-        state, _ = self.es.tell(k_tell, jnp.asarray(pop), jnp.asarray(f, jnp.float32), state, self.es_params)
+        # Deb's feasibility rule (Deb 2000, Comput. Methods Appl. Mech. Eng. 186): under
+        # every_arena the strategy ranks the candidates no worse than the defaults on each arena
+        # by their pooled mean, ahead of all others, and those by how much worse they are.
+        fit = np.where(ok, f, f.max() + excess)
+        state, _ = self.es.tell(k_tell, jnp.asarray(pop), jnp.asarray(fit, jnp.float32), state, self.es_params)
         i = int(np.argmin(np.where(ok, f, np.inf))) if ok.any() else int(np.argmin(f))
         fv = self.evaluate([pop[i]], self.validation_seeds())
         val = float(fv.mean())
@@ -332,6 +338,8 @@ class _Checkpoint:
         self.dir = Path(folder)
         # (best_rule at its default is left out, so runs from before it keep their key)
         spec = {k: v for k, v in tuner.spec.items() if k != "arena" and (k, v) != ("best_rule", "pooled")}
+        if spec.get("best_rule") == "every_arena":   # the strategy's ranking under it, so older runs do not resume
+            spec["ranking"] = "feasibility"
         one = len(tuner.files) == 1   # (a one-arena run keeps the key it had before lists)
         digests = [file_sha256(f) for f in tuner.files]
         statics = [repr(m.static) for m in tuner.models]

@@ -129,7 +129,7 @@ def test_each_strategy_moves_towards_a_known_minimum(tmp_path, strategy):
 
 
 @pytest.mark.parametrize("rule", ["pooled", "every_arena"])
-def test_every_arena_rule_keeps_the_best_no_worse_than_the_defaults_on_each_arena(tmp_path, rule):
+def test_every_arena_rule_keeps_the_best_and_the_search_no_worse_than_the_defaults_on_each_arena(tmp_path, rule):
     """Two arenas, a smooth objective each: (SO - 9.5)^2 on the first, max(0, SO - 8)^2 on the
     second, so the pooled minimum (8.75) is worse than the start (7) on the second arena.  Pooled,
     the best goes past 8; under ``every_arena`` it stays at or below 8 and still improves on the
@@ -143,11 +143,15 @@ def test_every_arena_rule_keeps_the_best_no_worse_than_the_defaults_on_each_aren
     second = lambda so: max(0.0, so - 8.0) ** 2  # noqa: E731
     tuner.objective = lambda dicts, seeds, frames=False: (
         np.array([first(d["sensor_offset"]) for d in dicts] + [second(d["sensor_offset"]) for d in dicts]), None)
-    _, record = tuner.run(progress=False)
+    state, record = tuner.run(progress=False)
     best = tuner.to_params(record["best"]["z"])["sensor_offset"]
     assert record["defaults_validation_per_arena"] == [first(7.0), 0.0]
     assert first(best) < first(7.0) and record["best"]["validation"] < record["defaults_validation"]
     assert (best <= 8.0) if rule == "every_arena" else (best > 8.0), (rule, best)
+    # The strategy follows the rule too: its mean settles near the constrained minimum (8), not
+    # the pooled one (8.75).
+    mean = tuner.to_params(tuner.last_point(state, record))["sensor_offset"]
+    assert (abs(mean - 8.0) < 0.3) if rule == "every_arena" else (abs(mean - 8.75) < 0.3), (rule, mean)
 
 
 def test_tuning_resumes_bit_identically(tmp_path):
