@@ -46,19 +46,19 @@ def claim_sort(cells, prio, contend, n_cells, *, packed=None):
 
 
 def scatter_min(cells, prio, contend, grid):
-    """One scatter-min claim into ``grid`` ((n_cells + 1,) uint32: each cell holds the least
-    priority proposed to it, NO_PRIORITY where none was; the last entry takes the
-    non-contenders).  Returns ((C,) bool winners, grid)."""
-    target = jnp.where(contend, cells, grid.shape[0] - 1)
-    grid = grid.at[target].min(prio)
-    return contend & (grid[target] == prio), grid
+    """One scatter-min claim into ``grid`` ((n_cells,) uint32: each cell holds the least
+    priority proposed to it, NO_PRIORITY where none was).  Non-contenders are dropped from the
+    scatter (an index past the end), which on XLA:CPU costs about half of sending them all to
+    one spare cell.  ``cells`` must be on the lattice.  Returns ((C,) bool winners, grid)."""
+    grid = grid.at[jnp.where(contend, cells, grid.shape[0])].min(prio, mode="drop")
+    return contend & (grid[cells] == prio), grid
 
 
 def claim_scatter(cells, prio, contend, n_cells):
     """The same rule by scatter-min: each cell keeps the least priority proposed to it; a cell
     is claimed iff that is not the fill value, which no priority equals (rng.priorities)."""
-    won, grid = scatter_min(cells, prio, contend, jnp.full(n_cells + 1, NO_PRIORITY, jnp.uint32))
-    return won, grid[:n_cells] != NO_PRIORITY
+    won, grid = scatter_min(cells, prio, contend, jnp.full(n_cells, NO_PRIORITY, jnp.uint32))
+    return won, grid != NO_PRIORITY
 
 
 CLAIMS = {"sort": claim_sort, "scatter": claim_scatter}
@@ -67,7 +67,7 @@ CLAIMS = {"sort": claim_sort, "scatter": claim_scatter}
 class ClaimRecord:
     """The cells claimed so far in one motor stage, across its claim rounds.
 
-    With scatter-min one (n + 1,) uint32 grid serves every round: a later round's contenders
+    With scatter-min one (n,) uint32 grid serves every round: a later round's contenders
     only propose cells no earlier round claimed (a claimed cell was entered, and no agent
     retries an entered cell), and those still hold the fill value, so scatter-min there is a
     fresh claim.  This saves a lattice fill, compare and union per round, which cost more than
@@ -76,7 +76,7 @@ class ClaimRecord:
 
     def __init__(self, claim, n):
         self.claim, self.n = claim, n
-        self.grid = (jnp.full(n + 1, NO_PRIORITY, jnp.uint32) if claim == "scatter" else jnp.zeros(n, bool))
+        self.grid = jnp.full(n, NO_PRIORITY, jnp.uint32) if claim == "scatter" else jnp.zeros(n, bool)
 
     def add(self, cells, prio, contend):
         """Claim for this round's contenders; returns their (C,) bool winners."""
@@ -90,7 +90,11 @@ class ClaimRecord:
     @property
     def entered(self):
         """(n,) bool: the cells claimed so far (one mover entered each)."""
-        return self.grid[:self.n] != NO_PRIORITY if self.claim == "scatter" else self.grid
+        return self.grid != NO_PRIORITY if self.claim == "scatter" else self.grid
+
+    def entered_at(self, cells):
+        """(C,) bool: whether each of ``cells`` has been claimed so far (a gather, no lattice pass)."""
+        return self.grid[cells] != NO_PRIORITY if self.claim == "scatter" else self.grid[cells]
 
 
 def cell_xy(pos):
@@ -158,14 +162,15 @@ def motor(pos, heading, proposal, alive, occ, passable, prio, random_heading, cl
     moved = record.add(cells, prio, alive & (ok | same))
     if rounds > 1:
         reachable = alive & inside & passable.reshape(-1)[cells]
-        left_by = jnp.full(n + 1, top, jnp.uint32)
+        left_by = jnp.full(n, top, jnp.uint32)
         won = moved & ~same
     for _ in range(1, rounds):
         # Each cell left so far holds its leaver's priority (its place in the order); a cell
-        # entered since, or never left, holds the top value, which no priority exceeds.
-        left_by = left_by.at[jnp.where(won, start, n)].set(prio)
-        after = jnp.where(record.entered, top, left_by[:n])
-        retry = reachable & ~moved & (prio > after[cells])
+        # entered since, or never left, holds the top value, which no priority exceeds.  Both
+        # are read at the targets alone: two gathers, where a lattice-wide mask costs more.
+        left_by = left_by.at[jnp.where(won, start, n)].set(prio, mode="drop")
+        after = jnp.where(record.entered_at(cells), top, left_by[cells])
+        retry = reachable & ~moved & (prio > after)
         won = record.add(cells, prio, retry)
         moved = moved | won
     pos = jnp.where(moved, new, pos)
