@@ -1,6 +1,7 @@
 """Where a step's time goes: each stage of ``step`` timed alone, on the benchmark's arenas.
 
     python experiments/stages.py [--cases a,c] [--warm 200] [--repeats 30] [--out FILE.json]
+    python experiments/stages.py --motor-against OTHER/physarum_jax/motion.py [--cases a,c] [--repeats 60]
 
 Case (a): one run, 416x416, 70,000 agents; case (c): a vmapped batch of 8 on 200x200 with
 24,000 agents each (physarum_jax.benchmark's arenas).  The state is taken after ``--warm``
@@ -14,6 +15,11 @@ the whole step, jitted as the model runs it, timed on each kind of step (with or
 test) and weighted by how often each kind falls.  Stages timed alone lose the fusions XLA
 makes across them, so their sum need not equal the step.  One XLA device (the batch of case
 (c) is vmapped on it).
+
+``--motor-against FILE`` times this checkout's motor stage against the ``motor_stage`` of
+another version of ``motion.py`` (loaded beside it, with this package's other modules), the
+two interleaved call by call in one process on the same state, so the machine's drift falls
+on both alike; it also checks that the two give the same bits.
 """
 from __future__ import annotations
 
@@ -135,17 +141,66 @@ def measure(case, warm, repeats):
     return out
 
 
+def motor_against(case, other, warm, repeats):
+    """This checkout's motor stage against ``other`` (a motion.py), interleaved (see above)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("physarum_jax._motion_other", other)
+    theirs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(theirs)
+    size, agents, batch = CASES[case]
+    model = Model.build(bench_arena(size, agents))
+    st, geom = model.static, model.geom
+    params, axes = stack_params([model.params()] * batch)
+    sax = state_axes(axes)
+    init = jax.vmap(lambda k, q: model.init(k, q), in_axes=(0, axes), out_axes=sax)
+    keys = jnp.stack([seed_keys(s)[0] for s in range(batch)])
+    run_keys = jnp.stack([seed_keys(s)[1] for s in range(batch)])
+    step = jax.vmap(model.step, in_axes=(sax, 0), out_axes=sax)
+    fold = jax.vmap(jax.random.fold_in, (0, None))
+    state = jax.jit(lambda s, k: jax.lax.fori_loop(0, warm, lambda i, x: step(x, fold(k, x.t)), s))(
+        init(keys, params), run_keys)
+    key = fold(run_keys, state.t)
+
+    def stage(mod):
+        def f(state, key):
+            return mod.motor_stage(agents=state.agents, occ=state.occ, passable=geom.passable,
+                                   step_size=state.params.step_size, draws=draws(key), claim=st.claim,
+                                   rounds=st.claim_rounds, own=fusion_boundary(state.t + 1, st.fusion_boundaries))
+        return jax.jit(jax.vmap(f, in_axes=(sax, 0)))
+
+    fs = {"this": stage(motion), "other": stage(theirs)}
+    outs = {k: jax.tree_util.tree_leaves(jax.block_until_ready(f(state, key))) for k, f in fs.items()}
+    same = all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(outs["this"], outs["other"]))
+    ms = {k: [] for k in fs}
+    for _ in range(repeats):
+        for k, f in fs.items():
+            t = time.perf_counter()
+            jax.block_until_ready(f(state, key))
+            ms[k].append((time.perf_counter() - t) * 1e3)
+    return {"case": case, "other": str(other), "alive_mean": float(np.asarray(state.population).mean()),
+            "identical": same, "warm_steps": warm, "repeats": repeats,
+            **{f"motor_ms_{k}": {"min": min(v), "median": float(np.median(v))} for k, v in ms.items()}}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", default="a,c")
     ap.add_argument("--warm", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--out")
+    ap.add_argument("--motor-against", metavar="FILE", help="another version's motion.py (see above)")
     args = ap.parse_args(argv)
     from physarum_jax.manifest import environment
     env = environment()
     rows = []
     for case in args.cases.split(","):
+        if args.motor_against:
+            row = motor_against(case, args.motor_against, args.warm, args.repeats)
+            row.update(commit=env["git_commit"], jax=env["versions"]["jax"], cpu=env["cpu"], cores=env["cores"],
+                       date=time.strftime("%Y-%m-%d", time.gmtime()))
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+            continue
         row = measure(case, args.warm, args.repeats)
         row.update(commit=env["git_commit"], jax=env["versions"]["jax"], cpu=env["cpu"], cores=env["cores"],
                    date=time.strftime("%Y-%m-%d", time.gmtime()))
