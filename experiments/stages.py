@@ -2,6 +2,7 @@
 
     python experiments/stages.py [--cases a,c] [--warm 200] [--repeats 30] [--out FILE.json]
     python experiments/stages.py --motor-against OTHER/physarum_jax/motion.py [--cases a,c] [--repeats 60]
+    python experiments/stages.py --step-against population=OTHER/physarum_jax/population.py [--cases a,c]
 
 Case (a): one run, 416x416, 70,000 agents; case (c): a vmapped batch of 8 on 200x200 with
 24,000 agents each (physarum_jax.benchmark's arenas).  The state is taken after ``--warm``
@@ -19,7 +20,10 @@ makes across them, so their sum need not equal the step.  One XLA device (the ba
 ``--motor-against FILE`` times this checkout's motor stage against the ``motor_stage`` of
 another version of ``motion.py`` (loaded beside it, with this package's other modules), the
 two interleaved call by call in one process on the same state, so the machine's drift falls
-on both alike; it also checks that the two give the same bits.
+on both alike; it also checks that the two give the same bits.  ``--step-against NAME=FILE``
+does the same for the whole step, run as the model runs it (10-step blocks, so division
+and removal fall as often as in a run), with the stage module ``physarum_jax.NAME`` that
+step.py calls replaced by FILE in the other.
 """
 from __future__ import annotations
 
@@ -182,6 +186,47 @@ def motor_against(case, other, warm, repeats):
             **{f"motor_ms_{k}": {"min": min(v), "median": float(np.median(v))} for k, v in ms.items()}}
 
 
+def step_against(case, name, other, warm, repeats):
+    """This checkout's whole step against one whose stage module ``name`` is ``other``."""
+    import importlib.util
+    from physarum_jax import step as step_module
+    from physarum_jax.rollout import make_advance
+    spec = importlib.util.spec_from_file_location(f"physarum_jax._{name}_other", other)
+    theirs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(theirs)
+    size, agents, batch = CASES[case]
+    model = Model.build(bench_arena(size, agents))
+    params, axes = stack_params([model.params()] * batch)
+    sax = state_axes(axes)
+    init = jax.jit(jax.vmap(lambda k, q: model.init(k, q), in_axes=(0, axes), out_axes=sax))
+    keys = jnp.stack([seed_keys(s)[0] for s in range(batch)])
+    run_keys = jnp.stack([seed_keys(s)[1] for s in range(batch)])
+    state0 = init(keys, params)
+    ours = getattr(step_module, name)
+    advance = {}
+    for label, mod in (("this", ours), ("other", theirs)):
+        setattr(step_module, name, mod)   # step.py looks its stages up when it is traced
+        try:
+            f = make_advance(step_module.make_step(model.static, model.geom), 10, 5, frames=False, state_axes=sax)
+            advance[label] = jax.jit(f).lower(state0, run_keys).compile()
+        finally:
+            setattr(step_module, name, ours)
+    state = state0
+    for _ in range(-(-warm // 50)):
+        state = advance["this"](state, run_keys)[0]
+    outs = {k: jax.tree_util.tree_leaves(jax.block_until_ready(f(state, run_keys))) for k, f in advance.items()}
+    same = all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(outs["this"], outs["other"]))
+    ms = {k: [] for k in advance}
+    for _ in range(repeats):
+        for k, f in advance.items():
+            t = time.perf_counter()
+            jax.block_until_ready(f(state, run_keys))
+            ms[k].append((time.perf_counter() - t) * 1e3 / 50)
+    return {"case": case, "module": name, "other": str(other), "alive_mean": float(np.asarray(state.population).mean()),
+            "identical": same, "warm_steps": int(state.t), "repeats": repeats,
+            **{f"step_ms_{k}": {"min": min(v), "median": float(np.median(v))} for k, v in ms.items()}}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", default="a,c")
@@ -189,13 +234,18 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--out")
     ap.add_argument("--motor-against", metavar="FILE", help="another version's motion.py (see above)")
+    ap.add_argument("--step-against", metavar="NAME=FILE", help="another version of a stage module (see above)")
     args = ap.parse_args(argv)
     from physarum_jax.manifest import environment
     env = environment()
     rows = []
     for case in args.cases.split(","):
-        if args.motor_against:
-            row = motor_against(case, args.motor_against, args.warm, args.repeats)
+        if args.motor_against or args.step_against:
+            if args.step_against:
+                name, _, other = args.step_against.partition("=")
+                row = step_against(case, name, other, args.warm, args.repeats)
+            else:
+                row = motor_against(case, args.motor_against, args.warm, args.repeats)
             row.update(commit=env["git_commit"], jax=env["versions"]["jax"], cpu=env["cpu"], cores=env["cores"],
                        date=time.strftime("%Y-%m-%d", time.gmtime()))
             rows.append(row)

@@ -187,11 +187,14 @@ def window_min(grid, k, sliced=False):
 
 
 def waiting_slots(capacity):
-    """Ours, speed only: how many agents over the removal limit the sequential removal judges
-    among themselves (:func:`remove`).  Few agents ever wait (at most 69 in Fig. 1 and 151 in
-    Fig. 7 after any step, of thousands; docs/performance.md), so their rounds need not touch
-    the lattice or every slot; a test with more runs on every slot, with the same result."""
-    return min(capacity, max(256, capacity // 64))
+    """Ours, speed only: the buffer sizes, smallest first, in which the sequential removal
+    judges the agents over the removal limit among themselves (:func:`remove`).  Few agents
+    ever wait (at most 69 in Fig. 1 and 151 in Fig. 7 after any step, of thousands; at most 88
+    of 70,000 in the benchmark's case (a); docs/performance.md), so their rounds need not touch
+    the lattice or every slot.  A round costs the square of its buffer, so the waiting agents
+    take the smallest buffer that holds them; a test with more runs on every slot, with the
+    same result."""
+    return tuple(sorted({min(capacity, 128), min(capacity, max(256, capacity // 64))}))
 
 
 def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None):
@@ -207,8 +210,9 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None):
     one-at-a-time result in that order when ``removal_min <= 1`` (a count only falls during
     the test, and never below the agent itself), so only agents over ``removal_max`` wait.
 
-    ``slots`` (static; default :func:`waiting_slots`): when no more agents than this wait, the
-    rounds run among those agents alone; otherwise on every slot.  The result is the same.
+    ``slots`` (static; default :func:`waiting_slots`): an int or ascending buffer sizes.  When
+    no more agents wait than the largest, the rounds run among those agents alone, in the
+    smallest buffer that holds them; otherwise on every slot.  The result is the same.
     ``own``: see :func:`counts_at`."""
     h, w = occ.shape
     cells = cell_of(pos, w)
@@ -220,32 +224,48 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None):
         return alive & keep.reshape(-1)[cells], occ & keep
     top = NO_PRIORITY
     cap = alive.shape[0]
-    slots = waiting_slots(cap) if slots is None else min(slots, cap)
+    tiers = waiting_slots(cap) if slots is None else tuple(sorted({min(k, cap) for k in np.atleast_1d(slots)}))
     count = counts_at(occ, cells, window, own)
     waiting = alive & out(count)
-    fits = jnp.sum(waiting, dtype=jnp.int32) <= slots
+    n_wait = jnp.sum(waiting, dtype=jnp.int32)
+    fits = n_wait <= tiers[-1]
 
     # The few waiting agents among themselves (slots ``sel``; ``cap``: none).  Only waiting
     # agents are removed, so a waiting agent's count falls by the removed agents in its window,
     # and the rival it must outrank is a waiting agent in its window: (K, K) reductions over
-    # the K buffered agents, exact in integers, with no lattice pass.  Both loops are while
-    # loops, so under vmap a batch runs the one on every slot only if one of its runs needs it.
-    sel = first_true(waiting & fits, slots, cap)
-    at = jnp.minimum(sel, cap - 1)
-    sel_cells, sel_prio = cells[at], prio[at]
+    # the K buffered agents, exact in integers, with no lattice pass.  Each buffer's first
+    # entries are the smaller buffers'.  Every loop is a while loop, so under vmap a batch
+    # runs a larger buffer, or every slot, only if one of its runs needs it.
+    buffered = first_true(waiting & fits, tiers[-1], cap)
 
-    def few(c):
-        wait, gone, count = c
-        r, x, y = window // 2, sel_cells % w, sel_cells // w
-        near = (jnp.abs(x[:, None] - x[None, :]) <= r) & (jnp.abs(y[:, None] - y[None, :]) <= r)
-        least = jnp.min(jnp.where(near & wait[None, :], sel_prio[None, :], top), axis=1)
-        first = wait & (least == sel_prio)
-        count = count - jnp.sum(near & first[None, :], axis=1, dtype=jnp.int32).astype(count.dtype)
-        return wait & ~first & out(count), gone | first, count
+    def judge(sel, sel_cells, run):
+        def rounds():
+            at = jnp.minimum(sel, cap - 1)
+            sel_prio = prio[at]
+            r, x, y = window // 2, sel_cells % w, sel_cells // w
+            near = (jnp.abs(x[:, None] - x[None, :]) <= r) & (jnp.abs(y[:, None] - y[None, :]) <= r)
 
-    _, gone, _ = lax.while_loop(lambda c: jnp.any(c[0]), few, (sel < cap, jnp.zeros(slots, bool), count[at]))
-    alive = alive.at[jnp.where(gone, sel, cap)].set(False, mode="drop")
-    occ = set_cells(occ, sel_cells, gone, False)
+            def few(c):
+                wait, gone, count = c
+                least = jnp.min(jnp.where(near & wait[None, :], sel_prio[None, :], top), axis=1)
+                first = wait & (least == sel_prio)
+                count = count - jnp.sum(near & first[None, :], axis=1, dtype=jnp.int32).astype(count.dtype)
+                return wait & ~first & out(count), gone | first, count
+
+            init = ((sel < cap) & run, jnp.zeros(sel.shape[0], bool), count[at])
+            return lax.while_loop(lambda c: jnp.any(c[0]), few, init)[1]
+
+        # The buffer's (K, K) window test is built only where a run uses this buffer.
+        return one_pass_if(run & (sel[0] < cap), rounds, jnp.zeros(sel.shape[0], bool))
+
+    below = 0
+    for k in tiers:
+        sel = buffered[:k]
+        sel_cells = cells[jnp.minimum(sel, cap - 1)]
+        gone = judge(sel, sel_cells, (n_wait > below) & (n_wait <= k))
+        alive = alive.at[jnp.where(gone, sel, cap)].set(False, mode="drop")
+        occ = set_cells(occ, sel_cells, gone, False)
+        below = k
 
     def every(c):
         alive, occ, wait = c

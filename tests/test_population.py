@@ -170,12 +170,12 @@ def _one_at_a_time(occ, xs, ys, alive, prio):
     return keep, oc
 
 
-@pytest.mark.parametrize("slots", [None, 8, 10_000])
+@pytest.mark.parametrize("slots", [None, 8, 10_000, (8, 10_000), (10_000, 20_000)])
 def test_sequential_order_removal_equals_one_at_a_time(slots):
     """With priorities, removal equals judging agents one at a time in priority order, the
     removed no longer counting (Jones's update); judged all at once, far more go.  Alike
-    whether the waiting agents fit the buffer of their own (None: the default, 10_000) or
-    not (8: the rounds run on every slot)."""
+    whether the waiting agents fit a buffer of their own (None: the default, 10_000; the
+    larger of two buffers, or the smaller) or not (8: the rounds run on every slot)."""
     occ, xs, ys, pos, alive, prio = _dense_block(0, 0.97)
     n = len(xs)
     a, o = remove(pos, alive, jnp.asarray(occ), P, 9, jnp.asarray(prio), slots=slots)
@@ -183,6 +183,25 @@ def test_sequential_order_removal_equals_one_at_a_time(slots):
     assert np.array_equal(np.asarray(a), keep) and np.array_equal(np.asarray(o), oc)
     at_once = (~np.asarray(remove(pos, alive, jnp.asarray(occ), P, 9)[0])[:n]).sum()   # = the agents waiting
     assert 0 < (~keep[:n]).sum() < at_once and at_once > 8
+
+
+def test_sequential_removal_under_vmap_mixes_buffers_of_two_sizes():
+    """In one vmapped batch a run whose waiting agents fit the smaller buffer and one whose
+    need the larger each get their own one-at-a-time result."""
+    runs = [_dense_block(1, 0.97), _dense_block(2, 0.85)]
+    cap = max(len(r[1]) for r in runs) + 5
+    pad = lambda x: np.concatenate([np.asarray(x), np.zeros(x.shape[:-1] + (cap - x.shape[-1],), x.dtype)], -1)  # noqa: E731
+    stack = lambda i: jnp.asarray(np.stack([pad(np.asarray(r[i])) for r in runs]))  # noqa: E731
+    occ = jnp.asarray(np.stack([r[0] for r in runs]))
+    waiting = [int(((np.asarray(remove(r[3], r[4], jnp.asarray(r[0]), P, 9)[0]) == 0) & np.asarray(r[4])).sum())
+               for r in runs]
+    small = (min(waiting) + max(waiting)) // 2
+    assert min(waiting) <= small < max(waiting)
+    slots = (small, max(waiting))
+    a, o = jax.vmap(lambda p, al, oc, pr: remove(p, al, oc, P, 9, pr, slots=slots))(stack(3), stack(4), occ, stack(5))
+    for b, (oc0, xs, ys, _, alive, prio) in enumerate(runs):
+        keep, oc = _one_at_a_time(oc0, xs, ys, alive, prio)
+        assert np.array_equal(np.asarray(a[b])[:len(keep)], keep) and np.array_equal(np.asarray(o[b]), oc)
 
 
 def test_sequential_removal_under_vmap_mixes_the_buffer_and_every_slot():
