@@ -102,17 +102,23 @@ def stage_functions(model):
             "division": divide, "removal": remove}
 
 
-def measure(case, warm, repeats):
+def setup(case):
+    """(model, state axes, initial batch State, run keys) of a benchmark case, seeds 0 .. B - 1."""
     size, agents, batch = CASES[case]
     model = Model.build(bench_arena(size, agents))
-    p = model.params()
-    params, axes = stack_params([p] * batch)
+    params, axes = stack_params([model.params()] * batch)
     sax = state_axes(axes)
     init = jax.vmap(lambda k, q: model.init(k, q), in_axes=(0, axes), out_axes=sax)
     keys = jnp.stack([seed_keys(s)[0] for s in range(batch)])
     run_keys = jnp.stack([seed_keys(s)[1] for s in range(batch)])
+    return model, sax, jax.jit(init)(keys, params), run_keys
+
+
+def measure(case, warm, repeats):
+    size, agents, batch = CASES[case]
+    model, sax, state, run_keys = setup(case)
+    p = model.params()
     step = jax.vmap(model.step, in_axes=(sax, 0), out_axes=sax)
-    state = init(keys, params)
     adv = jax.jit(lambda s, k: jax.lax.fori_loop(0, warm, lambda i, x: step(x, jax.vmap(jax.random.fold_in, (0, None))(k, x.t)), s))
     state = adv(state, run_keys)
     alive = float(np.asarray(state.population).mean())
@@ -145,24 +151,38 @@ def measure(case, warm, repeats):
     return out
 
 
+def _load(name, path):
+    """``path`` (another version of one of this package's modules) loaded beside it, with this
+    package's other modules."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(f"physarum_jax._{name}_other", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _interleaved(fs, args, repeats, per=1):
+    """Whether the compiled ``fs`` ({"this", "other"}) give the same bits on ``args``, and each
+    one's ms per call (divided by ``per``), the two called in turn ``repeats`` times."""
+    outs = {k: jax.tree_util.tree_leaves(jax.block_until_ready(f(*args))) for k, f in fs.items()}
+    same = all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(outs["this"], outs["other"]))
+    ms = {k: [] for k in fs}
+    for _ in range(repeats):
+        for k, f in fs.items():
+            t = time.perf_counter()
+            jax.block_until_ready(f(*args))
+            ms[k].append((time.perf_counter() - t) * 1e3 / per)
+    return same, {k: {"min": min(v), "median": float(np.median(v))} for k, v in ms.items()}
+
+
 def motor_against(case, other, warm, repeats):
     """This checkout's motor stage against ``other`` (a motion.py), interleaved (see above)."""
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("physarum_jax._motion_other", other)
-    theirs = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(theirs)
-    size, agents, batch = CASES[case]
-    model = Model.build(bench_arena(size, agents))
+    theirs = _load("motion", other)
+    model, sax, state, run_keys = setup(case)
     st, geom = model.static, model.geom
-    params, axes = stack_params([model.params()] * batch)
-    sax = state_axes(axes)
-    init = jax.vmap(lambda k, q: model.init(k, q), in_axes=(0, axes), out_axes=sax)
-    keys = jnp.stack([seed_keys(s)[0] for s in range(batch)])
-    run_keys = jnp.stack([seed_keys(s)[1] for s in range(batch)])
     step = jax.vmap(model.step, in_axes=(sax, 0), out_axes=sax)
     fold = jax.vmap(jax.random.fold_in, (0, None))
-    state = jax.jit(lambda s, k: jax.lax.fori_loop(0, warm, lambda i, x: step(x, fold(k, x.t)), s))(
-        init(keys, params), run_keys)
+    state = jax.jit(lambda s, k: jax.lax.fori_loop(0, warm, lambda i, x: step(x, fold(k, x.t)), s))(state, run_keys)
     key = fold(run_keys, state.t)
 
     def stage(mod):
@@ -172,59 +192,31 @@ def motor_against(case, other, warm, repeats):
                                    rounds=st.claim_rounds, own=fusion_boundary(state.t + 1, st.fusion_boundaries))
         return jax.jit(jax.vmap(f, in_axes=(sax, 0)))
 
-    fs = {"this": stage(motion), "other": stage(theirs)}
-    outs = {k: jax.tree_util.tree_leaves(jax.block_until_ready(f(state, key))) for k, f in fs.items()}
-    same = all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(outs["this"], outs["other"]))
-    ms = {k: [] for k in fs}
-    for _ in range(repeats):
-        for k, f in fs.items():
-            t = time.perf_counter()
-            jax.block_until_ready(f(state, key))
-            ms[k].append((time.perf_counter() - t) * 1e3)
+    same, ms = _interleaved({"this": stage(motion), "other": stage(theirs)}, (state, key), repeats)
     return {"case": case, "other": str(other), "alive_mean": float(np.asarray(state.population).mean()),
-            "identical": same, "warm_steps": warm, "repeats": repeats,
-            **{f"motor_ms_{k}": {"min": min(v), "median": float(np.median(v))} for k, v in ms.items()}}
+            "identical": same, "warm_steps": warm, "repeats": repeats, **{f"motor_ms_{k}": v for k, v in ms.items()}}
 
 
 def step_against(case, name, other, warm, repeats):
     """This checkout's whole step against one whose stage module ``name`` is ``other``."""
-    import importlib.util
     from physarum_jax import step as step_module
     from physarum_jax.rollout import make_advance
-    spec = importlib.util.spec_from_file_location(f"physarum_jax._{name}_other", other)
-    theirs = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(theirs)
-    size, agents, batch = CASES[case]
-    model = Model.build(bench_arena(size, agents))
-    params, axes = stack_params([model.params()] * batch)
-    sax = state_axes(axes)
-    init = jax.jit(jax.vmap(lambda k, q: model.init(k, q), in_axes=(0, axes), out_axes=sax))
-    keys = jnp.stack([seed_keys(s)[0] for s in range(batch)])
-    run_keys = jnp.stack([seed_keys(s)[1] for s in range(batch)])
-    state0 = init(keys, params)
+    theirs = _load(name, other)
+    model, sax, state, run_keys = setup(case)
     ours = getattr(step_module, name)
     advance = {}
     for label, mod in (("this", ours), ("other", theirs)):
         setattr(step_module, name, mod)   # step.py looks its stages up when it is traced
         try:
             f = make_advance(step_module.make_step(model.static, model.geom), 10, 5, frames=False, state_axes=sax)
-            advance[label] = jax.jit(f).lower(state0, run_keys).compile()
+            advance[label] = jax.jit(f).lower(state, run_keys).compile()
         finally:
             setattr(step_module, name, ours)
-    state = state0
     for _ in range(-(-warm // 50)):
         state = advance["this"](state, run_keys)[0]
-    outs = {k: jax.tree_util.tree_leaves(jax.block_until_ready(f(state, run_keys))) for k, f in advance.items()}
-    same = all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(outs["this"], outs["other"]))
-    ms = {k: [] for k in advance}
-    for _ in range(repeats):
-        for k, f in advance.items():
-            t = time.perf_counter()
-            jax.block_until_ready(f(state, run_keys))
-            ms[k].append((time.perf_counter() - t) * 1e3 / 50)
+    same, ms = _interleaved(advance, (state, run_keys), repeats, per=50)
     return {"case": case, "module": name, "other": str(other), "alive_mean": float(np.asarray(state.population).mean()),
-            "identical": same, "warm_steps": int(state.t), "repeats": repeats,
-            **{f"step_ms_{k}": {"min": min(v), "median": float(np.median(v))} for k, v in ms.items()}}
+            "identical": same, "warm_steps": int(state.t), "repeats": repeats, **{f"step_ms_{k}": v for k, v in ms.items()}}
 
 
 def main(argv=None):

@@ -185,9 +185,11 @@ def test_sequential_order_removal_equals_one_at_a_time(slots):
     assert 0 < (~keep[:n]).sum() < at_once and at_once > 8
 
 
-def test_sequential_removal_under_vmap_mixes_buffers_of_two_sizes():
-    """In one vmapped batch a run whose waiting agents fit the smaller buffer and one whose
-    need the larger each get their own one-at-a-time result."""
+@pytest.mark.parametrize("buffers", ["one", "two"])
+def test_sequential_removal_under_vmap_mixes_buffers_and_every_slot(buffers):
+    """In one vmapped batch of two runs, each gets its own one-at-a-time result: with one
+    buffer, a run whose waiting agents fit it and one whose do not (the batch runs both
+    loops); with two buffers, a run that fits the smaller and one that needs the larger."""
     runs = [_dense_block(1, 0.97), _dense_block(2, 0.85)]
     cap = max(len(r[1]) for r in runs) + 5
     pad = lambda x: np.concatenate([np.asarray(x), np.zeros(x.shape[:-1] + (cap - x.shape[-1],), x.dtype)], -1)  # noqa: E731
@@ -195,27 +197,9 @@ def test_sequential_removal_under_vmap_mixes_buffers_of_two_sizes():
     occ = jnp.asarray(np.stack([r[0] for r in runs]))
     waiting = [int(((np.asarray(remove(r[3], r[4], jnp.asarray(r[0]), P, 9)[0]) == 0) & np.asarray(r[4])).sum())
                for r in runs]
-    small = (min(waiting) + max(waiting)) // 2
-    assert min(waiting) <= small < max(waiting)
-    slots = (small, max(waiting))
-    a, o = jax.vmap(lambda p, al, oc, pr: remove(p, al, oc, P, 9, pr, slots=slots))(stack(3), stack(4), occ, stack(5))
-    for b, (oc0, xs, ys, _, alive, prio) in enumerate(runs):
-        keep, oc = _one_at_a_time(oc0, xs, ys, alive, prio)
-        assert np.array_equal(np.asarray(a[b])[:len(keep)], keep) and np.array_equal(np.asarray(o[b]), oc)
-
-
-def test_sequential_removal_under_vmap_mixes_the_buffer_and_every_slot():
-    """In one vmapped batch a run whose waiting agents fit the buffer and one whose do not
-    each get their own one-at-a-time result (the batch runs both loops)."""
-    runs = [_dense_block(1, 0.97), _dense_block(2, 0.85)]
-    cap = max(len(r[1]) for r in runs) + 5
-    pad = lambda x: np.concatenate([np.asarray(x), np.zeros(x.shape[:-1] + (cap - x.shape[-1],), x.dtype)], -1)  # noqa: E731
-    stack = lambda i: jnp.asarray(np.stack([pad(np.asarray(r[i])) for r in runs]))  # noqa: E731
-    occ = jnp.asarray(np.stack([r[0] for r in runs]))
-    waiting = [int(((np.asarray(remove(r[3], r[4], jnp.asarray(r[0]), P, 9)[0]) == 0) & np.asarray(r[4])).sum())
-               for r in runs]
-    slots = (min(waiting) + max(waiting)) // 2
-    assert min(waiting) <= slots < max(waiting)
+    middle = (min(waiting) + max(waiting)) // 2
+    assert min(waiting) <= middle < max(waiting)
+    slots = middle if buffers == "one" else (middle, max(waiting))
     a, o = jax.vmap(lambda p, al, oc, pr: remove(p, al, oc, P, 9, pr, slots=slots))(stack(3), stack(4), occ, stack(5))
     for b, (oc0, xs, ys, _, alive, prio) in enumerate(runs):
         keep, oc = _one_at_a_time(oc0, xs, ys, alive, prio)
