@@ -189,11 +189,11 @@ def window_min(grid, k, sliced=False):
 def waiting_slots(capacity):
     """Ours, speed only: the buffer sizes, smallest first, in which the sequential removal
     judges the agents over the removal limit among themselves (:func:`remove`).  Few agents
-    ever wait (at most 69 in Fig. 1 and 151 in Fig. 7 after any step, of thousands; at most 88
-    of 70,000 in the first 600 steps of the benchmark's case (a); docs/performance.md), so their rounds need not touch
-    the lattice or every slot.  A round costs the square of its buffer, so the waiting agents
-    take the smallest buffer that holds them; a test with more runs on every slot, with the
-    same result."""
+    ever wait (at most 69 in Fig. 1 and 151 in Fig. 7 after any step, of thousands; at most
+    88 of 70,000 in the first 600 steps of the benchmark's case (a); docs/performance.md), so
+    their rounds need not touch the lattice or every slot.  A round costs the square of its
+    buffer, so the waiting agents take the smallest buffer that holds them; a test with more
+    runs on every slot, with the same result."""
     return tuple(sorted({min(capacity, 128), min(capacity, max(256, capacity // 64))}))
 
 
