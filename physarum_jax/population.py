@@ -237,11 +237,13 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None):
     # entries are the smaller buffers'.  Every loop is a while loop, so under vmap a batch
     # runs a larger buffer, or every slot, only if one of its runs needs it.
     buffered = first_true(waiting & fits, tiers[-1], cap)
+    at = jnp.minimum(buffered, cap - 1)
+    buf_cells, buf_prio, buf_count = cells[at], prio[at], count[at]
 
-    def judge(sel, sel_cells, run):
+    def judge(k, run):
+        """(k,) bool: which of the first ``k`` buffered agents go, where ``run``."""
         def rounds():
-            at = jnp.minimum(sel, cap - 1)
-            sel_prio = prio[at]
+            sel_cells, sel_prio = buf_cells[:k], buf_prio[:k]
             r, x, y = window // 2, sel_cells % w, sel_cells // w
             near = (jnp.abs(x[:, None] - x[None, :]) <= r) & (jnp.abs(y[:, None] - y[None, :]) <= r)
 
@@ -252,20 +254,18 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None):
                 count = count - jnp.sum(near & first[None, :], axis=1, dtype=jnp.int32).astype(count.dtype)
                 return wait & ~first & out(count), gone | first, count
 
-            init = ((sel < cap) & run, jnp.zeros(sel.shape[0], bool), count[at])
+            init = ((buffered[:k] < cap) & run, jnp.zeros(k, bool), buf_count[:k])
             return lax.while_loop(lambda c: jnp.any(c[0]), few, init)[1]
 
         # The buffer's (K, K) window test is built only where a run uses this buffer.
-        return one_pass_if(run & (sel[0] < cap), rounds, jnp.zeros(sel.shape[0], bool))
+        return one_pass_if(run & (buffered[0] < cap), rounds, jnp.zeros(k, bool))
 
-    below = 0
+    gone, below = jnp.zeros(tiers[-1], bool), 0
     for k in tiers:
-        sel = buffered[:k]
-        sel_cells = cells[jnp.minimum(sel, cap - 1)]
-        gone = judge(sel, sel_cells, (n_wait > below) & (n_wait <= k))
-        alive = alive.at[jnp.where(gone, sel, cap)].set(False, mode="drop")
-        occ = set_cells(occ, sel_cells, gone, False)
+        gone = gone | jnp.pad(judge(k, (n_wait > below) & (n_wait <= k)), (0, tiers[-1] - k))
         below = k
+    alive = alive.at[jnp.where(gone, buffered, cap)].set(False, mode="drop")
+    occ = set_cells(occ, buf_cells, gone, False)
 
     def every(c):
         alive, occ, wait = c
