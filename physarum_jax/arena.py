@@ -99,6 +99,17 @@ class Arena:
             return self.passable
         return self.free_space
 
+    def window_room(self, k: int) -> int:
+        """The most passable px in any k x k window centred on a passable px (off the lattice
+        counts as wall): the most agents the adaptation's window can ever count here.  Where
+        this is at most ``removal_max``, no agent is ever removed for crowding, so the blob
+        cannot thin (rooms or corridors narrower than the window)."""
+        p = np.pad(self.passable.astype(np.int64), k // 2)
+        s = np.pad(p.cumsum(0).cumsum(1), ((1, 0), (1, 0)))   # summed-area table
+        h, w = self.shape
+        room = s[k:k + h, k:k + w] - s[:h, k:k + w] - s[k:k + h, :w] + s[:h, :w]
+        return int(room[self.passable].max()) if self.passable.any() else 0
+
     def source_points(self):
         """(S, 2) float64 (x, y) continuous points, one per source: for point queries, in
         query order, the centre of the query cell (on a lattice coarser than the map, where

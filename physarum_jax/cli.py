@@ -52,6 +52,17 @@ def _warn_late_events(arena, steps):
               f"step ({steps}) and will not happen", file=sys.stderr)
 
 
+def _warn_no_removal(arena, params, window, how):
+    """One line on stderr where the lattice leaves no window that can hold more agents than
+    ``removal_max``: removal then never fires, so the blob cannot thin."""
+    rmax, rmin = float(params.removal_max), float(params.removal_min)
+    room = arena.window_room(window)
+    if rmin <= 0 and room <= rmax:
+        print(f"physarum-jax: warning: {arena.path}: no {window}x{window} window holds more than {room} passable px, "
+              f"so no agent is ever removed (removal_max = {rmax:g}) and the blob cannot thin; {how}",
+              file=sys.stderr)
+
+
 def _timing(res):
     """Wall seconds compiling and running (compiling is near 0 from a warm compilation cache)."""
     return {k: round(float(v), 3) for k, v in getattr(res, "timing", {}).items()}
@@ -134,6 +145,7 @@ def cmd_run(args):
     model = Model.build(arena, claim=args.claim, occlusion_samples=args.occlusion, occluders=args.occluders)
     overrides = _param_pairs(args.param)
     params = model.params(overrides, "--param")
+    _warn_no_removal(arena, params, model.static.adapt_window, "draw the arena larger")
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
     if args.engine == "sequential":
         from .reference import has_compiler, run_sequential
@@ -230,6 +242,10 @@ def cmd_plan(args):
     from .params import make_params
     for a in arenas:   # every query's parameters (and grow mode's field) checked before anything is written
         make_params(a, overrides, "--param")
+    from .params import Static
+    window = static.get("adapt_window", Static.__dataclass_fields__["adapt_window"].default)
+    _warn_no_removal(arenas[0], make_params(arenas[0], overrides), window,
+                     "try a larger --scale" if str(path).endswith(".map") else "draw the arena larger")
     out = Path(args.out)
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
     with OutputLock(out):

@@ -151,3 +151,16 @@ def test_other_formats_named_png_and_huge_headers_are_refused(tmp_path):
                                            chunk(b"IDAT", zlib.compress(b"\0" * 10)) + chunk(b"IEND", b""))
         with pytest.raises(InputError, match="exceeds"):
             load_arena(tmp_path / "big.png")
+
+
+@pytest.mark.parametrize("width", [1, 4, 8, 9, 12])
+def test_window_room_is_the_widest_window_a_corridor_holds(width):
+    """A straight corridor ``width`` px wide: a 9x9 window on it holds 9 * min(width, 9) px,
+    whatever the walls outside it; an open arena holds the whole window."""
+    from physarum_jax.arena import arena_from_masks
+    kind = np.full((40, 60), WALL, np.uint8)
+    kind[10:10 + width, 3:57] = HABITABLE
+    kind[10, 3] = kind[10, 56] = SOURCE
+    assert arena_from_masks(kind).window_room(9) == 9 * min(width, 9)
+    assert arena_from_masks(kind).window_room(3) == 3 * min(width, 3)
+    assert arena_from_masks(np.zeros((12, 12), np.uint8)).window_room(9) == 81

@@ -208,6 +208,18 @@ def test_events_after_the_last_step_warn_in_one_line(tmp_path, capsys):
     assert len(err) == 1 and "tiny.toml" in err[0] and "step 500" in err[0] and "(20)" in err[0]
 
 
+def test_a_lattice_narrower_than_the_removal_window_warns_in_one_line(tmp_path, capsys):
+    """Corridors 5 cells wide: no 9x9 window holds more than 45 passable px, below removal_max,
+    so the blob could never thin; plan says so in one line, and still runs."""
+    rows = ["@" * 40] + ["@" + "." * 38 + "@"] * 5 + ["@" * 40]
+    m = tmp_path / "narrow.map"
+    m.write_text(f"type octile\nheight {len(rows)}\nwidth 40\nmap\n" + "\n".join(rows) + "\n")
+    assert main(["plan", str(m), "--start", "2,3", "--goal", "37,3", "--scale", "1", "--max-steps", "20",
+                 "--every", "10", "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    err = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert len(err) == 1 and "narrow.map" in err[0] and "45 passable px" in err[0] and "--scale" in err[0]
+
+
 @pytest.mark.parametrize("when", ["start-up", "running"])
 def test_ctrl_c_is_one_line_and_exit_130(tiny_png, tmp_path, when):
     # The console command, interrupted during its imports or between chunks of a run.
