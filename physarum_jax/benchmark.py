@@ -3,8 +3,9 @@
     physarum-jax bench [--quick] [--json FILE] [--cases a,b,c,gpu,run] [--claims scatter,sort]
 
 Cases: (a) one run, 416x416 lattice, 70k agents; (b) one run, 200x200, 24k agents;
-(c) vmapped batches of 8 and 32 seeds on 200x200 with 24k agents; each with the scatter-min
-and the sort-and-claim kernels.  Every case is compiled first; then each of the repeats runs
+(c) batches of 8 and 32 seeds on 200x200 with 24k agents, run as ``run_batch`` runs them (on
+several CPU devices, groups of one run per device in turn; elsewhere one vmapped batch); each
+with the scatter-min and the sort-and-claim kernels.  Every case is compiled first; then each of the repeats runs
 every case once, in turn, and a case's figure is its median.  Each repeat starts from the same initial blob and runs
 ``steps`` steps (projection, claim, sensing, diffusion, division every 10 and removal every 2
 steps, the blob shrinking); agent-steps count the agents alive at each step.  Compile time
@@ -30,7 +31,7 @@ import jax
 import numpy as np
 
 from .arena import arena_from_masks, classify, load_arena
-from .batch import Batch, divisor_at_most, run_batch, stack_params
+from .batch import Batch, divisor_at_most, group_size_for, run_batch, stack_params
 from .cli import bench_arguments
 from .compile_cache import forget_loaded
 from .errors import InputError
@@ -58,24 +59,31 @@ def prepare_case(arena, batch, claim, steps):
     its agent-steps per second and mean number of agents alive."""
     model = Model.build(arena, claim=claim)
     every = 10
-    params, axes = stack_params([model.params()] * batch)
-    # As many devices as divide the batch: on a CPU with host devices, one run per device is
-    # what fills the cores (docs/performance.md, *Where the time goes*).
-    ndev = divisor_at_most(batch, jax.device_count())
+    # The runs per compiled call that run_batch makes (batch.group_size_for): on several CPU
+    # devices one run per device, the groups in turn (docs/performance.md, *Where the time
+    # goes*), so the figure is what a user's batch gets.  Elsewhere the whole batch at once,
+    # over as many devices as divide it.
+    group = divisor_at_most(batch, group_size_for(batch, jax.device_count(), jax.devices()[0].platform))
+    ndev = divisor_at_most(group, jax.device_count())
+    params, axes = stack_params([model.params()] * group)
     runner = Batch(model, axes, every, steps // every, frames=False, n_devices=ndev)
-    keys = runner.keys(list(range(batch)))
     t0 = time.perf_counter()
-    state0 = runner.place(runner.init(keys[0], params), runner.state_axes)
-    run_key = runner.place(keys[1], 0)
-    jax.block_until_ready(runner.advance(state0, run_key))
-    info = {"compile_s": time.perf_counter() - t0, "devices": ndev, "capacity": model.static.capacity}
+    starts = []
+    for lo in range(0, batch, group):
+        keys = runner.keys(list(range(lo, lo + group)))
+        starts.append((runner.place(runner.init(keys[0], params), runner.state_axes), runner.place(keys[1], 0)))
+    jax.block_until_ready(runner.advance(*starts[0]))
+    info = {"compile_s": time.perf_counter() - t0, "devices": ndev, "group": group, "capacity": model.static.capacity}
 
     def repeat():
         t = time.perf_counter()
-        st, sn = runner.advance(state0, run_key)
-        jax.block_until_ready(st)
+        snaps = []
+        for state0, run_key in starts:
+            st, sn = runner.advance(state0, run_key)
+            jax.block_until_ready(st)
+            snaps.append(sn.population)
         dt = time.perf_counter() - t
-        pop = np.asarray(sn.population, float)          # (snapshots, batch), every 10 steps
+        pop = np.concatenate([np.asarray(x, float) for x in snaps], axis=1)   # (snapshots, batch), every 10 steps
         return pop.sum() * every / dt, pop.mean() * batch
 
     return repeat, info
@@ -93,7 +101,8 @@ def time_cases(cases, repeats):
     for (_, info), t in zip(prepared, timed):
         rates = [rate for rate, _ in t]
         out.append({"agent_steps_per_s": statistics.median(rates), "max_agent_steps_per_s": max(rates),
-                    "compile_s": info["compile_s"], "devices": info["devices"], "repeat_rates": rates,
+                    "compile_s": info["compile_s"], "devices": info["devices"], "group": info["group"],
+                    "repeat_rates": rates,
                     "mean_alive": float(np.mean([a for _, a in t])), "capacity": info["capacity"]})
     return out
 

@@ -15,6 +15,17 @@ def test_time_cases_reports_each_case(tmp_path, monkeypatch):
         assert 0 < r["mean_alive"] <= r["capacity"] * 2
 
 
+def test_a_batch_in_groups_counts_the_same_agents(monkeypatch):
+    """A case runs its batch in the groups run_batch makes; one run per group counts the same
+    agents alive as the whole batch in one call (the runs have the same bits either way)."""
+    arena = benchmark.bench_arena(40, 500)
+    whole = benchmark.time_cases([(arena, 2, "scatter", 20)], repeats=1)[0]
+    monkeypatch.setattr(benchmark, "group_size_for", lambda n, d, p: 1)
+    groups = benchmark.time_cases([(arena, 2, "scatter", 20)], repeats=1)[0]
+    assert (whole["group"], groups["group"]) == (2, 1)
+    assert groups["mean_alive"] == whole["mean_alive"]
+
+
 def test_main_writes_json(tmp_path, monkeypatch):
     # Shrink the cases so the whole command runs in seconds; the code path is the real one.
     real = benchmark.bench_arena
