@@ -54,16 +54,20 @@ def bench_arena(size, agents):
     return arena_from_masks(classify(np.asarray(im)), f"bench{size}", population=agents)
 
 
-def prepare_case(arena, batch, claim, steps):
+def prepare_case(arena, batch, claim, steps, group=None):
     """Compile one case and return (repeat, info): ``repeat()`` times one repeat and returns
-    its agent-steps per second and mean number of agents alive."""
+    its agent-steps per second and mean number of agents alive.
+
+    ``group``: runs per compiled call, the groups run in turn.  By default the groups that
+    run_batch makes (batch.group_size_for): on several CPU devices one run per device
+    (docs/performance.md, *One run per device fills the cores*), so the figure is what a
+    user's batch gets; elsewhere the whole batch at once.  Each call is sharded over as many
+    devices as divide its group."""
     model = Model.build(arena, claim=claim)
     every = 10
-    # The runs per compiled call that run_batch makes (batch.group_size_for): on several CPU
-    # devices one run per device, the groups in turn (docs/performance.md, *Where the time
-    # goes*), so the figure is what a user's batch gets.  Elsewhere the whole batch at once,
-    # over as many devices as divide it.
-    group = divisor_at_most(batch, group_size_for(batch, jax.device_count(), jax.devices()[0].platform))
+    if group is None:
+        group = group_size_for(batch, jax.device_count(), jax.devices()[0].platform)
+    group = divisor_at_most(batch, group)
     ndev = divisor_at_most(group, jax.device_count())
     params, axes = stack_params([model.params()] * group)
     runner = Batch(model, axes, every, steps // every, frames=False, n_devices=ndev)

@@ -16,14 +16,17 @@ def test_time_cases_reports_each_case(tmp_path, monkeypatch):
 
 
 def test_a_batch_in_groups_counts_the_same_agents(monkeypatch):
-    """A case runs its batch in the groups run_batch makes; one run per group counts the same
-    agents alive as the whole batch in one call (the runs have the same bits either way)."""
+    """A case runs its batch in the groups run_batch makes (here, on one device, the whole
+    batch); one run per group counts the same agents alive as the whole batch in one call
+    (the runs have the same bits either way)."""
     arena = benchmark.bench_arena(40, 500)
     whole = benchmark.time_cases([(arena, 2, "scatter", 20)], repeats=1)[0]
     monkeypatch.setattr(benchmark, "group_size_for", lambda n, d, p: 1)
     groups = benchmark.time_cases([(arena, 2, "scatter", 20)], repeats=1)[0]
     assert (whole["group"], groups["group"]) == (2, 1)
     assert groups["mean_alive"] == whole["mean_alive"]
+    _, info = benchmark.prepare_case(arena, 4, "scatter", 20, group=3)   # 3 does not divide 4
+    assert info["group"] == 2
 
 
 def test_main_writes_json(tmp_path, monkeypatch):
