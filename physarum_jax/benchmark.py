@@ -9,7 +9,8 @@ with the scatter-min and the sort-and-claim kernels.  Every case is compiled fir
 every case once, in turn, and a case's figure is its median.  Each repeat starts from the same initial blob and runs
 ``steps`` steps (projection, claim, sensing, diffusion, division every 10 and removal every 2
 steps, the blob shrinking); agent-steps count the agents alive at each step.  Compile time
-is measured separately.  The sequential engine (reference.py, numba) is timed on case (b)'s arena.
+is measured separately.  The sequential engine (reference.py, numba) is timed on case (b)'s arena,
+300 steps from the same initial blob, as one more case in each round.
 
 Case ``run`` times whole runs as a user makes them (``run_batch`` with frames, 1,000-step
 chunks): Fig. 1 (4 seeds, 5,000 steps) and Fig. 7 (4 seeds, 17,000 steps), with compaction on
@@ -93,11 +94,16 @@ def prepare_case(arena, batch, claim, steps, group=None):
     return repeat, info
 
 
-def time_cases(cases, repeats):
+def time_cases(cases, repeats, reference=None):
     """Median rate per case over ``repeats`` rounds; each round runs every case once, so a slow
-    phase of a shared machine falls on all cases alike rather than on whichever ran then."""
+    phase of a shared machine falls on all cases alike rather than on whichever ran then.
+    ``reference``: (arena, steps) of the sequential engine, timed in each round as one more
+    case (:func:`time_reference`), its row last."""
     prepared = [prepare_case(*c) for c in cases]
-    timed = [[] for _ in cases]
+    if reference is not None:
+        prepared.append((lambda: (time_reference(*reference), 0.0),
+                         {"compile_s": 0.0, "devices": 1, "group": 1, "capacity": 0}))
+    timed = [[] for _ in prepared]
     for _ in range(repeats):
         for (repeat, _), t in zip(prepared, timed):
             t.append(repeat())
@@ -198,17 +204,21 @@ def run(args):
             row.update(machine=machine, backend=jax.default_backend(), host_devices=jax.device_count(), **conditions)
             results.append(row)
             print(json.dumps(row), flush=True)
-    for ((name, size, agents, batch, claim), _), r in zip(plan, time_cases([p[1] for p in plan], repeats)):
+    ref_arena = arenas.get((200, 24000)) or bench_arena(200, 24000)
+    # The sequential engine takes its turn in every round, so that the ratios to it see the
+    # machine's drift as the cases do.
+    timed = time_cases([p[1] for p in plan], repeats, reference=(ref_arena, 20 if args.quick else 300))
+    for ((name, size, agents, batch, claim), _), r in zip(plan, timed):
         row = {"case": name, "lattice": f"{size}x{size}", "agents": agents, "batch": batch, "claim": claim,
                "steps": steps, "repeats": repeats, "machine": machine, "backend": jax.default_backend(),
                "host_devices": jax.device_count(), **conditions, **r}
         results.append(row)
         print(json.dumps({k: v for k, v in row.items() if k != "repeat_rates"}), flush=True)
-    ref_arena = arenas.get((200, 24000)) or bench_arena(200, 24000)
-    ref = time_reference(ref_arena, 20 if args.quick else 300)
+    ref = timed[-1]["agent_steps_per_s"]
     results.append({"case": "sequential_reference", "lattice": "200x200", "agents": 24000, "batch": 1,
                     "claim": "sequential (numba)" if has_compiler() else "sequential (interpreted)",
-                    "agent_steps_per_s": ref, "compile_s": 0.0, "machine": machine, **conditions})
+                    "agent_steps_per_s": ref, "repeat_rates": timed[-1]["repeat_rates"], "compile_s": 0.0,
+                    "machine": machine, **conditions})
     print(json.dumps(results[-1]), flush=True)
     for r in results[:-1]:
         if "agent_steps_per_s" in r:
