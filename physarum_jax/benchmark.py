@@ -61,7 +61,7 @@ def prepare_case(arena, batch, claim, steps, group=None):
 
     ``group``: runs per compiled call, the groups run in turn.  By default the groups that
     run_batch makes (batch.group_size_for): on several CPU devices one run per device
-    (docs/performance.md, *One run per device fills the cores*), so the figure is what a
+    (docs/performance.md, *Where the time goes*), so the figure is what a
     user's batch gets; elsewhere the whole batch at once.  Each call is sharded over as many
     devices as divide its group."""
     model = Model.build(arena, claim=claim)
