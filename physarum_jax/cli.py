@@ -240,11 +240,10 @@ def cmd_plan(args):
     _check_occlusion(args.occlusion)
     static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
     from .params import make_params
-    for a in arenas:   # every query's parameters (and grow mode's field) checked before anything is written
-        make_params(a, overrides, "--param")
+    # Every query's parameters (and grow mode's field) checked before anything is written.
+    params = [make_params(a, overrides, "--param") for a in arenas]
     from .params import Static
-    window = static.get("adapt_window", Static.__dataclass_fields__["adapt_window"].default)
-    _warn_no_removal(arenas[0], make_params(arenas[0], overrides), window,
+    _warn_no_removal(arenas[0], params[0], static.get("adapt_window", Static.adapt_window),
                      "try a larger --scale" if str(path).endswith(".map") else "draw the arena larger")
     out = Path(args.out)
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
