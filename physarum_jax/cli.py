@@ -239,10 +239,9 @@ def cmd_plan(args):
     overrides = {**preset_params(preset, mode), **_param_pairs(args.param)}
     _check_occlusion(args.occlusion)
     static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
-    from .params import make_params
+    from .params import Static, make_params
     # Every query's parameters (and grow mode's field) checked before anything is written.
     params = [make_params(a, overrides, "--param") for a in arenas]
-    from .params import Static
     _warn_no_removal(arenas[0], params[0], static.get("adapt_window", Static.adapt_window),
                      "try a larger --scale" if str(path).endswith(".map") else "draw the arena larger")
     out = Path(args.out)
