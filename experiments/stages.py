@@ -4,8 +4,9 @@
     python experiments/stages.py --motor-against OTHER/physarum_jax/motion.py [--cases a,c] [--repeats 60]
     python experiments/stages.py --step-against population=OTHER/physarum_jax/population.py [--cases a,c]
 
-Case (a): one run, 416x416, 70,000 agents; case (c): a vmapped batch of 8 on 200x200 with
-24,000 agents each (physarum_jax.benchmark's arenas).  The state is taken after ``--warm``
+Case (a): one run, 416x416, 70,000 agents; case (b): one run, 200x200, 24,000 agents (what
+each CPU device runs in turn in a batch as run_batch runs it); case (c): a vmapped batch of 8
+on 200x200 with 24,000 agents each (physarum_jax.benchmark's arenas).  The state is taken after ``--warm``
 steps of the real model, so the blob is as the benchmark's repeats see it.  Each stage is then
 jitted on its own, with the inputs the step gives it at that state, and timed as the minimum
 over ``--repeats`` calls (each call blocks until done): project, motor (its claim rounds
@@ -43,7 +44,7 @@ from physarum_jax.rng import draws
 from physarum_jax.rollout import seed_keys
 from physarum_jax.step import Model, fusion_boundary, see_through
 
-CASES = {"a": (416, 70000, 1), "c": (200, 24000, 8)}
+CASES = {"a": (416, 70000, 1), "b": (200, 24000, 1), "c": (200, 24000, 8)}
 
 
 def _time(f, args, repeats):
