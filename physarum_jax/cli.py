@@ -259,7 +259,7 @@ def cmd_plan(args):
         write_json(out / "plans.json", json_safe(rows))
         write_json(out / "summary.json", json_safe(summary))
         draw_plans(out / "plans.png", arenas, rows, res)
-        _write_manifest(out, [path, args.scen], params_to_dict(make_params(arenas[0], overrides)), seeds,
+        _write_manifest(out, [path, args.scen], params_to_dict(params[0]), seeds,
                         args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
                         until=args.until, source_radius=r, preset=args.preset, mode=mode, pick=args.pick,
                         scale=kw.get("scale", 1), islands=islands, **static)
