@@ -448,14 +448,16 @@ def build_parser():
                    help="lattice px per map cell: a .map drawn k x k px per cell, or 1/n: n x n cells per "
                         "px (lengths still in map cells, the optimum measured on the map), or auto (1/2 where "
                         "half the free space lies in open discs 40 cells across, else the least k that makes "
-                        "corridors 20 px wide, at most 2; docs/planner.md); default: the preset's (paper: 1)")
-    q.add_argument("--preset", choices=["paper", "planner"], default="paper",
-                   help="paper: the appendix's values; planner: walls as field sinks that sensors do not "
-                        "see through, and --scale auto (docs/planner.md)")
+                        "corridors 20 px wide, at most 2; docs/planner.md); default: the preset's (planner: auto, paper: 1)")
+    q.add_argument("--preset", choices=["planner", "paper"], default="planner",
+                   help="planner: grow mode (a small blob at the start grows along the goal's "
+                        "chemo-attractant, then adapts), walls as field sinks that sensors do not see "
+                        "through, --scale auto; paper: the published shrink model with the appendix's "
+                        "values (docs/planner.md)")
     q.add_argument("--mode", choices=["shrink", "grow"], default=None,
                    help="shrink: the paper's blob fills the map and shrinks onto the path; grow: a small "
                         "blob at the start grows along the goal's chemo-attractant gradient, then adapts "
-                        "(docs/planner.md); default: the preset's")
+                        "(docs/planner.md); default: the preset's (planner: grow, paper: shrink)")
     q.add_argument("--pick", choices=["shortest"], default=None,
                    help="with --seeds K: also report per query the shortest blob path among the K seeds "
                         "(picks.json, summary's picked)")

@@ -27,7 +27,13 @@ from .stats.metrics import CONVERGED_TOL, ArenaOptimum, frame_summary, path_metr
 from .step import Model
 from .viz import label, montage
 
-WINDOW = 5   # ours: snapshots a path must hold, ratio within CONVERGED_TOL, to count as converged
+WINDOW = 5   # ours: snapshots a single path must hold, ratio within CONVERGED_TOL, to count as converged
+# Ours: snapshots a network (loops or side branches) must hold unchanged, its ratio within
+# CONVERGED_TOL, its loop and branch counts fixed and its area within NETWORK_AREA_TOL, before
+# it counts as converged: long enough (2,000 steps at plan's --every 100) for a withdrawing
+# dead end (docs/planner.md) to show as a change.
+NETWORK_WINDOW = 20
+NETWORK_AREA_TOL = 0.05
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,15 +76,37 @@ def preset_static(preset, **given) -> dict:
 
 
 class Convergence:
-    """The stopping rule: a run has converged at snapshot k when a path is found (a thin
-    network, metrics.frame_summary) at snapshots k - WINDOW + 1 .. k and its octile ratio
-    stays within CONVERGED_TOL of the ratio at k over them.  ``converged_step`` is the step
-    of the first such k.  Readings are cached, so each snapshot is read once."""
+    """The stopping rule: a run has converged at snapshot k when its reading has stopped
+    changing.  A single path (metrics.frame_summary) must be found at snapshots k - window + 1
+    .. k with its octile ratio within CONVERGED_TOL of the ratio at k; a network (loops or
+    side branches left) must hold over ``network_window`` snapshots with the same ratio, the
+    same loop and branch counts and its area within NETWORK_AREA_TOL, so that no branch or loop
+    is still withdrawing.  ``converged_step`` is the step of the first such k.  Readings are
+    cached, so each snapshot is read once."""
 
-    def __init__(self, opts, pairs, window=WINDOW):
+    def __init__(self, opts, pairs, window=WINDOW, network_window=NETWORK_WINDOW):
         self.opts, self.pairs, self.window = opts, pairs, window
+        self.network_window = max(window, network_window)
         self.rows = [[] for _ in opts]
         self.converged = [None] * len(opts)    # snapshot index
+
+    def settled(self, rows):
+        """Whether the last snapshot of ``rows`` (a run's readings so far) ends a settled window."""
+        last = rows[-1]
+        if not last["path_found"]:
+            return False
+        n = self.window if last["single_path"] else self.network_window
+        if len(rows) < n:
+            return False
+        w = rows[-n:]
+        r = last["octile_ratio"]
+        if not all(x["path_found"] and abs(x["octile_ratio"] - r) < CONVERGED_TOL * r for x in w):
+            return False
+        if last["single_path"]:
+            return all(x["single_path"] for x in w)
+        area = last["blob_area"]
+        return all((x["n_loops"], x["n_branches"]) == (last["n_loops"], last["n_branches"]) and
+                   abs(x["blob_area"] - area) <= NETWORK_AREA_TOL * area for x in w)
 
     def update(self, t, occ, first=0):
         """Read the snapshots (B, n, H, W) of runs ``first .. first + B - 1`` that follow those
@@ -88,12 +116,8 @@ class Convergence:
             opt, rows = self.opts[b], self.rows[b]
             for f in range(occ.shape[1]):
                 rows.append(frame_summary(occ[j, f], opt, self.pairs[b]))
-                k = len(rows) - 1
-                if self.converged[b] is None and k + 1 >= self.window:
-                    w = rows[k + 1 - self.window:k + 1]
-                    r = rows[k]["octile_ratio"]
-                    if all(x["path_found"] for x in w) and all(abs(x["octile_ratio"] - r) < CONVERGED_TOL * r for x in w):
-                        self.converged[b] = k
+                if self.converged[b] is None and self.settled(rows):
+                    self.converged[b] = len(rows) - 1
         return all(self.converged[b] is not None for b in runs)
 
 
@@ -181,6 +205,12 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
                # The first snapshot whose blob is a single path: pruned of loops and dead ends.
                "single_path_step": next((int(res.t[i]) for i, r in enumerate(conv.rows[b]) if r["single_path"]), None),
                "path_found": False, "path_length": None, "length_ratio": None, "path": None,
+               # What the readout's blob is: a single path, or a network with loops and side
+               # branches (metrics.frame_summary); and the most agents the run held.
+               "single_path": bool(ro is not None and conv.rows[b][ro]["single_path"]),
+               "n_loops": None if ro is None else conv.rows[b][ro]["n_loops"],
+               "n_branches": None if ro is None else conv.rows[b][ro]["n_branches"],
+               "peak_population": int(res.population[b, :len(conv.rows[b])].max()),
                # The blob's reading (metrics.frame_summary) at the readout, and at the last
                # snapshot: whether a found path is a single path or a network, and its spread.
                "reading": None if ro is None else _reading(conv.rows[b][ro]),
@@ -195,8 +225,8 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
     return rows, res, conv
 
 
-READING = ("path_found", "octile_ratio", "connected", "width", "spread", "cover", "n_loops", "single_path",
-           "population")
+READING = ("path_found", "octile_ratio", "connected", "width", "spread", "cover", "n_loops", "n_branches",
+           "single_path", "population")
 
 
 def _reading(summary):
@@ -207,7 +237,13 @@ def summarise(rows):
     def block(rs):
         ratios = [r["length_ratio"] for r in rs if r["path_found"] and r["length_ratio"] is not None]
         conv = [r["converged_step"] for r in rs if r["converged_step"] is not None]
+        found = [r for r in rs if r["path_found"]]
         return {"runs": len(rs), "path_found_fraction": float(np.mean([r["path_found"] for r in rs])),
+                "within_5pct_fraction": float(np.mean([bool(r["path_found"] and r["length_ratio"] is not None and
+                                                            r["length_ratio"] <= 1.05) for r in rs])),
+                # Of the runs that found a path, those whose readout is a single path.
+                "single_path_of_found": float(np.mean([r["single_path"] for r in found])) if found else None,
+                "median_peak_population": float(np.median([r["peak_population"] for r in rs])),
                 "median_length_ratio": float(np.median(ratios)) if ratios else None,
                 "converged_fraction": float(np.mean([r["converged_step"] is not None for r in rs])),
                 "median_converged_step": float(np.median(conv)) if conv else None}
@@ -244,8 +280,10 @@ def summarise_picks(picks):
 
 
 def draw_plans(path, arenas, rows, result, max_panels=16):
-    """plans.png: for the first seed of each query, the map with the blob at the readout
-    (yellow), the optimal path (blue) and the blob's path (red)."""
+    """plans.png: for the first seed of each query, the map with the blob (yellow) at the
+    readout, or at the run's last snapshot where no path was found, the optimal path (blue)
+    and the blob's path (red); each panel's title says which snapshot it shows, how many
+    agents it holds, and whether the reading is a single path or a network."""
     panels, seen = [], set()
     for b, r in enumerate(rows):
         if r["query"] in seen or len(panels) >= max_panels:
@@ -255,9 +293,9 @@ def draw_plans(path, arenas, rows, result, max_panels=16):
         scale = max(1, 256 // max(a.shape))
         g = np.where(a.free_space, 0, 90).astype(np.uint8)
         rgb = np.stack([g, g, g], -1)
-        if r["readout_step"] is not None:
-            occ = result.occ[b, int(np.flatnonzero(result.t == r["readout_step"])[0])]
-            rgb[occ] = (150, 120, 20)
+        shown = r["readout_step"] if r["readout_step"] is not None else r["steps_run"]
+        occ = result.occ[b, int(np.flatnonzero(result.t == shown)[0])]
+        rgb[occ] = (150, 120, 20)
         rgb[a.sources > 0] = 255
         im = Image.fromarray(rgb).resize((a.shape[1] * scale, a.shape[0] * scale), Image.NEAREST)
         d = ImageDraw.Draw(im)
@@ -265,6 +303,10 @@ def draw_plans(path, arenas, rows, result, max_panels=16):
         for poly, colour in zip(polys, ((80, 140, 255), (255, 60, 60))):   # map cells -> px
             if poly is not None and len(poly) > 1:
                 d.line([(float(x) * scale, float(y) * scale) for x, y in poly], fill=colour, width=max(1, scale))
-        ratio = "no path" if not r["path_found"] else f"ratio {r['length_ratio']:.3f}"
-        panels.append(label(np.asarray(im), f"q{r['query']} {tuple(r['start'])}->{tuple(r['goal'])} {ratio}"))
+        if r["path_found"]:
+            kind = "single" if r["single_path"] else f"net {r['n_loops']}L {r['n_branches']}B"
+            read = f"{r['length_ratio']:.3f} {kind}"
+        else:
+            read = "no path"
+        panels.append(label(np.asarray(im), f"q{r['query']} t={shown} n={int(occ.sum())} {read}"))
     save_image(path, montage(panels, min(4, len(panels))))

@@ -228,7 +228,7 @@ def test_planner_preset_draws_the_map_at_its_auto_scale(tmp_path):
                                               ("--density", "5", "out of range (0, 1]"),
                                               ("--density", "-1", "out of range (0, 1]")])
 def test_map_population_is_checked_before_any_work(tmp_path, capsys, flag, value, msg):
-    for cmd in (["run", str(MAP), "--steps", "10"], ["plan", str(MAP), "--max-steps", "10", "--every", "5"]):
+    for cmd in (["run", str(MAP), "--steps", "10"], ["plan", str(MAP), "--preset", "paper", "--max-steps", "10", "--every", "5"]):
         out = tmp_path / cmd[0]
         assert main(cmd + ["--start", "1,11", "--goal", "44,25", flag, value, "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
@@ -273,3 +273,27 @@ def test_queries_on_one_map_share_one_visibility_graph():
     other = map_arena(MAP, (1, 11), (44, 25), scale=2)
     with pytest.raises(ValueError, match="another free space"):
         ArenaOptimum(other, geo)
+
+
+def test_convergence_waits_for_a_network_to_stop_withdrawing():
+    """A single path converges after WINDOW steady readings; a network with a branch only
+    after NETWORK_WINDOW readings with the same counts and area, and not while its area still
+    shrinks (a dead end withdrawing); a reading without a path restarts the count."""
+    from physarum_jax.plan import NETWORK_WINDOW, WINDOW, Convergence
+
+    def reading(single, area, branches=0, found=True, ratio=1.01):
+        return {"path_found": found, "single_path": single and found, "octile_ratio": ratio,
+                "n_loops": 0, "n_branches": branches, "blob_area": area}
+
+    def first_settled(rows):
+        c = Convergence([None], [(0, 1)])
+        return next((k for k in range(len(rows)) if c.settled(rows[:k + 1])), None)
+
+    assert first_settled([reading(True, 500)] * 12) == WINDOW - 1
+    assert first_settled([reading(False, 800, 1)] * 30) == NETWORK_WINDOW - 1
+    shrinking = [reading(False, 900 - 10 * k, 1) for k in range(30)]   # -1 % a snapshot
+    assert first_settled(shrinking) is None
+    broken = [reading(True, 500)] * 3 + [reading(True, 500, found=False)] + [reading(True, 500)] * 8
+    assert first_settled(broken) == 4 + WINDOW - 1
+    drifting = [reading(True, 500, ratio=1.0 + 0.003 * k) for k in range(12)]
+    assert first_settled(drifting) is None

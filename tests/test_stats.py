@@ -212,3 +212,27 @@ def test_arena_optimum_is_kept_per_machine(monkeypatch, tmp_path):
     entry.write_bytes(b"garbage")
     fresh = ArenaOptimum(arena).pair(0, 1)
     assert calls == [1] and fresh[0] == first[0] and np.array_equal(fresh[1], first[1])
+
+
+def test_side_branches_count_dead_ends_not_ragged_edges(opt):
+    """A straight band reads as a single path with no branch; a dead end 20 px off it is one
+    branch and no longer a single path in spirit, though it has no loop; a ragged edge one px
+    deep is no branch; a loop's far arm is one branch beside its loop."""
+    band = np.zeros(opt.arena.shape, bool)
+    band[28:33, 8:92] = True
+    f = frame_summary(band, opt)
+    assert f["path_found"] and f["single_path"] and f["n_branches"] == 0 and f["n_loops"] == 0
+    ragged = band.copy()
+    ragged[27, 10:90:3] = True
+    assert frame_summary(ragged, opt)["n_branches"] == 0
+    stub = band.copy()
+    stub[33:55, 48:51] = True                                        # 22 px down from the band
+    g = frame_summary(stub, opt)
+    assert g["path_found"] and g["n_branches"] == 1 and g["n_loops"] == 0
+    two = stub.copy()
+    two[5:28, 70:73] = True                                          # and one up
+    assert frame_summary(two, opt)["n_branches"] == 2
+    loop = band.copy()
+    loop[28:55, 30:33] = loop[28:55, 60:63] = loop[52:55, 30:63] = True
+    h = frame_summary(loop, opt)
+    assert h["n_loops"] == 1 and h["n_branches"] == 1 and not h["single_path"]

@@ -17,7 +17,7 @@ from scipy.spatial.distance import directed_hausdorff
 from . import optimum_store
 from .blob import band_width, blob_mask, components, loops, skeleton_length, source_components
 from .geodesic import Geodesic, octile_length, octile_path
-from .thresholds import CONVERGED_TOL, MAX_COVER, MAX_SPREAD, SINGLE_PATH_RADIUS, THIN_WIDTH
+from .thresholds import BRANCH_MIN_AREA, CONVERGED_TOL, MAX_COVER, MAX_SPREAD, SINGLE_PATH_RADIUS, THIN_WIDTH
 
 
 class ArenaOptimum:
@@ -109,15 +109,26 @@ def cropped_shortest(mask, p, q):
     return length, (None if poly is None else poly + off)
 
 
-def spread_from_path(comp_mask, poly):
-    """95th percentile distance (px) from the component's cells to the path polyline."""
+def distance_to_path(shape, poly):
+    """(H, W) float: each cell's distance (px) to the nearest cell the polyline passes through."""
     pts = _densify(np.asarray(poly, float))
-    on = np.zeros(comp_mask.shape, bool)
-    cx = np.clip(np.floor(pts[:, 0]).astype(int), 0, comp_mask.shape[1] - 1)
-    cy = np.clip(np.floor(pts[:, 1]).astype(int), 0, comp_mask.shape[0] - 1)
+    on = np.zeros(shape, bool)
+    cx = np.clip(np.floor(pts[:, 0]).astype(int), 0, shape[1] - 1)
+    cy = np.clip(np.floor(pts[:, 1]).astype(int), 0, shape[0] - 1)
     on[cy, cx] = True
-    d = ndimage.distance_transform_edt(~on)
-    return float(np.percentile(d[comp_mask], 95))
+    return ndimage.distance_transform_edt(~on)
+
+
+def side_branches(comp_mask, dist):
+    """Side branches of a connecting component: its 8-connected pieces more than
+    SINGLE_PATH_RADIUS px from its own shortest path (``dist``: distance_to_path) that hold at
+    least BRANCH_MIN_AREA cells.  A dead end still withdrawing, or the far arm of a loop, is
+    one such piece; a band that hugs its path has none."""
+    far = comp_mask & (dist > SINGLE_PATH_RADIUS)
+    if not far.any():
+        return 0
+    lab, n = ndimage.label(far, np.ones((3, 3), bool))
+    return int((np.bincount(lab.ravel())[1:] >= BRANCH_MIN_AREA).sum())
 
 
 def _read(occ, opt, pair, closing):
@@ -138,8 +149,9 @@ def frame_summary(occ, opt: ArenaOptimum, pair=(0, 1), closing=3, thin_width=THI
     component's mean band width (:func:`blob.band_width`); ``spread``: its area per px of
     the optimal octile path; ``cover``: its share of the free space.  ``path_found``:
     connected and thin (``width <= thin_width``, ``spread <= max_spread`` and ``cover <=
-    max_cover``); a filled blob is never a path, and its ratios are NaN.  ``single_path``: path found, no loop, and 95 % of the component within
-    SINGLE_PATH_RADIUS px of its own octile shortest path.  Uses the octile metric (exact
+    max_cover``); a filled blob is never a path, and its ratios are NaN.  ``single_path``: path
+    found, no loop, and 95 % of the component within SINGLE_PATH_RADIUS px of its own octile
+    shortest path.  ``n_branches``: the component's side branches (:func:`side_branches`).  Uses the octile metric (exact
     Dijkstra between the sources' cells); the any-angle one is in :func:`path_metrics`."""
     return _summary(occ, opt, pair, closing, thin_width, max_spread, max_cover)[0]
 
@@ -150,7 +162,7 @@ def _summary(occ, opt, pair, closing, thin_width=THIN_WIDTH, max_spread=MAX_SPRE
     out = {"connected": cm is not None, "width": float("nan"), "spread": float("nan"), "cover": float("nan"),
            "path_found": False, "n_loops": loops(mask),
            "population": int(np.asarray(occ).sum()), "blob_area": int(mask.sum()), "single_path": False,
-           "octile_ratio": float("nan"), "path_spread": float("nan")}
+           "octile_ratio": float("nan"), "path_spread": float("nan"), "n_branches": 0}
     if cm is None:
         return out, None
     i, j = pair
@@ -165,7 +177,10 @@ def _summary(occ, opt, pair, closing, thin_width=THIN_WIDTH, max_spread=MAX_SPRE
         return out, None
     out["path_found"] = True
     out["octile_ratio"] = length / opt.octile(i, j)
-    out["path_spread"] = spread_from_path(cm, poly + [x0, y0])
+    crop = cm[y0:y1, x0:x1]
+    dist = distance_to_path(crop.shape, poly)
+    out["path_spread"] = float(np.percentile(dist[crop], 95))
+    out["n_branches"] = side_branches(crop, dist)
     out["single_path"] = bool(out["n_loops"] == 0 and out["path_spread"] <= SINGLE_PATH_RADIUS)
     return out, cm
 

@@ -6,6 +6,11 @@ Shared by the host readout (metrics.py) and the in-jit one (native.py)."""
 # no loop.  The paper's final bands are a few px wide.
 SINGLE_PATH_RADIUS = 12.0
 
+# Ours: a side branch (metrics.side_branches) is a piece of the connecting component beyond
+# SINGLE_PATH_RADIUS of its path holding at least this many cells: a stub one px wide and a
+# radius long; ragged band edges hold fewer.
+BRANCH_MIN_AREA = 12
+
 CONVERGED_TOL = 0.005   # converged: ratio changes by < 0.5 % for the rest of the run
 
 # Ours: a blob holds a path only as a thin network: the mean band width of its connecting
