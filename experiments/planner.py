@@ -80,12 +80,9 @@ def arena_batches(spec, scale, source_radius, islands="auto", exposure_min_width
 
 def sample_queries(name, k, seed):
     """(map path, K Queries) of ``NAME.map.scen`` among the rows with optimal length >= 100,
-    sampled with numpy's default_rng(seed)."""
-    from physarum_jax.movingai import read_scen
-    from physarum_jax.plan import Query
-    rows = [r for r in read_scen(BENCH / f"{name}.map.scen") if r.optimal >= 100]
-    pick = sorted(np.random.default_rng(seed).choice(len(rows), min(k, len(rows)), replace=False))
-    return BENCH / f"{name}.map", [Query(rows[i].start, rows[i].goal, rows[i].bucket, rows[i].optimal) for i in pick]
+    sampled with numpy's default_rng(seed) (plan.sample_scenarios, as ``plan --sample``)."""
+    from physarum_jax.plan import sample_scenarios
+    return BENCH / f"{name}.map", sample_scenarios(BENCH / f"{name}.map.scen", k, seed, 100)
 
 
 def sample_map_queries(free, k, seed, min_optimal=100, tol=2.0):
@@ -268,7 +265,7 @@ def main(argv=None):
     ap.add_argument("--max-steps", type=int, default=8000)
     ap.add_argument("--every", type=int, default=100)
     ap.add_argument("--seeds", type=int, default=1)
-    ap.add_argument("--preset", choices=["paper", "planner"], default="paper",
+    ap.add_argument("--preset", choices=["planner", "paper"], default="planner",
                     help="plan's presets (plan.PRESETS); --scale, --param, --occlusion and --occluders override them")
     ap.add_argument("--mode", choices=["shrink", "grow"], default=None,
                     help="plan --mode: shrink (the paper's blob) or grow (plan.grow_arenas); default: the preset's")
@@ -304,13 +301,12 @@ def main(argv=None):
         return None
     if not args.arenas:
         ap.error("--arenas is required")
-    from physarum_jax.plan import PRESETS, preset_params, preset_static
-    preset = PRESETS[args.preset]
-    args.scale = args.scale or str(preset["scale"])
-    args.islands = args.islands or preset["islands"]
-    args.mode = args.mode or preset["mode"]
-    params = {**preset_params(preset, args.mode), **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
-    static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
+    from physarum_jax.plan import resolve
+    cfg = resolve(args.preset, args.mode, args.scale, args.islands,
+                  {k: float(v) for k, v in (p.split("=", 1) for p in args.param)},
+                  occlusion_samples=args.occlusion, occluders=args.occluders)
+    args.scale, args.islands, args.mode = args.scale or str(cfg.scale), cfg.islands, cfg.mode
+    params, static = cfg.params, dict(cfg.static)
     if args.exposure_window is not None:
         static["exposure_window"] = args.exposure_window
     if args.adapt_window is not None:

@@ -204,15 +204,14 @@ def cmd_plan(args):
         raise InputError("--source-radius", f"must be in 0..32 px, got {r}")
     path = Path(args.arena)
     kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
-    from .plan import PRESETS, grow_arenas, pick_shortest, preset_params, preset_static, summarise_picks
-    preset = PRESETS[args.preset]
-    islands = args.islands or preset["islands"]
-    mode = args.mode or preset["mode"]
+    from .plan import grow_arenas, pick_shortest, resolve, summarise_picks
+    _check_occlusion(args.occlusion)
+    cfg = resolve(args.preset, args.mode, args.scale, args.islands, _param_pairs(args.param),
+                  occlusion_samples=args.occlusion, occluders=args.occluders)
+    mode, islands, scale, static = cfg.mode, cfg.islands, cfg.scale, cfg.static
     if mode == "grow" and kw:
         raise InputError("--population" if "population" in kw else "--density",
                          "grow mode's initial blob fills the start disc; --population/--density are for shrink mode")
-    from .movingai import parse_scale
-    scale = parse_scale(args.scale if args.scale is not None else str(preset["scale"]))
     if scale != 1 and not str(path).endswith(".map"):
         if args.scale is not None:
             raise InputError("--scale", "is for .map arenas; draw a PNG arena at the size you want")
@@ -221,7 +220,7 @@ def cmd_plan(args):
         from .movingai import auto_scale, read_map
         free = read_map(path)
         kw["scale"] = auto_scale(free) if scale == "auto" else scale
-        queries = read_queries(args, free)
+        queries = read_queries(args)
         arenas = query_arenas(path, queries, r, free=free, islands=islands, **kw)
     else:
         if args.start or args.goal or args.scen:
@@ -236,9 +235,7 @@ def cmd_plan(args):
         queries, arenas = [Query(tuple(pts[0].tolist()), tuple(pts[1].tolist()))], [a]
     if mode == "grow":
         arenas = grow_arenas(arenas)
-    overrides = {**preset_params(preset, mode), **_param_pairs(args.param)}
-    _check_occlusion(args.occlusion)
-    static = preset_static(preset, occlusion_samples=args.occlusion, occluders=args.occluders)
+    overrides = cfg.params
     from .params import Static, make_params
     # Every query's parameters (and grow mode's field) checked before anything is written.
     params = [make_params(a, overrides, "--param") for a in arenas]

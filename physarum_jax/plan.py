@@ -20,8 +20,8 @@ from .batch import run_batch
 from .errors import InputError
 from .io import save_image
 from .manifest import array_sha256
-from .movingai import map_arena, parse_xy, read_map, read_scen
-from .params import Static, make_params
+from .movingai import map_arena, parse_scale, parse_xy, read_map, read_scen
+from .params import Static, check_param_overrides, make_params
 from .stats.geodesic import Geodesic, octile_length
 from .stats.metrics import CONVERGED_TOL, ArenaOptimum, frame_summary, path_metrics
 from .step import Model
@@ -75,6 +75,35 @@ def preset_static(preset, **given) -> dict:
     return {k: given[k] if given.get(k) is not None else preset["static"].get(k, defaults[k]) for k in PRESET_STATIC}
 
 
+@dataclasses.dataclass(frozen=True)
+class PlanConfig:
+    """A ``plan`` run's configuration, resolved once from a preset, a mode and overrides
+    (:func:`resolve`): what the command line and the experiments build their runs from."""
+
+    preset: str
+    mode: str                # "grow" or "shrink"
+    params: dict             # parameter overrides (preset, then mode, then the caller's)
+    static: dict             # Static options (PRESET_STATIC)
+    scale: object            # "auto", an int k, or a float 1/n
+    islands: str             # "wall", "exposure" or "auto"
+
+
+def resolve(preset="planner", mode=None, scale=None, islands=None, params=None, **static) -> PlanConfig:
+    """The :class:`PlanConfig` of ``preset`` (a PRESETS name) with each given value in place of
+    the preset's: ``mode``, ``scale`` (text or number, movingai.parse_scale), ``islands``,
+    ``params`` (overrides, checked) and Static options (``occlusion_samples``, ``occluders``)."""
+    if preset not in PRESETS:
+        raise InputError("--preset", f"unknown preset {preset!r}; use one of {', '.join(PRESETS)}")
+    p = PRESETS[preset]
+    mode = mode or p["mode"]
+    if mode not in ("grow", "shrink"):
+        raise InputError("--mode", f"unknown mode {mode!r}; use grow or shrink")
+    params = {**preset_params(p, mode), **(params or {})}
+    check_param_overrides("--param", params, where="")
+    return PlanConfig(preset, mode, params, preset_static(p, **static),
+                      parse_scale(str(scale if scale is not None else p["scale"])), islands or p["islands"])
+
+
 class Convergence:
     """The stopping rule: a run has converged at snapshot k when its reading has stopped
     changing.  A single path (metrics.frame_summary) must be found at snapshots k - window + 1
@@ -121,17 +150,23 @@ class Convergence:
         return all(self.converged[b] is not None for b in runs)
 
 
-def read_queries(args, free):
+def sample_scenarios(scen, k=0, seed=0, min_length=0.0):
+    """Queries from the Moving AI scenario file ``scen``: its rows with an optimum of at least
+    ``min_length`` cells, and of those ``k`` drawn by numpy's ``default_rng(seed)`` without
+    replacement (all where ``k`` is 0 or not less than their number), in file order."""
+    rows = [r for r in read_scen(scen) if r.optimal >= min_length]
+    if not rows:
+        raise InputError(scen, f"no scenario with optimal length >= {min_length}")
+    if k and k < len(rows):
+        pick = np.random.default_rng(seed).choice(len(rows), k, replace=False)
+        rows = [rows[i] for i in sorted(pick)]
+    return [Query(r.start, r.goal, r.bucket, r.optimal) for r in rows]
+
+
+def read_queries(args):
     """The queries of a ``plan`` command line (a .map's --start/--goal or --scen rows)."""
     if args.scen:
-        rows = read_scen(args.scen)
-        rows = [r for r in rows if r.optimal >= args.min_length]
-        if not rows:
-            raise InputError(args.scen, f"no scenario with optimal length >= {args.min_length}")
-        if args.sample and args.sample < len(rows):
-            pick = np.random.default_rng(args.sample_seed).choice(len(rows), args.sample, replace=False)
-            rows = [rows[i] for i in sorted(pick)]
-        return [Query(r.start, r.goal, r.bucket, r.optimal) for r in rows]
+        return sample_scenarios(args.scen, args.sample, args.sample_seed, args.min_length)
     if args.start or args.goal:
         if not (args.start and args.goal):
             raise InputError("--start/--goal", "give both --start X,Y and --goal X,Y")

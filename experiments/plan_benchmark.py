@@ -1,0 +1,195 @@
+"""The planner's benchmark: K scenarios per map on the Moving AI maps in ``benchmarks/``.
+
+    python experiments/plan_benchmark.py [--maps arena2,8room_000,...] [--scenarios 16]
+        [--sample-seed 0] [--min-optimum 100] [--preset planner] [--mode grow|shrink]
+        [--seeds 1] [--max-steps 12000] [--every 100] [--param NAME=VALUE ...]
+        [--out results/plan_benchmark]
+
+Per map, ``--scenarios`` rows of its ``.scen`` file with an octile optimum of at least
+``--min-optimum`` cells are drawn with numpy's ``default_rng(--sample-seed)``
+(plan.sample_scenarios, the same rows as ``plan --scen --sample K --sample-seed S
+--min-length L``) and run as one ``plan`` batch, each query until its reading has converged
+or the step budget is spent.  Each map's rows go to ``OUT/NAME.json`` and its picture to
+``OUT/NAME.png`` as soon as the map is done; run again, finished maps are read back, so an
+interrupted benchmark resumes with the map it was on.  ``OUT/table.md`` and
+``OUT/table.json`` hold the table this prints: found, within 5 %, median Euclidean ratio,
+single path (of those found), converged, found among the longest half of the queries, peak
+agents and wall time per query; where ``benchmarks/anyangle`` holds Anya's any-angle optima
+for a map, the largest relative difference between them and this project's optimum on the
+same queries.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+MAPS = ("arena2", "Berlin_0_512", "maze512-32-9", "8room_000", "random512-10-0", "random512-20-0", "AR0500SR")
+
+
+def map_files(name):
+    """(map, scen) paths of a benchmark map in benchmarks/movingai or benchmarks/anyangle."""
+    for folder in ("movingai", "anyangle"):
+        m = ROOT / "benchmarks" / folder / f"{name}.map"
+        if m.exists():
+            return m, m.with_name(m.name + ".scen")
+    raise SystemExit(f"plan_benchmark: no map {name!r} in benchmarks/movingai or benchmarks/anyangle")
+
+
+def anya_optima(name):
+    """{(start, goal): any-angle length} from benchmarks/anyangle/anya_NAME_result.csv, or {}."""
+    f = ROOT / "benchmarks" / "anyangle" / f"anya_{name}_result.csv"
+    if not f.exists():
+        return {}
+    out = {}
+    for line in f.read_text().splitlines()[1:]:
+        c = line.split(";")
+        if len(c) > 10:
+            s, g = (tuple(int(v) for v in c[k].strip("()").split(",")) for k in (7, 8))
+            out[(s, g)] = float(c[10])
+    return out
+
+
+def anyangle_check(name, free, queries):
+    """Largest relative difference between Anya's any-angle optimum and ours (corner to corner,
+    as the .scen coordinates are read by Anya) over the queries Anya's file holds; None if none."""
+    anya = anya_optima(name)
+    held = [q for q in queries if (q.start, q.goal) in anya]
+    if not held:
+        return None
+    from physarum_jax.stats.geodesic import Geodesic
+    geo = Geodesic(free)
+    diffs = [abs(geo.shortest(q.start, q.goal)[0] - anya[(q.start, q.goal)]) / anya[(q.start, q.goal)] for q in held]
+    return {"queries": len(held), "max_rel_diff": float(max(diffs))}
+
+
+def run_map(name, args, cfg):
+    from physarum_jax.io import write_json
+    from physarum_jax.movingai import auto_scale, read_map
+    from physarum_jax.plan import draw_plans, grow_arenas, query_arenas, run_plans, sample_scenarios
+    from physarum_jax.report import json_safe
+    path, scen = map_files(name)
+    free = read_map(path)
+    queries = sample_scenarios(scen, args.scenarios, args.sample_seed, args.min_optimum)
+    scale = auto_scale(free) if cfg.scale == "auto" else cfg.scale
+    arenas = query_arenas(path, queries, 3, free=free, scale=scale, islands=cfg.islands)
+    if cfg.mode == "grow":
+        arenas = grow_arenas(arenas)
+    t0 = time.perf_counter()
+    rows, res, _ = run_plans(arenas, queries, list(range(args.seeds)), args.max_steps, args.every, True,
+                             cfg.params, progress=not args.quiet, static=cfg.static,
+                             checkpoint_dir=Path(args.out) / f"{name}.checkpoint")
+    wall = time.perf_counter() - t0
+    draw_plans(Path(args.out) / f"{name}.png", arenas, rows, res)
+    for r in rows:
+        r.pop("path", None)
+        r.pop("optimal_path", None)
+    out = {"map": name, "scale": scale, "lattice": list(arenas[0].shape), "wall_s": wall,
+           "anyangle_check": anyangle_check(name, free, queries), "rows": rows}
+    write_json(Path(args.out) / f"{name}.json", json_safe({"config": config_key(args, cfg), **out}))
+    return out
+
+
+def config_key(args, cfg):
+    """What a finished map's result depends on: read back only where it is the same."""
+    return {"scenarios": args.scenarios, "sample_seed": args.sample_seed, "min_optimum": args.min_optimum,
+            "seeds": args.seeds, "max_steps": args.max_steps, "every": args.every, "preset": cfg.preset,
+            "mode": cfg.mode, "params": cfg.params, "static": cfg.static, "scale": str(cfg.scale),
+            "islands": cfg.islands}
+
+
+def map_row(d):
+    rows = d["rows"]
+    n = len(rows)
+    found = [r for r in rows if r["path_found"]]
+    ratios = [r["length_ratio"] for r in found if r["length_ratio"] is not None]
+    by_length = sorted(rows, key=lambda r: r["octile_optimum"])
+    long = by_length[n // 2:]
+    peaks = [r["peak_population"] for r in rows]
+    return {"map": d["map"], "scale": d["scale"], "queries": n, "found": len(found),
+            "within_5pct": sum(1 for r in found if r["length_ratio"] is not None and r["length_ratio"] <= 1.05),
+            "median_ratio": float(np.median(ratios)) if ratios else None,
+            "single_path": sum(1 for r in found if r["single_path"]),
+            "converged": sum(1 for r in rows if r["converged_step"] is not None),
+            "long_queries": len(long), "long_found": sum(1 for r in long if r["path_found"]),
+            "peak_agents_median": float(np.median(peaks)), "peak_agents_max": int(max(peaks)),
+            "wall_s_per_query": d["wall_s"] / n, "anyangle_check": d["anyangle_check"]}
+
+
+def markdown(table):
+    head = ("| map | scale | found | within 5 % | median ratio | single path (of found) | converged | "
+            "longest half found | peak agents, median (max) | wall s / query | any-angle optimum vs Anya |")
+    out = [head, "|" + "---|" * 11]
+    for t in table:
+        n = t["queries"]
+        ratio = "-" if t["median_ratio"] is None else f"{t['median_ratio']:.3f}"
+        aa = "-" if t["anyangle_check"] is None else \
+            f"{t['anyangle_check']['max_rel_diff']:.1e} ({t['anyangle_check']['queries']} queries)"
+        out.append(f"| `{t['map']}` | {t['scale']:g} | {t['found']}/{n} | {t['within_5pct']}/{n} | {ratio} | "
+                   f"{t['single_path']}/{t['found']} | {t['converged']}/{n} | {t['long_found']}/{t['long_queries']} | "
+                   f"{t['peak_agents_median']:,.0f} ({t['peak_agents_max']:,}) | {t['wall_s_per_query']:.0f} | {aa} |")
+    return "\n".join(out)
+
+
+def conditions(args):
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                                check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        commit = None
+    import jax
+    return {"commit": commit, "date": datetime.date.today().isoformat(), "jax": jax.__version__,
+            "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, {jax.device_count()} XLA devices",
+            "command": " ".join(sys.argv)}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--maps", default=",".join(MAPS), help="comma list of benchmark map names")
+    ap.add_argument("--scenarios", type=int, default=16, help="scenarios per map")
+    ap.add_argument("--sample-seed", type=int, default=0, help="seed of numpy's default_rng for the sample")
+    ap.add_argument("--min-optimum", type=float, default=100.0, help="least octile optimum of a scenario, cells")
+    ap.add_argument("--preset", default="planner", help="plan's preset (plan.PRESETS)")
+    ap.add_argument("--mode", choices=["grow", "shrink"], default=None, help="default: the preset's")
+    ap.add_argument("--seeds", type=int, default=1, help="seeds per query")
+    ap.add_argument("--max-steps", type=int, default=12000, help="step budget per query")
+    ap.add_argument("--every", type=int, default=100, help="snapshot interval")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--out", default=str(ROOT / "results" / "plan_benchmark"))
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    from physarum_jax.plan import resolve
+    cfg = resolve(args.preset, args.mode, params={k: float(v) for k, v in (p.split("=", 1) for p in args.param)})
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    table = []
+    for name in args.maps.split(","):
+        f = Path(args.out) / f"{name}.json"
+        d = json.loads(f.read_text()) if f.exists() else None
+        if d is None or d.get("config") != json.loads(json.dumps(config_key(args, cfg))):
+            d = run_map(name, args, cfg)
+        table.append(map_row(d))
+        print(json.dumps(table[-1]), flush=True)
+    md = markdown(table)
+    info = conditions(args)
+    (Path(args.out) / "table.md").write_text(md + "\n")
+    (Path(args.out) / "table.json").write_text(json.dumps({"conditions": info, "config": config_key(args, cfg),
+                                                           "maps": table}, indent=1) + "\n")
+    print(md)
+    return table
+
+
+if __name__ == "__main__":
+    from physarum_jax.errors import InputError
+    try:
+        main()
+    except InputError as e:   # a bad map, scenario or parameter: one line, as the CLI does
+        print(f"plan_benchmark.py: error: {e}", file=sys.stderr)
+        sys.exit(2)
