@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -32,6 +33,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+    from physarum_jax.cli import host_devices
+    host_devices()   # one XLA:CPU device per core, as plan runs its batches
 MAPS = ("arena2", "Berlin_0_512", "maze512-32-9", "8room_000", "random512-10-0", "random512-20-0", "AR0500SR")
 
 

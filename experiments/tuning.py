@@ -31,7 +31,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
     from physarum_jax.cli import host_devices
     host_devices()   # one XLA:CPU device per core, as the CLI does, so each generation's batch fills the cores

@@ -370,7 +370,7 @@ def _version():
 
 
 def build_parser():
-    p = _Parser(prog="physarum-jax", description=__doc__,
+    p = _Parser(prog="physarum-jax", description=__doc__.replace("``", ""),
                                 epilog="physarum-jax --host-devices N CMD ... shards batches over N CPU devices "
                                        "(one run per device; a larger batch runs in groups of N)")
     p.add_argument("--version", action="version", version=f"physarum-jax {_version()}")

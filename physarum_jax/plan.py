@@ -29,9 +29,10 @@ from .viz import label, montage
 
 WINDOW = 5   # ours: snapshots a single path must hold, ratio within CONVERGED_TOL, to count as converged
 # Ours: snapshots a network (loops or side branches) must hold unchanged, its ratio within
-# CONVERGED_TOL, its loop and branch counts fixed and its area within NETWORK_AREA_TOL, before
-# it counts as converged: long enough (2,000 steps at plan's --every 100) for a withdrawing
-# dead end (docs/planner.md) to show as a change.
+# CONVERGED_TOL, its loop and branch counts fixed and the area of its branches within
+# NETWORK_AREA_TOL, before it counts as converged: at plan's --every 100, 2,000 steps, over
+# which a dead end withdrawing at the model's 0.02 px/step (docs/design-notes.md) loses about
+# 40 px of length, a band 8 px wide: more than 5 % of any branch under 6,400 px.
 NETWORK_WINDOW = 20
 NETWORK_AREA_TOL = 0.05
 
@@ -133,9 +134,9 @@ class Convergence:
             return False
         if last["single_path"]:
             return all(x["single_path"] for x in w)
-        area = last["blob_area"]
+        area = last["branch_area"]
         return all((x["n_loops"], x["n_branches"]) == (last["n_loops"], last["n_branches"]) and
-                   abs(x["blob_area"] - area) <= NETWORK_AREA_TOL * area for x in w)
+                   abs(x["branch_area"] - area) <= NETWORK_AREA_TOL * area for x in w)
 
     def update(self, t, occ, first=0):
         """Read the snapshots (B, n, H, W) of runs ``first .. first + B - 1`` that follow those
@@ -261,7 +262,7 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
 
 
 READING = ("path_found", "octile_ratio", "connected", "width", "spread", "cover", "n_loops", "n_branches",
-           "single_path", "population")
+           "branch_area", "single_path", "population")
 
 
 def _reading(summary):

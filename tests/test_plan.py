@@ -277,13 +277,13 @@ def test_queries_on_one_map_share_one_visibility_graph():
 
 def test_convergence_waits_for_a_network_to_stop_withdrawing():
     """A single path converges after WINDOW steady readings; a network with a branch only
-    after NETWORK_WINDOW readings with the same counts and area, and not while its area still
-    shrinks (a dead end withdrawing); a reading without a path restarts the count."""
+    after NETWORK_WINDOW readings with the same counts and branch area, and not while that area
+    still shrinks (a dead end withdrawing); a reading without a path restarts the count."""
     from physarum_jax.plan import NETWORK_WINDOW, WINDOW, Convergence
 
     def reading(single, area, branches=0, found=True, ratio=1.01):
         return {"path_found": found, "single_path": single and found, "octile_ratio": ratio,
-                "n_loops": 0, "n_branches": branches, "blob_area": area}
+                "n_loops": 0, "n_branches": branches, "branch_area": area}
 
     def first_settled(rows):
         c = Convergence([None], [(0, 1)])

@@ -120,15 +120,17 @@ def distance_to_path(shape, poly):
 
 
 def side_branches(comp_mask, dist):
-    """Side branches of a connecting component: its 8-connected pieces more than
-    SINGLE_PATH_RADIUS px from its own shortest path (``dist``: distance_to_path) that hold at
-    least BRANCH_MIN_AREA cells.  A dead end still withdrawing, or the far arm of a loop, is
+    """(count, area px) of a connecting component's side branches: its 8-connected pieces more
+    than SINGLE_PATH_RADIUS px from its own shortest path (``dist``: distance_to_path) that hold
+    at least BRANCH_MIN_AREA cells.  A dead end still withdrawing, or the far arm of a loop, is
     one such piece; a band that hugs its path has none."""
     far = comp_mask & (dist > SINGLE_PATH_RADIUS)
     if not far.any():
-        return 0
-    lab, n = ndimage.label(far, np.ones((3, 3), bool))
-    return int((np.bincount(lab.ravel())[1:] >= BRANCH_MIN_AREA).sum())
+        return 0, 0
+    lab, _ = ndimage.label(far, np.ones((3, 3), bool))
+    areas = np.bincount(lab.ravel())[1:]
+    big = areas[areas >= BRANCH_MIN_AREA]
+    return int(big.size), int(big.sum())
 
 
 def _read(occ, opt, pair, closing):
@@ -151,7 +153,8 @@ def frame_summary(occ, opt: ArenaOptimum, pair=(0, 1), closing=3, thin_width=THI
     connected and thin (``width <= thin_width``, ``spread <= max_spread`` and ``cover <=
     max_cover``); a filled blob is never a path, and its ratios are NaN.  ``single_path``: path
     found, no loop, and 95 % of the component within SINGLE_PATH_RADIUS px of its own octile
-    shortest path.  ``n_branches``: the component's side branches (:func:`side_branches`).  Uses the octile metric (exact
+    shortest path.  ``n_branches``, ``branch_area``: the component's side branches and the px
+    they hold (:func:`side_branches`).  Uses the octile metric (exact
     Dijkstra between the sources' cells); the any-angle one is in :func:`path_metrics`."""
     return _summary(occ, opt, pair, closing, thin_width, max_spread, max_cover)[0]
 
@@ -162,7 +165,7 @@ def _summary(occ, opt, pair, closing, thin_width=THIN_WIDTH, max_spread=MAX_SPRE
     out = {"connected": cm is not None, "width": float("nan"), "spread": float("nan"), "cover": float("nan"),
            "path_found": False, "n_loops": loops(mask),
            "population": int(np.asarray(occ).sum()), "blob_area": int(mask.sum()), "single_path": False,
-           "octile_ratio": float("nan"), "path_spread": float("nan"), "n_branches": 0}
+           "octile_ratio": float("nan"), "path_spread": float("nan"), "n_branches": 0, "branch_area": 0}
     if cm is None:
         return out, None
     i, j = pair
@@ -180,7 +183,7 @@ def _summary(occ, opt, pair, closing, thin_width=THIN_WIDTH, max_spread=MAX_SPRE
     crop = cm[y0:y1, x0:x1]
     dist = distance_to_path(crop.shape, poly)
     out["path_spread"] = float(np.percentile(dist[crop], 95))
-    out["n_branches"] = side_branches(crop, dist)
+    out["n_branches"], out["branch_area"] = side_branches(crop, dist)
     out["single_path"] = bool(out["n_loops"] == 0 and out["path_spread"] <= SINGLE_PATH_RADIUS)
     return out, cm
 
