@@ -28,6 +28,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     host_devices()
     import jax
+
     from physarum_jax.benchmark import bench_arena, prepare_case
     from physarum_jax.manifest import environment
     arena = bench_arena(200, 24000)

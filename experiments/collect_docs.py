@@ -4,9 +4,8 @@ the parameter tables of docs/model.md from the code.
     python experiments/collect_docs.py [--results results] [--docs docs]
 """
 import argparse
-import shutil
 from pathlib import Path
-
+import shutil
 
 BEGIN, END = "<!-- parameter-tables:begin -->", "<!-- parameter-tables:end -->"
 

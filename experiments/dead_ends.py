@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
+import time
 
 import numpy as np
 
@@ -67,9 +67,9 @@ def speed(t, depth, length):
 
 
 def reach_table(spec, scale, speed_px):
-    from planner import sample_queries   # the sibling script (run as python experiments/...)
     from physarum_jax.movingai import read_map
     from physarum_jax.stats.geodesic import route_reach
+    from planner import sample_queries  # the sibling script (run as python experiments/...)
     name, k, seed = spec.split(":")
     path, queries = sample_queries(name, int(k), int(seed))
     free = read_map(path)
@@ -166,6 +166,7 @@ def main(argv=None):
 
 if __name__ == "__main__":
     import sys
+
     from physarum_jax.errors import InputError
     try:
         main()

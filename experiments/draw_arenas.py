@@ -5,8 +5,8 @@ protrusions (Figs. 1-5), and obstacle fields (Figs. 6-8).  Sizes 150-416 px.
 """
 from pathlib import Path
 
-import numpy as np
 from PIL import Image, ImageDraw
+import numpy as np
 
 OUT = Path(__file__).resolve().parent.parent / "arenas"
 WALL, HAB, OBST, SRC = 100, 0, 190, 255

@@ -23,9 +23,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from pathlib import Path
 import sys
 import time
-from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "benchmarks" / "movingai"
@@ -89,13 +89,19 @@ def summarise(res, arena, pair, after):
     rows = seed_metrics(res, ArenaOptimum(arena), pair, after, network=False)
     ratios = [r.get("readout_length_ratio") for r in rows]
     ratios = [x for x in ratios if x is not None]
-    return {**q, "pop_0": float(pop[0]), "half_life": hl, "moved_fraction": float(res.moved[:, 1:].mean()),
-            "path_found": float(np.mean([bool(r.get("path_found")) for r in rows])),
-            "single_path": float(np.mean([bool(r.get("single_path")) for r in rows])),
-            "median_readout_ratio": float(np.median(ratios)) if ratios else None,
-            "median_final_width": float(np.median([r["width"] if r.get("width") is not None else np.inf for r in rows])),
-            "readout_fraction": float(np.mean([r.get("readout_step") is not None for r in rows])),
-            "population_mean": pop.tolist(), "t": t.tolist()}
+    return {
+        **q,
+        "pop_0": float(pop[0]),
+        "half_life": hl,
+        "moved_fraction": float(res.moved[:, 1:].mean()),
+        "path_found": float(np.mean([bool(r.get("path_found")) for r in rows])),
+        "single_path": float(np.mean([bool(r.get("single_path")) for r in rows])),
+        "median_readout_ratio": float(np.median(ratios)) if ratios else None,
+        "median_final_width": float(np.median([r["width"] if r.get("width") is not None else np.inf for r in rows])),
+        "readout_fraction": float(np.mean([r.get("readout_step") is not None for r in rows])),
+        "population_mean": pop.tolist(),
+        "t": t.tolist(),
+    }
 
 
 def table(results):

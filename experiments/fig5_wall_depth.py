@@ -13,10 +13,9 @@ import numpy as np
 
 from physarum_jax.arena import load_arena
 from physarum_jax.batch import run_batch
+from physarum_jax.reproduce import arena_path
 from physarum_jax.stats.metrics import ArenaOptimum, path_metrics
 from physarum_jax.step import Model
-
-from physarum_jax.reproduce import arena_path
 
 
 def main():
@@ -32,7 +31,11 @@ def main():
     plist, seeds = [], []
     for f in arms.values():
         for s in range(a.seeds):
-            plist.append(dataclasses.replace(base, events=dataclasses.replace(base.events, wall_factor=jnp.asarray(f, jnp.float32))))
+            plist.append(
+                dataclasses.replace(
+                    base, events=dataclasses.replace(base.events, wall_factor=jnp.asarray(f, jnp.float32))
+                )
+            )
             seeds.append(s)
     r = run_batch(model, plist, seeds, 10000, 2500)
     for i, lab in enumerate(arms):

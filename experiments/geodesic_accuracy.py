@@ -7,8 +7,8 @@ Octile: every scenario of every Moving AI map.  Euclidean: every Anya/Polyanya q
 import argparse
 import ast
 import json
-import time
 from pathlib import Path
+import time
 
 import numpy as np
 

@@ -24,11 +24,11 @@ import argparse
 import datetime
 import json
 import os
+from pathlib import Path
 import platform
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 

@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
+import time
 
 import numpy as np
 
@@ -124,6 +124,7 @@ def _scale(scale, path):
 def _generated_map(kind, seed, d, shape=(160, 240), folder=ROOT / "results" / "planner" / "maps"):
     """Write ``genmap`` KIND:SEED:D[:HxW] as a .map file; returns (path, Query)."""
     from scipy import ndimage
+
     from physarum_jax.arena import HABITABLE, SOURCE
     from physarum_jax.generate import generate
     from physarum_jax.plan import Query
@@ -172,20 +173,27 @@ def evaluate(spec, args, params, static):
                     ratio_twice = conv.rows[b][k2]["octile_ratio"] if twice else None
             # Octile ratios (the stopping rule's own) at the convergence and at twice its step:
             # how much the path still straightens after the rule has stopped it.
-            r.update(arena=label, population_start=int(res.population[b, 0]),
-                     population_end=int(res.population[b, -1]), population_peak=int(res.population[b].max()), holds_at_twice=twice,
-                     octile_ratio_converged=None if c is None else conv.rows[b][c]["octile_ratio"],
-                     octile_ratio_at_twice=ratio_twice, wall_s=wall,
-                     # At the last snapshot: do the sources join if the blob may cross exposure
-                     # obstacles?  True where the readout's connected is False tells a band that
-                     # lies over an obstacle it never uncovered from a band that broke.
-                     connected_over_obstacles=_joined_over_obstacles(res.occ[b, len(conv.rows[b]) - 1],
-                                                                     arenas[r["query"]]),
-                     # Per snapshot (the run's own): to study stopping rules offline.
-                     series={"t": [int(v) for v in res.t[:len(conv.rows[b])]],
-                             "population": [int(f["population"]) for f in conv.rows[b]],
-                             "path_found": [bool(f["path_found"]) for f in conv.rows[b]],
-                             "octile_ratio": [f["octile_ratio"] if f["path_found"] else None for f in conv.rows[b]]})
+            r.update(
+                arena=label,
+                population_start=int(res.population[b, 0]),
+                population_end=int(res.population[b, -1]),
+                population_peak=int(res.population[b].max()),
+                holds_at_twice=twice,
+                octile_ratio_converged=None if c is None else conv.rows[b][c]["octile_ratio"],
+                octile_ratio_at_twice=ratio_twice,
+                wall_s=wall,
+                # At the last snapshot: do the sources join if the blob may cross exposure
+                # obstacles?  True where the readout's connected is False tells a band that
+                # lies over an obstacle it never uncovered from a band that broke.
+                connected_over_obstacles=_joined_over_obstacles(res.occ[b, len(conv.rows[b]) - 1], arenas[r["query"]]),
+                # Per snapshot (the run's own): to study stopping rules offline.
+                series={
+                    "t": [int(v) for v in res.t[: len(conv.rows[b])]],
+                    "population": [int(f["population"]) for f in conv.rows[b]],
+                    "path_found": [bool(f["path_found"]) for f in conv.rows[b]],
+                    "octile_ratio": [f["octile_ratio"] if f["path_found"] else None for f in conv.rows[b]],
+                },
+            )
             r.pop("path", None)
             out.append(r)
     return out
@@ -203,7 +211,8 @@ def _pictures(folder, label, arenas, rows, res, conv, n_panels=8):
     step, population and reading (path found / ratio), to look at before believing a ratio.
     The readings are the convergence rule's own (``conv.rows``), not read again."""
     from physarum_jax.io import save_image
-    from physarum_jax.viz import frame_rgb, label as title, montage, upscale
+    from physarum_jax.viz import frame_rgb, montage, upscale
+    from physarum_jax.viz import label as title
     folder.mkdir(parents=True, exist_ok=True)
     for b, r in enumerate(rows):
         a = arenas[r["query"]]
@@ -252,9 +261,15 @@ def markdown_table(files):
         c, a = d["command"], d["summary"]["all"]
         n = a["runs"]
         ratio = "-" if a["median_ratio"] is None else f"{a['median_ratio']:.3f}"
-        held = "-" if a["holds_at_twice"] is None else f"{round(a['holds_at_twice'] * a['holds_checked'])}/{a['holds_checked']}"
-        out.append(f"| {Path(f).stem} | {c.get('preset', '-')} | {c['scale']} | {n} | {round(a['path_found'] * n)}/{n} | "
-                   f"{ratio} | {round(a['converged'] * n)}/{n} | {held} | {a['end_over_start_population']:.2f} |")
+        held = (
+            "-"
+            if a["holds_at_twice"] is None
+            else f"{round(a['holds_at_twice'] * a['holds_checked'])}/{a['holds_checked']}"
+        )
+        out.append(
+            f"| {Path(f).stem} | {c.get('preset', '-')} | {c['scale']} | {n} | {round(a['path_found'] * n)}/{n} | "
+            f"{ratio} | {round(a['converged'] * n)}/{n} | {held} | {a['end_over_start_population']:.2f} |"
+        )
     return "\n".join(out)
 
 
@@ -330,6 +345,7 @@ def main(argv=None):
 
 if __name__ == "__main__":
     import sys
+
     from physarum_jax.errors import InputError
     try:
         main()

@@ -7,8 +7,8 @@ import os
 from pathlib import Path
 
 import jupytext
-import nbformat
 from nbclient import NotebookClient
+import nbformat
 
 NB = Path(__file__).resolve().parents[1] / "notebooks"
 
@@ -16,7 +16,9 @@ NB = Path(__file__).resolve().parents[1] / "notebooks"
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--smoke", action="store_true")
-    ap.add_argument("names", nargs="*", default=["path_quality", "seed_reproducibility", "tuning_curves", "study_analysis"])
+    ap.add_argument(
+        "names", nargs="*", default=["path_quality", "seed_reproducibility", "tuning_curves", "study_analysis"]
+    )
     a = ap.parse_args()
     if a.smoke:
         os.environ["PHYSARUM_SMOKE"] = "1"

@@ -7,7 +7,8 @@ query it takes the path ratio of every seed alone and the least among them (what
 --pick shortest`` reports), and the cost in agent-steps (the live population summed over the
 steps run, from each row's snapshot series).  Prints and writes: the fraction within 5 % of the
 optimum and the median ratio for one seed (every seed's row counts once) and for the pick, and
-the median cost per query of one seed and of the ensemble (where the rows hold their series).  A query whose seeds all failed
+the median cost per query of one seed and of the ensemble (where the rows hold their series).
+A query whose seeds all failed
 counts as not within 5 % (ratio infinite).
 """
 from __future__ import annotations
@@ -15,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np

@@ -120,7 +120,11 @@ def measure(case, warm, repeats):
     model, sax, state, run_keys = setup(case)
     p = model.params()
     step = jax.vmap(model.step, in_axes=(sax, 0), out_axes=sax)
-    adv = jax.jit(lambda s, k: jax.lax.fori_loop(0, warm, lambda i, x: step(x, jax.vmap(jax.random.fold_in, (0, None))(k, x.t)), s))
+    adv = jax.jit(
+        lambda s, k: jax.lax.fori_loop(
+            0, warm, lambda i, x: step(x, jax.vmap(jax.random.fold_in, (0, None))(k, x.t)), s
+        )
+    )
     state = adv(state, run_keys)
     alive = float(np.asarray(state.population).mean())
     key = jax.vmap(jax.random.fold_in, (0, None))(run_keys, state.t)
@@ -216,8 +220,16 @@ def step_against(case, name, other, warm, repeats):
     for _ in range(-(-warm // 50)):
         state = advance["this"](state, run_keys)[0]
     same, ms = _interleaved(advance, (state, run_keys), repeats, per=50)
-    return {"case": case, "module": name, "other": str(other), "alive_mean": float(np.asarray(state.population).mean()),
-            "identical": same, "warm_steps": int(state.t), "repeats": repeats, **{f"step_ms_{k}": v for k, v in ms.items()}}
+    return {
+        "case": case,
+        "module": name,
+        "other": str(other),
+        "alive_mean": float(np.asarray(state.population).mean()),
+        "identical": same,
+        "warm_steps": int(state.t),
+        "repeats": repeats,
+        **{f"step_ms_{k}": v for k, v in ms.items()},
+    }
 
 
 def main(argv=None):

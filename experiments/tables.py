@@ -18,8 +18,11 @@ def fmt(v, nd=3):
 
 
 def bench_table(rows):
-    out = ["| case | lattice | agents | batch | devices | claim | agent-steps/s (median) | best repeat | compile s | vs sequential |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        "| case | lattice | agents | batch | devices | claim | agent-steps/s (median) | best repeat | compile s | "
+        "vs sequential |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         if r["case"] == "run":   # whole runs: run_table
             continue
@@ -51,7 +54,9 @@ def run_table(rows):
 def geodesic_table(g):
     out = ["| map | queries | metric | max error | mean rel. error | time per query |", "|---|---|---|---|---|---|"]
     for name, r in g.get("octile", {}).items():
-        out.append(f"| {name} | {r['queries']} | octile | {r['max_abs_err']:.1e} (abs) | - | {r['s_per_query'] * 1e3:.1f} ms |")
+        out.append(
+            f"| {name} | {r['queries']} | octile | {r['max_abs_err']:.1e} (abs) | - | {r['s_per_query'] * 1e3:.1f} ms |"
+        )
     for name, r in g.get("euclidean", {}).items():
         out.append(f"| {name} | {r['queries']} | Euclidean vs Polyanya | {100 * r['max_rel_err']:.3f} % (rel) | "
                    f"{100 * r['mean_rel_err']:.4f} % | {r['s_per_query'] * 1e3:.0f} ms (+{r['build_s']:.1f} s build) |")
@@ -76,18 +81,32 @@ def repro_table(d):
             o = s[label]
             other = []
             if "all_connected_fraction" in s and label == "final":
-                other.append(f"all 4 connected {fmt(s['all_connected_fraction'], 2)}, network/MST {fmt(s['median_network_ratio'], 3)}")
+                other.append(
+                    f"all 4 connected {fmt(s['all_connected_fraction'], 2)}, "
+                    f"network/MST {fmt(s['median_network_ratio'], 3)}"
+                )
             if "arms" in s and label == "final":
                 arms = [s["arms"][k] for k in ("off", "on", "stronger")]
-                other.append("at the last step, arms off/on/stronger: clearance mean " + "/".join(fmt(a["median_clearance_mean"], 2) for a in arms)
-                             + ", min " + "/".join(fmt(a.get("median_clearance_min"), 2) for a in arms)
-                             + f" (rises strictly: {fmt(s['clearance_rises_strictly'])}; in {fmt(s['seeds_clearance_rising'], 2)} of seeds), path found "
-                             + "/".join(fmt(a["path_found_fraction"], 2) for a in arms))
+                other.append(
+                    "at the last step, arms off/on/stronger: clearance mean "
+                    + "/".join(fmt(a["median_clearance_mean"], 2) for a in arms)
+                    + ", min "
+                    + "/".join(fmt(a.get("median_clearance_min"), 2) for a in arms)
+                    + f" (rises strictly: {fmt(s['clearance_rises_strictly'])}; "
+                    + f"in {fmt(s['seeds_clearance_rising'], 2)} of seeds), path found "
+                    + "/".join(fmt(a["path_found_fraction"], 2) for a in arms)
+                )
             if "solid_baseline" in s:
                 b = s["solid_baseline"][label]
-                other.append(f"solid baseline: no-loop path {fmt(b['no_loop_path_fraction'], 2)}, loops {fmt(b['loops_fraction'], 2)}, ratio {fmt(b['median_length_ratio'])}")
-            out.append(f"| {fig} ({label}) | {o['seeds']} | {fmt(o['path_found_fraction'], 2)} | {fmt(o['single_path_fraction'], 2)} | "
-                       f"{fmt(o['no_loop_path_fraction'], 2)} | {fmt(o['median_length_ratio'])} | {fmt(o['loops_fraction'], 2)} | {'; '.join(other)} |")
+                other.append(
+                    f"solid baseline: no-loop path {fmt(b['no_loop_path_fraction'], 2)}, "
+                    f"loops {fmt(b['loops_fraction'], 2)}, ratio {fmt(b['median_length_ratio'])}"
+                )
+            out.append(
+                f"| {fig} ({label}) | {o['seeds']} | {fmt(o['path_found_fraction'], 2)} | "
+                f"{fmt(o['single_path_fraction'], 2)} | {fmt(o['no_loop_path_fraction'], 2)} | "
+                f"{fmt(o['median_length_ratio'])} | {fmt(o['loops_fraction'], 2)} | {'; '.join(other)} |"
+            )
     return "\n".join(out)
 
 
@@ -97,9 +116,12 @@ ABBREV = {"sensor_offset": "SO", "rotation_angle": "RA", "sensor_angle": "SA"}  
 def tuning_table(d):
     """One row per training arena of experiments/tuning.py, and one per test arena."""
     names = list(d["results"][0]["heldout"]["best"]["params"])
-    out = ["| arena | set | defaults: objective, found, ratio | tuned: objective, found, ratio | random search: objective, found | tuned - defaults [95 %] | tuned - random search [95 %] | tuned values "
-           f"({', '.join(ABBREV.get(n, n) for n in names)}) |",
-           "|---|---|---|---|---|---|---|---|"]
+    out = [
+        "| arena | set | defaults: objective, found, ratio | tuned: objective, found, ratio | "
+        "random search: objective, found | tuned - defaults [95 %] | tuned - random search [95 %] | tuned values "
+        f"({', '.join(ABBREV.get(n, n) for n in names)}) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
 
     def found(h):
         n = len(h["objective"])

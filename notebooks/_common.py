@@ -1,8 +1,7 @@
 """Shared set-up for the notebooks: a smoke switch (PHYSARUM_SMOKE=1) that shrinks arenas and steps."""
 import os
-import tempfile
 from pathlib import Path
-
+import tempfile
 
 SMOKE = os.environ.get("PHYSARUM_SMOKE") == "1"
 ROOT = Path(__file__).resolve().parent.parent

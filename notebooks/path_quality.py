@@ -20,13 +20,13 @@
 # and example final frames.  Set `PHYSARUM_SMOKE=1` for a tiny, fast version (CI does).
 
 # %%
-import tempfile
 from pathlib import Path
+import tempfile
 
+from _common import SMOKE, arena_path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from _common import SMOKE, arena_path
 from physarum_jax.results import load
 from physarum_jax.sweep import read_results, run_sweep
 

@@ -19,10 +19,10 @@
 #    number of seeds needed for a given interval width.
 
 # %%
+from _common import SMOKE, arena_path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from _common import SMOKE, arena_path
 from physarum_jax.arena import load_arena
 from physarum_jax.batch import run_batch
 from physarum_jax.report import seed_metrics

@@ -30,14 +30,14 @@
 
 # %%
 import json
-import tempfile
 from pathlib import Path
+import tempfile
 
+from _common import ROOT, SMOKE, arena_path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from _common import ROOT, SMOKE, arena_path
 from physarum_jax.cli import main as cli
 from physarum_jax.results import load, load_series
 from physarum_jax.studies import t_interval
@@ -144,8 +144,16 @@ rows = []
 for f in sorted((ROOT / "docs" / "results" / "planner").glob("test_*.json")):
     d = json.loads(f.read_text())
     for r in d["rows"]:
-        rows.append({"file": f.stem, "preset": d["command"]["preset"], "set": query_set(r["arena"]), "path_found": r["path_found"], "length_ratio": r["length_ratio"],
-                     "converged": r["converged_step"] is not None})
+        rows.append(
+            {
+                "file": f.stem,
+                "preset": d["command"]["preset"],
+                "set": query_set(r["arena"]),
+                "path_found": r["path_found"],
+                "length_ratio": r["length_ratio"],
+                "converged": r["converged_step"] is not None,
+            }
+        )
 plans = pd.DataFrame(rows)
 table = plans.groupby(["set", "file", "preset"]).agg(
     runs=("path_found", "size"), path_found=("path_found", "mean"),

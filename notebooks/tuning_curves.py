@@ -24,14 +24,14 @@
 # defaults on held-out seeds.
 
 # %%
-import tempfile
 from pathlib import Path
+import tempfile
 
+from _common import SMOKE, arena_path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from _common import SMOKE, arena_path
 from physarum_jax.tune import Tuner, compare, load_tune_spec
 
 work = Path(tempfile.mkdtemp())

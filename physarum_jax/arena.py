@@ -316,7 +316,9 @@ def _check_events(side, events, n_sources):
         if ev["step"] < 0:
             raise InputError(side, f"step {ev['step']} is negative", where)
         if len(ev) == 1:
-            raise InputError(side, "event does nothing (give remove_sources, wall_repellent or obstacle_repellent)", where)
+            raise InputError(
+                side, "event does nothing (give remove_sources, wall_repellent or obstacle_repellent)", where
+            )
         if "remove_sources" in ev and not ev["remove_sources"]:
             raise InputError(side, "remove_sources is empty", where)
         for k in ev.get("remove_sources", []):

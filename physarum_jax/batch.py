@@ -19,7 +19,8 @@ import warnings
 import jax
 from jax.experimental import multihost_utils
 import jax.numpy as jnp
-from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 import numpy as np
 from tqdm import tqdm
 
@@ -560,7 +561,8 @@ def _concat(parts) -> BatchResult:
             return a
         return np.concatenate([a, np.repeat(a[:, -1:], n - a.shape[1], axis=1)], axis=1)
 
-    cat = lambda f: np.concatenate([pad(getattr(r, f)) for r in parts])
+    def cat(f):
+        return np.concatenate([pad(getattr(r, f)) for r in parts])
     steps = np.concatenate([np.full(len(r.seeds), int(r.t[-1])) for r in parts])
     return BatchResult([s for r in parts for s in r.seeds], state.replace(t=longest.state.t), longest.t,
                        cat("population"), cat("moved"), cat("occ"), cat("trail"), axes.replace(t=None),

@@ -20,11 +20,9 @@ populations at the snapshots.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import statistics
-import sys
 import time
 
 from PIL import Image, ImageDraw
@@ -33,7 +31,6 @@ import numpy as np
 
 from .arena import arena_from_masks, classify, load_arena
 from .batch import Batch, divisor_at_most, group_size_for, run_batch, stack_params
-from .cli import bench_arguments
 from .compile_cache import forget_loaded
 from .errors import InputError
 from .io import write_json
@@ -48,7 +45,9 @@ def bench_arena(size, agents):
     im = Image.new("L", (size, size), 100)
     d = ImageDraw.Draw(im)
     s = size / 100
-    d.polygon([(4 * s, 8 * s), (50 * s, 3 * s), (96 * s, 10 * s), (97 * s, 90 * s), (45 * s, 97 * s), (3 * s, 88 * s)], fill=0)
+    d.polygon(
+        [(4 * s, 8 * s), (50 * s, 3 * s), (96 * s, 10 * s), (97 * s, 90 * s), (45 * s, 97 * s), (3 * s, 88 * s)], fill=0
+    )
     d.polygon([(48 * s, 3 * s), (54 * s, 3 * s), (52 * s, 55 * s), (50 * s, 55 * s)], fill=100)
     for x, y in ((12 * s, 50 * s), (88 * s, 50 * s)):
         d.ellipse([x - 2, y - 2, x + 2, y + 2], fill=255)
@@ -226,18 +225,3 @@ def run(args):
     if args.json:
         write_json(args.json, results)
     return results
-
-
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    bench_arguments(ap)
-    return run(ap.parse_args(argv))
-
-
-
-
-if __name__ == "__main__":
-    try:
-        main()
-    except InputError as e:
-        sys.exit(f"benchmark: error: {e}")

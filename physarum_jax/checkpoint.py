@@ -20,6 +20,12 @@ from .params import array_digests, params_to_dict
 from .rollout import Snapshots
 
 
+def discard(out):
+    """Remove the checkpoint of the output folder ``out`` (``--restart``: start again)."""
+    import shutil
+    shutil.rmtree(Path(out) / "checkpoint", ignore_errors=True)
+
+
 # --- one state on disk -------------------------------------------------------------------
 
 def _named_leaves(tree):

@@ -6,7 +6,9 @@ import sys
 
 from .errors import INTERRUPTED, FaultError, InputError, on_sigint
 
-if __name__ == "__main__":   # ``python -m physarum_jax.cli``: Ctrl-C taken over before NumPy's import, as console.py does
+if (
+    __name__ == "__main__"
+):  # ``python -m physarum_jax.cli``: Ctrl-C taken over before NumPy's import, as console.py does
     signal.signal(signal.SIGINT, on_sigint)
 
 import argparse  # noqa: E402
@@ -78,8 +80,8 @@ def _check_occlusion(n):
 def _restart(out, args):
     """``--restart``: discard the folder's checkpoint before running."""
     if getattr(args, "restart", False):
-        import shutil
-        shutil.rmtree(Path(out) / "checkpoint", ignore_errors=True)
+        from .checkpoint import discard
+        discard(out)
 
 
 def load_any_arena(path, args):
@@ -109,7 +111,9 @@ def load_any_arena(path, args):
         return map_arena(path, s, g, **({} if r is None else {"source_radius": r}), **kw)
     for flag in ("start", "goal", "source_radius"):
         if getattr(args, flag, None) is not None:
-            raise InputError(f"--{flag.replace('_', '-')}", "is for .map arenas; a PNG arena's sources are its white pixels")
+            raise InputError(
+                f"--{flag.replace('_', '-')}", "is for .map arenas; a PNG arena's sources are its white pixels"
+            )
     from .arena import load_arena
     return load_arena(path, getattr(args, "sidecar", None), **kw)
 
@@ -125,6 +129,7 @@ def cmd_run(args):
     for flag, v in (("--steps", args.steps), ("--seeds", args.seeds), ("--chunk", args.chunk)):
         if v < 1:
             raise InputError(flag, f"must be >= 1, got {v}")
+    from .rng import MAX_SEEDS
     if args.seeds > MAX_SEEDS:
         raise InputError("--seeds", f"at most {MAX_SEEDS} in one command, got {args.seeds}; "
                          "use a sweep spec's seed list")
@@ -195,6 +200,7 @@ def cmd_plan(args):
                         ("--sample", args.sample or 1, 1)):
         if v < lo:
             raise InputError(flag, f"must be >= {lo}, got {v}")
+    from .rng import MAX_SEEDS
     if args.seeds > MAX_SEEDS:
         raise InputError("--seeds", f"at most {MAX_SEEDS} in one command, got {args.seeds}")
     if args.max_steps % args.every:
@@ -336,7 +342,6 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
 
 
-MAX_SEEDS = 100_000   # seeds one run/plan/reproduce command takes (its seed list is built on the host)
 
 
 def _int(text):
@@ -395,7 +400,9 @@ def build_parser():
     r.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a model parameter")
     r.add_argument("--population", type=_int, help="initial agents (overrides the sidecar)")
     r.add_argument("--density", type=float, help="initial agents as a fraction of the coverable cells")
-    r.add_argument("--obstacle-mode", choices=["exposure", "solid"], help="obstacles repel once uncovered, or are walls")
+    r.add_argument(
+        "--obstacle-mode", choices=["exposure", "solid"], help="obstacles repel once uncovered, or are walls"
+    )
     r.add_argument("--coverage", choices=["habitable", "all"], help="initial blob on habitable cells or obstacles too")
     r.add_argument("--sidecar", help="sidecar TOML (default: the PNG's <stem>.toml)")
     r.add_argument("--claim", choices=["scatter", "sort"], default="scatter",
@@ -441,11 +448,14 @@ def build_parser():
                    help="stop when every run's path has converged (default), or run all --max-steps "
                         "(steps; the older word max-steps is accepted)")
     q.add_argument("--source-radius", type=_int, default=3, help="px radius of the query source discs")
-    q.add_argument("--scale", default=None,
-                   help="lattice px per map cell: a .map drawn k x k px per cell, or 1/n: n x n cells per "
-                        "px (lengths still in map cells, the optimum measured on the map), or auto (1/2 where "
-                        "half the free space lies in open discs 40 cells across, else the least k that makes "
-                        "corridors 20 px wide, at most 2; docs/planner.md); default: the preset's (planner: auto, paper: 1)")
+    q.add_argument(
+        "--scale",
+        default=None,
+        help="lattice px per map cell: a .map drawn k x k px per cell, or 1/n: n x n cells per "
+        "px (lengths still in map cells, the optimum measured on the map), or auto (1/2 where "
+        "half the free space lies in open discs 40 cells across, else the least k that makes "
+        "corridors 20 px wide, at most 2; docs/planner.md); default: the preset's (planner: auto, paper: 1)",
+    )
     q.add_argument("--preset", choices=["planner", "paper"], default="planner",
                    help="planner: grow mode (a small blob at the start grows along the goal's "
                         "chemo-attractant, then adapts), walls as field sinks that sensors do not see "
@@ -458,10 +468,14 @@ def build_parser():
     q.add_argument("--pick", choices=["shortest"], default=None,
                    help="with --seeds K: also report per query the shortest blob path among the K seeds "
                         "(picks.json, summary's picked)")
-    q.add_argument("--islands", choices=["wall", "exposure", "auto"], default=None,
-                   help="blocked cells (a .map's) or walls (a PNG's) not joined to the border: wall, exposure obstacles that "
-                        "repel once uncovered, as in Fig. 7, or auto (exposure on a map drawn at a scale "
-                        "1/n, else wall); default: the preset's (paper: wall, planner: auto; docs/planner.md)")
+    q.add_argument(
+        "--islands",
+        choices=["wall", "exposure", "auto"],
+        default=None,
+        help="blocked cells (a .map's) or walls (a PNG's) not joined to the border: wall, exposure obstacles that "
+        "repel once uncovered, as in Fig. 7, or auto (exposure on a map drawn at a scale "
+        "1/n, else wall); default: the preset's (paper: wall, planner: auto; docs/planner.md)",
+    )
     q.add_argument("--occlusion", type=_int, default=None, metavar="N",
                    help="sensors do not see through walls, each ray sampled at N points (0: they do, as "
                         "Jones's); default: the preset's")
@@ -525,7 +539,9 @@ def build_parser():
     c = sub.add_parser("cache", help="the compiled-program and optimum store: info, or clear it",
                        epilog="the folder is $PHYSARUM_JAX_CACHE (default ~/.cache/physarum-jax/xla); its size cap "
                               "is $PHYSARUM_JAX_CACHE_MAX (default 4G), least recently used entries evicted first")
-    c.add_argument("action", choices=["info", "clear"], help="info: folder, entries, size, cap; clear: remove every entry")
+    c.add_argument(
+        "action", choices=["info", "clear"], help="info: folder, entries, size, cap; clear: remove every entry"
+    )
     c.set_defaults(func=cmd_cache)
     return p
 
@@ -554,7 +570,7 @@ def _lazy(module, name):
 
 
 def bench_arguments(ap):
-    """The benchmark's options (``physarum-jax bench`` and ``python -m physarum_jax.benchmark``)."""
+    """The benchmark's options (``physarum-jax bench``)."""
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats, batch 8 only")
     ap.add_argument("--json", help="write results to this file")
     ap.add_argument("--cases", default="a,b,c", help="comma list of a, b, c, gpu, run")

@@ -29,13 +29,13 @@ import concurrent.futures
 import functools
 import hashlib
 import os
+from pathlib import Path
 import pickle
 import time
-from pathlib import Path
 
 import jax
-import jaxlib
 from jax.experimental import serialize_executable
+import jaxlib
 
 from . import store
 from .io import write_atomic

@@ -4,9 +4,9 @@
 """
 import functools
 
+from jax import lax
 import jax.numpy as jnp
 import numpy as np
-from jax import lax
 
 from .params import scheduled
 

@@ -9,8 +9,8 @@ deposit and diffusion.
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
 from jax import lax
+import jax.numpy as jnp
 
 from . import field
 from .motion import cell_of, occupancy

@@ -11,8 +11,8 @@ Positions and headings are (2, C): row 0 x, row 1 y.
 """
 import functools
 
-import jax.numpy as jnp
 from jax import lax
+import jax.numpy as jnp
 
 from .rng import NO_PRIORITY, agent_bits, priorities, random_directions
 

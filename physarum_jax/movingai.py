@@ -90,7 +90,7 @@ def read_scen(path) -> list[Scenario]:
 
 
 SOURCE_RADIUS = 3   # ours: px radius of the source disc of a point query (docs/cli.md, *plan*)
-# Ours, chosen on the planner's training set (docs/planner.md, *How the preset was chosen*): ``--scale auto`` draws a map at
+# Ours, chosen on the planner's training set (docs/design-notes.md): ``--scale auto`` draws a map at
 # the least k with k * corridor_width(map) >= AUTO_SCALE_WIDTH lattice px, at most AUTO_SCALE_MAX
 # (scale 3 found no more paths than 2 on the training maps it would be chosen for, at 2.25x the cost).
 AUTO_SCALE_WIDTH = 20.0

@@ -9,9 +9,9 @@ cell's lattice order, which no re-packing of slots changes: the k-th child takes
 increments ``overflow``.  All random numbers are keyed by agent ids (rng.py).
 Removal: an agent survives iff its 9x9 count is in ``removal_min..removal_max``.
 """
+from jax import lax
 import jax.numpy as jnp
 import numpy as np
-from jax import lax
 
 from .field import pad, window_count, window_reduce
 from .motion import CLAIMS, cell_of

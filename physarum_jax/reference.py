@@ -248,7 +248,9 @@ class SequentialModel:
             obst_f = _scheduled(p["obstacle_factor"], self.events, "obstacle_repellent", s)
             cnt = np.rint(self._count(self.k_exp))
             exposed = self.obstacle & (cnt <= p["exposure_threshold"])
-            self.trail[self.obstacle] += np.where(exposed, p["obstacle_exposed"], p["obstacle_covered"])[self.obstacle] * obst_f
+            self.trail[self.obstacle] += (
+                np.where(exposed, p["obstacle_exposed"], p["obstacle_covered"])[self.obstacle] * obst_f
+            )
 
     def _sense(self):
         """Sensory stage (order-free: the trail does not change during it)."""
@@ -294,8 +296,21 @@ class SequentialModel:
         order = self.rng.permutation(n)
         u = self.rng.random((4, n))
         cpos, chead = np.empty((n, 2)), np.empty(n)
-        m = self.k["divide"](order, self.pos, self.moved, self.occ, self._counted("division"), self.passable, float(p["division_min"]),
-                             float(p["division_max"]), self.r_adapt, _NB, u, cpos, chead)
+        m = self.k["divide"](
+            order,
+            self.pos,
+            self.moved,
+            self.occ,
+            self._counted("division"),
+            self.passable,
+            float(p["division_min"]),
+            float(p["division_max"]),
+            self.r_adapt,
+            _NB,
+            u,
+            cpos,
+            chead,
+        )
         if m:
             self.pos = np.concatenate([self.pos, cpos[:m]])
             self.heading = np.concatenate([self.heading, chead[:m]])
@@ -306,8 +321,16 @@ class SequentialModel:
         n = len(self.pos)
         order = self.rng.permutation(n)
         keep = np.ones(n, bool)
-        self.k["remove"](order, self.pos, self.occ, self._counted("removal"), float(p["removal_min"]), float(p["removal_max"]),
-                         self.r_adapt, keep)
+        self.k["remove"](
+            order,
+            self.pos,
+            self.occ,
+            self._counted("removal"),
+            float(p["removal_min"]),
+            float(p["removal_max"]),
+            self.r_adapt,
+            keep,
+        )
         self.pos, self.heading, self.moved = self.pos[keep], self.heading[keep], self.moved[keep]
 
     @property
@@ -371,9 +394,15 @@ def run_sequential(arena, seeds, steps, every, params: dict | None = None, *, pr
     pb = _stack(make_params(arena, params), b)
     agents = Agents(pos=pos, heading=head, ids=np.broadcast_to(np.arange(cap, dtype=np.uint32), (b, cap)).copy(),
                     alive=alive, moved=np.zeros((b, cap), bool))
-    state = State(agents=agents, occ=np.stack([m.occ for m in models]), trail=np.stack([m.trail.astype(np.float32) for m in models]),
-                  t=np.int32(steps), overflow=np.zeros(b, np.int32),
-                  next_id=np.array([m.population for m in models], np.uint32), params=pb)
+    state = State(
+        agents=agents,
+        occ=np.stack([m.occ for m in models]),
+        trail=np.stack([m.trail.astype(np.float32) for m in models]),
+        t=np.int32(steps),
+        overflow=np.zeros(b, np.int32),
+        next_id=np.array([m.population for m in models], np.uint32),
+        params=pb,
+    )
     t = np.arange(0, steps + 1, every)
     occ = np.array(occs, bool) if frames else np.zeros((b, 0, 0, 0), bool)
     return BatchResult([int(s) for s in seeds], state, t, np.array(pops, np.int32), np.array(moved, np.float32), occ,

@@ -22,10 +22,10 @@ import numpy as np
 
 from .arena import load_arena
 from .batch import run_batch
-from .cli import MAX_SEEDS
 from .errors import InputError
 from .io import make_folder, write_json
 from .report import json_safe, seed_metrics, write_pictures
+from .rng import MAX_SEEDS
 from .stats.metrics import ArenaOptimum, path_metrics
 from .step import Model
 
@@ -107,9 +107,14 @@ def outcome(rows, prefix=""):
 def smoke_version(fig, steps=100, every=50):
     """The same figure at a tiny step budget (the test suite's smoke run)."""
     scale = steps / fig.steps
-    return dataclasses.replace(fig, steps=steps, every=every, after=0,
-                               panels=tuple(int(p * scale) for p in fig.panels),
-                               phases=tuple((lab, max(every, int(st * scale) // every * every)) for lab, st in fig.phases))
+    return dataclasses.replace(
+        fig,
+        steps=steps,
+        every=every,
+        after=0,
+        panels=tuple(int(p * scale) for p in fig.panels),
+        phases=tuple((lab, max(every, int(st * scale) // every * every)) for lab, st in fig.phases),
+    )
 
 
 def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
@@ -125,7 +130,11 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
     plist, run_seeds = [], []
     for _, factors in arms:
         wall = None if factors is None else jnp.asarray(factors, jnp.float32)
-        p = base if wall is None else dataclasses.replace(base, events=dataclasses.replace(base.events, wall_factor=wall))
+        p = (
+            base
+            if wall is None
+            else dataclasses.replace(base, events=dataclasses.replace(base.events, wall_factor=wall))
+        )
         plist += [p] * len(seed_list)
         run_seeds += seed_list
     full = run_batch(model, plist, run_seeds, fig.steps, fig.every, chunk_steps=1000, field_frames=fig.field,
@@ -134,10 +143,16 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
     res = _slice(full, 0, n)          # the first arm is the paper's sequence
     opt = ArenaOptimum(arena)
     rows = seed_metrics(res, opt, fig.pair, fig.after)
-    summary = {"figure": name, "arena": f"arenas/{fig.arena}.png", "steps": fig.steps, "pair": [p + 1 for p in fig.pair],
-               "final": outcome(rows), "readout": outcome(rows, "readout_"),
-               "median_readout_step": _median([r["readout_step"] for r in rows]),
-               "median_converged_step": _median([r["converged_step"] for r in rows])}
+    summary = {
+        "figure": name,
+        "arena": f"arenas/{fig.arena}.png",
+        "steps": fig.steps,
+        "pair": [p + 1 for p in fig.pair],
+        "final": outcome(rows),
+        "readout": outcome(rows, "readout_"),
+        "median_readout_step": _median([r["readout_step"] for r in rows]),
+        "median_converged_step": _median([r["converged_step"] for r in rows]),
+    }
     if fig.network:
         summary["all_connected_fraction"] = _frac([r["sources_connected"] for r in rows])
         summary["median_network_ratio"] = _median([r["network_ratio"] for r in rows])
@@ -151,7 +166,9 @@ def run_figure(name, seeds=16, out="results/repro", progress=True, smoke=False):
                 r[f"phase_{label}"] = p
             summary["phases"][label] = {"step": int(res.t[i]), **outcome(ph)}
         cl = [summary["phases"][lab]["median_clearance_mean"] for lab, _ in fig.phases]
-        summary["phase_clearance_rises_strictly"] = bool(all(c is not None for c in cl) and all(a < b for a, b in zip(cl, cl[1:])))
+        summary["phase_clearance_rises_strictly"] = bool(
+            all(c is not None for c in cl) and all(a < b for a, b in zip(cl, cl[1:]))
+        )
     if fig.arms:
         summary["arms"], by_label = {}, {}
         for k, (label, factors) in enumerate(arms):
@@ -188,7 +205,9 @@ def _cmd(args):
     if args.figure != "all" and args.figure not in FIGURES:
         raise InputError("figure", f"unknown figure {args.figure!r}; choose from {', '.join(sorted(FIGURES))}, all")
     names = sorted(FIGURES) if args.figure == "all" else [args.figure]
-    out = args.out or ("results/repro-quick" if args.quick else ("results/repro-smoke" if args.smoke else "results/repro"))
+    out = args.out or (
+        "results/repro-quick" if args.quick else ("results/repro-smoke" if args.smoke else "results/repro")
+    )
     t0 = time.perf_counter()
     for n in names:
         s = run_figure(n, seeds, out, progress=not args.quiet, smoke=args.smoke)

@@ -5,8 +5,9 @@ number is then a keyed hash of the agent's persistent id (State.agents.ids), nev
 the slot order carries no meaning and a batch may be re-packed into fewer slots between
 chunks (batch.py) without changing any result.  The hash is a bijection of the id for a
 fixed seed, and live ids are distinct (below 2**31, see population.divide), so per-agent
-priorities drawn this way are distinct: ties are impossible, which the claim kernels rely on.  (This is what keeps RNG off the hot path:
-threefry for every agent and every stream cost more than the rest of a step on CPU.)
+priorities drawn this way are distinct: ties are impossible, which the claim kernels rely on.
+(This is what keeps RNG off the hot path: threefry for every agent and every stream cost more
+than the rest of a step on CPU.)
 """
 import functools
 from typing import NamedTuple
@@ -56,6 +57,7 @@ def hash_bits(seed, idx):
 
 
 # Agent ids live below this; ``priorities`` uses the ids above it as spares.
+MAX_SEEDS = 100_000   # seeds one run/plan/reproduce command takes (its seed list is built on the host)
 ID_LIMIT = np.uint32(1 << 31)
 
 

@@ -21,9 +21,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from pathlib import Path
 import re
 import sys
-from pathlib import Path
 
 from .errors import InputError
 

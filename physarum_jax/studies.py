@@ -122,6 +122,13 @@ def _cmd(args):
     write_json(out, rows)
     for r in rows:
         g = " ".join(f"{k}={r[k]:g}" for k in group)
-        print(f"{g:30s} {r['metric']:24s} n={r['n']:3d} mean={r['mean']:.4g} sd={r['sd'] if r['sd'] is not None else float('nan'):.3g} "
-              f"CI=[{r['ci_lo'] if r['ci_lo'] is not None else float('nan'):.4g}, {r['ci_hi'] if r['ci_hi'] is not None else float('nan'):.4g}] seeds_needed={r['seeds_needed']}")
+        print(
+            f"{g:30s} {r['metric']:24s} n={r['n']:3d} mean={r['mean']:.4g} sd={_num(r['sd']):.3g} "
+            f"CI=[{_num(r['ci_lo']):.4g}, {_num(r['ci_hi']):.4g}] seeds_needed={r['seeds_needed']}"
+        )
     print(f"wrote {out}")
+
+
+def _num(v):
+    """A printed statistic: NaN where there is none."""
+    return float("nan") if v is None else v

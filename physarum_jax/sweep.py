@@ -93,8 +93,12 @@ def load_spec(path) -> dict:
         for k, r in ranges.items():
             if k in INT_PARAMS:
                 raise InputError(path, f"{k} is an integer parameter; sweep it with [grid]", f"[random].ranges.{k}")
-            if not (isinstance(r, list) and len(r) == 2 and all(isinstance(x, (int, float)) for x in r) and r[0] <= r[1]):
-                raise InputError(path, f"range for {k!r} must be [lo, hi] with lo <= hi, got {r!r}", f"[random].ranges.{k}")
+            if not (
+                isinstance(r, list) and len(r) == 2 and all(isinstance(x, (int, float)) for x in r) and r[0] <= r[1]
+            ):
+                raise InputError(
+                    path, f"range for {k!r} must be [lo, hi] with lo <= hi, got {r!r}", f"[random].ranges.{k}"
+                )
             for x in r:
                 check_param_overrides(path, {k: x}, f"[random].ranges.{k}")
         overlap = set(ranges) & set(grid)

@@ -6,8 +6,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import numpy as np
 from PIL import Image
+import numpy as np
 
 from .arena import HABITABLE, SOURCE, WALL
 from .state import Agents

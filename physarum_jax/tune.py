@@ -57,7 +57,7 @@ from tqdm import tqdm
 
 from .arena import load_arena
 from .batch import COMPACT_STEPS, divisor_at_most, run_batch
-from .checkpoint import load_checkpoint, save_checkpoint
+from .checkpoint import discard, load_checkpoint, save_checkpoint
 from .errors import InputError
 from .io import OutputLock, check_out, make_folder, read_toml, write_json, write_text
 from .manifest import file_sha256
@@ -66,8 +66,8 @@ from .params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
 from .report import seed_metrics
 from .spec import OPTIONAL, REQUIRED, resolve_file, validate
 from .stats.metrics import ArenaOptimum
-from .studies import t_interval
 from .step import Model
+from .studies import t_interval
 
 STRATEGIES = ("cma_es", "open_es", "snes", "pgpe", "random_search")
 BEST_RULES = ("pooled", "every_arena")
@@ -89,9 +89,13 @@ def load_tune_spec(path):
     a = spec["arena"]
     if not (isinstance(a, str) or (isinstance(a, list) and a and all(isinstance(x, str) for x in a))):
         raise InputError(path, f"must be a file name or a non-empty list of them, got {a!r}", "arena")
-    spec["arena"] = resolve_file(path, a, "arena") if isinstance(a, str) else [resolve_file(path, x, "arena") for x in a]
+    spec["arena"] = (
+        resolve_file(path, a, "arena") if isinstance(a, str) else [resolve_file(path, x, "arena") for x in a]
+    )
     if spec["strategy"] not in STRATEGIES:
-        raise InputError(path, f"unknown strategy {spec['strategy']!r}; choose from {', '.join(STRATEGIES)}", "strategy")
+        raise InputError(
+            path, f"unknown strategy {spec['strategy']!r}; choose from {', '.join(STRATEGIES)}", "strategy"
+        )
     if spec["best_rule"] not in BEST_RULES:
         raise InputError(path, f"unknown best_rule {spec['best_rule']!r}; choose from {', '.join(BEST_RULES)}",
                          "best_rule")
@@ -381,8 +385,8 @@ def _cmd(args):
     tuner = Tuner(spec)
     out = Path(args.out)
     with OutputLock(out):
-        from .cli import _restart
-        _restart(out, args)
+        if getattr(args, "restart", False):
+            discard(out)
         state, record = tuner.run(progress=not args.quiet, checkpoint=out / "checkpoint")
         points = {"defaults": tuner.z0, "best": np.asarray(record["best"]["z"], np.float32),
                   "last": tuner.last_point(state, record)}

@@ -1,7 +1,4 @@
-"""Shared fixtures: a small two-source arena, its compiled model, and one short rollout.
-
-CI runs the small configuration; ``PHYSARUM_FULL=1`` runs the larger matrix where tests offer one.
-"""
+"""Shared fixtures: a small two-source arena, its compiled model, and one short rollout."""
 import os
 import tempfile
 
@@ -13,7 +10,6 @@ from physarum_jax.batch import run_batch
 from physarum_jax.step import Model
 from physarum_jax.testing import small_kind
 
-FULL = os.environ.get("PHYSARUM_FULL") == "1"
 # The suite's compiled programs go to a cache of its own, not the user's (compile_cache.py).
 os.environ.setdefault("PHYSARUM_JAX_CACHE", tempfile.mkdtemp(prefix="physarum-jax-test-cache-"))
 

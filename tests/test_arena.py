@@ -1,7 +1,7 @@
 """Arena loading: palette, sidecar, and one clear message for every kind of bad input."""
+from PIL import Image
 import numpy as np
 import pytest
-from PIL import Image
 
 from physarum_jax.arena import HABITABLE, OBSTACLE, SOURCE, WALL, classify, load_arena
 from physarum_jax.errors import InputError

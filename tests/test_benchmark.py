@@ -35,7 +35,8 @@ def test_main_writes_json(tmp_path, monkeypatch):
     monkeypatch.setattr(benchmark, "bench_arena", lambda size, agents: real(40, 500))
     monkeypatch.setattr(benchmark, "time_reference", lambda arena, steps: 1000.0)
     out = tmp_path / "bench.json"
-    benchmark.main(["--quick", "--cases", "b", "--json", str(out)])
+    from physarum_jax.cli import build_parser
+    benchmark.run(build_parser().parse_args(["bench", "--quick", "--cases", "b", "--json", str(out)]))
     rows = json.loads(out.read_text())
     from physarum_jax.reference import has_compiler
     seq = "sequential (numba)" if has_compiler() else "sequential (interpreted)"

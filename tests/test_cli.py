@@ -2,11 +2,10 @@
 import json
 from pathlib import Path
 
-
-from physarum_jax.testing import tiny_room
 import pytest
 
 from physarum_jax.cli import main
+from physarum_jax.testing import tiny_room
 
 DATA = Path(__file__).parent / "data"
 
@@ -20,7 +19,10 @@ def tiny_png(tmp_path_factory):
 
 def test_run_writes_outputs_and_metrics(tiny_png, tmp_path, capsys):
     out = tmp_path / "out"
-    assert main(["run", str(tiny_png), "--steps", "200", "--seeds", "2", "--every", "50", "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(["run", str(tiny_png), "--steps", "200", "--seeds", "2", "--every", "50", "--out", str(out), "--quiet"])
+        == 0
+    )
     for f in ("final.png", "montage.png", "run.gif", "metrics.json"):
         assert (out / f).stat().st_size > 0
     rows = json.loads((out / "metrics.json").read_text())
@@ -32,7 +34,10 @@ def test_run_writes_outputs_and_metrics(tiny_png, tmp_path, capsys):
             assert key in r
         assert r["final_population"] <= 700 and r["optimal_length"] > 0
     # rerunning the same command resumes from the finished checkpoint and gives the same metrics
-    assert main(["run", str(tiny_png), "--steps", "200", "--seeds", "2", "--every", "50", "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(["run", str(tiny_png), "--steps", "200", "--seeds", "2", "--every", "50", "--out", str(out), "--quiet"])
+        == 0
+    )
     assert json.loads((out / "metrics.json").read_text()) == rows
 
 
@@ -136,8 +141,8 @@ def test_resume_is_keyed_by_content_and_damage_is_one_line(tiny_png, tmp_path, c
     into a locked folder is refused."""
     import shutil
 
-    import numpy as np
     from PIL import Image
+    import numpy as np
 
     from physarum_jax.io import OutputLock
     d = tmp_path / "arena"

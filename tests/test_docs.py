@@ -2,9 +2,9 @@
 columns, the README's synopsis, the results index, and the repository's own voice."""
 import argparse
 import importlib.util
+from pathlib import Path
 import re
 import subprocess
-from pathlib import Path
 
 import pytest
 

@@ -5,9 +5,9 @@ The default suite runs one figure at full scale with two seeds per engine; the f
 Targets of the full table: population half-life within 5 %, median readout ratio within
 0.01, single-path fraction within 1/8 (docs/fidelity.md)."""
 import json
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 

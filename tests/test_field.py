@@ -82,7 +82,9 @@ def test_obstacle_box_and_cropped_counts_are_exact():
         for _ in range(5):
             occ = jnp.asarray(rng.random((30, 30)) < 0.05)
             full = field.exposed_obstacles(g.obstacle, occ, p.exposure_threshold, 11)
-            want = jnp.where(g.obstacle, jnp.where(full, p.obstacle_exposed, p.obstacle_covered) * p.obstacle_factor, 0.0)
+            want = jnp.where(
+                g.obstacle, jnp.where(full, p.obstacle_exposed, p.obstacle_covered) * p.obstacle_factor, 0.0
+            )
             got = field.obstacle_stimulus(g, occ, p, 1, 11, box)
             assert np.array_equal(np.asarray(got), np.asarray(want))
 
@@ -221,7 +223,15 @@ def test_pad_by_concatenation_equals_numpy_pad(mode):
     rng = np.random.default_rng(3)
     for dtype, fill in ((np.float32, 0), (np.uint32, 2 ** 32 - 1), (np.bool_, False), (np.uint8, 0)):
         x = rng.integers(0, 200, (6, 9)).astype(dtype)
-        for widths in (1, 4, ((2, 0), (0, 3)), ((0, 0), (5, 5)), ((6, 6), (1, 2)), ((0, 0), (0, 0)), ((8, 13), (0, 11))):
+        for widths in (
+            1,
+            4,
+            ((2, 0), (0, 3)),
+            ((0, 0), (5, 5)),
+            ((6, 6), (1, 2)),
+            ((0, 0), (0, 0)),
+            ((8, 13), (0, 11)),
+        ):
             want = (np.pad(x, widths, mode="symmetric") if mode == "symmetric"
                     else np.pad(x, widths, constant_values=fill))
             got = np.asarray(field.pad(jnp.asarray(x), widths, mode, fill))

@@ -1,10 +1,11 @@
 """Generated bad input (hypothesis), in-process: sidecars, .map files and command lines.
 Every case is either accepted or refused with one InputError line: never another
 exception, a traceback, or a file left behind."""
-from physarum_jax.io import tomllib  # tomli on Python 3.10
 from pathlib import Path
 
 import pytest
+
+from physarum_jax.io import tomllib  # tomli on Python 3.10
 
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
@@ -78,9 +79,13 @@ map_lines = st.lists(st.text(alphabet=".@TGSOWx \t", min_size=0, max_size=12), m
 
 
 @FAST
-@given(h=st.one_of(st.integers(-5, 10), st.just(10**13), st.text(max_size=3)),
-       w=st.one_of(st.integers(-5, 12), st.just(10**13), st.text(max_size=3)), rows=map_lines,
-       start=st.tuples(st.integers(-3, 12), st.integers(-3, 12)), goal=st.tuples(st.integers(-3, 12), st.integers(-3, 12)))
+@given(
+    h=st.one_of(st.integers(-5, 10), st.just(10**13), st.text(max_size=3)),
+    w=st.one_of(st.integers(-5, 12), st.just(10**13), st.text(max_size=3)),
+    rows=map_lines,
+    start=st.tuples(st.integers(-3, 12), st.integers(-3, 12)),
+    goal=st.tuples(st.integers(-3, 12), st.integers(-3, 12)),
+)
 def test_fuzzed_maps(tmp_path_factory, h, w, rows, start, goal):
     p = tmp_path_factory.mktemp("maps") / "m.map"
     p.write_text(f"type octile\nheight {h}\nwidth {w}\nmap\n" + "\n".join(rows) + "\n")

@@ -101,7 +101,9 @@ def _scen_sample(name, k):
     return [sc[i] for i in idx]
 
 
-@pytest.mark.parametrize("name", ["arena2", "8room_000", "Berlin_0_512", "maze512-1-0", "maze512-32-9", "random512-10-0"])
+@pytest.mark.parametrize(
+    "name", ["arena2", "8room_000", "Berlin_0_512", "maze512-1-0", "maze512-32-9", "random512-10-0"]
+)
 def test_moving_ai_maps_octile_sample(name):
     free = read_map(BENCH / "movingai" / f"{name}.map")
     for s in _scen_sample(name, 3):

@@ -4,12 +4,12 @@ chunks and resumes are bit-identical, bad input is one line)."""
 import json
 import math
 
+from PIL import Image
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from PIL import Image
 
-from physarum_jax.arena import HABITABLE, SOURCE, WALL, arena_from_masks
+from physarum_jax.arena import HABITABLE, SOURCE, WALL
 from physarum_jax.batch import run_batch
 from physarum_jax.chemotaxis import FLOOR_MARGIN, division_limit, log_field, pull, steady_state
 from physarum_jax.cli import main

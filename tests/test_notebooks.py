@@ -2,9 +2,9 @@
 from pathlib import Path
 
 import jupytext
+from nbclient import NotebookClient
 import nbformat
 import pytest
-from nbclient import NotebookClient
 
 NB = Path(__file__).resolve().parents[1] / "notebooks"
 NAMES = ["path_quality", "seed_reproducibility", "tuning_curves", "study_analysis"]

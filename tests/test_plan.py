@@ -228,7 +228,10 @@ def test_planner_preset_draws_the_map_at_its_auto_scale(tmp_path):
                                               ("--density", "5", "out of range (0, 1]"),
                                               ("--density", "-1", "out of range (0, 1]")])
 def test_map_population_is_checked_before_any_work(tmp_path, capsys, flag, value, msg):
-    for cmd in (["run", str(MAP), "--steps", "10"], ["plan", str(MAP), "--preset", "paper", "--max-steps", "10", "--every", "5"]):
+    for cmd in (
+        ["run", str(MAP), "--steps", "10"],
+        ["plan", str(MAP), "--preset", "paper", "--max-steps", "10", "--every", "5"],
+    ):
         out = tmp_path / cmd[0]
         assert main(cmd + ["--start", "1,11", "--goal", "44,25", flag, value, "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()

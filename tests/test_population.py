@@ -64,14 +64,18 @@ def test_division_window_and_placement():
     moved = jnp.asarray(np.arange(cap) < len(cells))
     passable = jnp.ones(shape, bool)
     seeds = jnp.array([1, 2, 3], jnp.uint32)
-    p2, h2, a2, m2, occ2, lost = _divide(pos, jnp.zeros((2, cap)), alive, moved, _occ(cells, shape), passable, seeds, "scatter")
+    p2, h2, a2, m2, occ2, lost = _divide(
+        pos, jnp.zeros((2, cap)), alive, moved, _occ(cells, shape), passable, seeds, "scatter"
+    )
     a2 = np.asarray(a2)
     assert a2.sum() == len(cells) + 1 and int(lost) == 0
     child = np.asarray(p2)[:, len(cells)]
     assert max(abs(np.floor(child[0]) - 5), abs(np.floor(child[1]) - 5)) == 1   # in the 3x3 ring
     assert np.asarray(occ2).sum() == len(cells) + 1 and not np.asarray(m2)[len(cells)]
     # An agent that did not move this step never divides.
-    _, _, a3, *_ = _divide(pos, jnp.zeros((2, cap)), alive, jnp.zeros(cap, bool), _occ(cells, shape), passable, seeds, "scatter")
+    _, _, a3, *_ = _divide(
+        pos, jnp.zeros((2, cap)), alive, jnp.zeros(cap, bool), _occ(cells, shape), passable, seeds, "scatter"
+    )
     assert np.asarray(a3).sum() == len(cells)
 
 

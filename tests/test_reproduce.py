@@ -1,8 +1,8 @@
 """A tiny smoke version of every figure: the whole pipeline runs and writes its outputs."""
 import json
 
-import pytest
 from PIL import Image
+import pytest
 
 from physarum_jax.reproduce import FIGURES, run_figure
 

@@ -5,7 +5,7 @@ import jax
 import numpy as np
 import pytest
 
-from physarum_jax.arena import HABITABLE, SOURCE, WALL, arena_from_masks
+from physarum_jax.arena import HABITABLE, SOURCE, arena_from_masks
 from physarum_jax.stats import blob, native
 from physarum_jax.stats.geodesic import octile_distances
 from physarum_jax.stats.metrics import ArenaOptimum, frame_summary, network_metrics, path_metrics, series_metrics

@@ -88,7 +88,9 @@ def test_sort_and_scatter_claims_give_identical_runs(small_arena):
     a = run_batch(Model.build(small_arena, claim="sort"), Model.build(small_arena).params(), [1], 100, 50)
     m = Model.build(small_arena, claim="scatter")
     b = run_batch(m, m.params(), [1], 100, 50)
-    assert np.array_equal(a.occ, b.occ) and np.array_equal(np.asarray(a.state.agents.pos), np.asarray(b.state.agents.pos))
+    assert np.array_equal(a.occ, b.occ) and np.array_equal(
+        np.asarray(a.state.agents.pos), np.asarray(b.state.agents.pos)
+    )
 
 
 def test_checkpoint_resume_bit_identical(small_model, tmp_path, jstep):
@@ -434,6 +436,7 @@ def test_a_compacted_run_loads_its_next_bucket_in_the_background(small_arena, mo
     program once, nothing is traced, and the run is the one the cold store gave; run again in
     the same process it loads nothing (compile_cache.remembered)."""
     import threading
+
     from physarum_jax import compile_cache
     monkeypatch.setattr(compile_cache, "executable_dir", lambda: tmp_path / "executables")
     # A capacity and snapshots every 25 steps that no other test uses: programs no other test in

@@ -1,15 +1,14 @@
 """Sweeps: spec validation, tidy output, resume, and identical results on 4 forced CPU devices."""
 import os
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
-
-from physarum_jax.testing import tiny_room
 import pytest
 
 from physarum_jax.errors import InputError
 from physarum_jax.sweep import load_spec, parameter_sets, read_results, run_sweep
+from physarum_jax.testing import tiny_room
 
 SPEC = """
 arena = "tiny.png"

@@ -6,13 +6,12 @@ import json
 import jax
 import jax.numpy as jnp
 import numpy as np
-
-from physarum_jax.testing import tiny_room
 import pytest
 
 from physarum_jax.gradients import record_agents, replay_field
 from physarum_jax.rollout import seed_keys
 from physarum_jax.studies import bootstrap_ci, seed_study, seeds_needed
+from physarum_jax.testing import tiny_room
 from physarum_jax.tune import STRATEGIES, Tuner, compare, load_tune_spec
 
 
@@ -226,20 +225,36 @@ def test_tune_spec_errors(tmp_path):
         load_tune_spec(tmp_path / "s.toml")
 
 
-@pytest.mark.parametrize("line, match", [
-    ("penalty = -5.0", "must be >= 0.0, got -5.0 at penalty"), ("penalty = nan", "must be finite, got nan at penalty"),
-    ("seed = -1", "must be >= 0, got -1 at seed"), ("seed = 1.5", "must be an integer, got 1.5 at seed"),
-    ("seeds = true", "must be an integer, got True at seeds"), ("heldout_seeds = 'x'", "must be an integer, got 'x' at heldout_seeds"),
-    ("sigma = 0", "must be >= 1e-06, got 0.0 at sigma"), ("generations = 0", "must be >= 1, got 0 at generations"),
-    ("strategy = 'adam'", "unknown strategy 'adam'; choose from cma_es, open_es, snes, pgpe, random_search at strategy"),
-    ("strategy = 'open_es'\npopulation_size = 5", "open_es samples antithetic pairs: population_size must be even, got 5 at population_size"),
-    ("population = -3", "must be >= 1, got -3 at population"), ("params = 3", "must be a table { ... }, got 3 at [params]"),
-    ("best_rule = 'worst'", "unknown best_rule 'worst'; choose from pooled, every_arena at best_rule"),
-])
+@pytest.mark.parametrize(
+    "line, match",
+    [
+        ("penalty = -5.0", "must be >= 0.0, got -5.0 at penalty"),
+        ("penalty = nan", "must be finite, got nan at penalty"),
+        ("seed = -1", "must be >= 0, got -1 at seed"),
+        ("seed = 1.5", "must be an integer, got 1.5 at seed"),
+        ("seeds = true", "must be an integer, got True at seeds"),
+        ("heldout_seeds = 'x'", "must be an integer, got 'x' at heldout_seeds"),
+        ("sigma = 0", "must be >= 1e-06, got 0.0 at sigma"),
+        ("generations = 0", "must be >= 1, got 0 at generations"),
+        (
+            "strategy = 'adam'",
+            "unknown strategy 'adam'; choose from cma_es, open_es, snes, pgpe, random_search at strategy",
+        ),
+        (
+            "strategy = 'open_es'\npopulation_size = 5",
+            "open_es samples antithetic pairs: population_size must be even, got 5 at population_size",
+        ),
+        ("population = -3", "must be >= 1, got -3 at population"),
+        ("params = 3", "must be a table { ... }, got 3 at [params]"),
+        ("best_rule = 'worst'", "unknown best_rule 'worst'; choose from pooled, every_arena at best_rule"),
+    ],
+)
 def test_tune_spec_values_are_checked(tmp_path, line, match):
     from physarum_jax.errors import InputError
     tiny_room(tmp_path, population=300, name="x")
-    (tmp_path / "s.toml").write_text(f"arena = 'x.png'\nsteps = 10\n{line}\n[tune]\nsensor_offset = {{ lo = 3, hi = 9 }}\n")
+    (tmp_path / "s.toml").write_text(
+        f"arena = 'x.png'\nsteps = 10\n{line}\n[tune]\nsensor_offset = {{ lo = 3, hi = 9 }}\n"
+    )
     with pytest.raises(InputError) as e:
         load_tune_spec(tmp_path / "s.toml")
     assert str(e.value) == f"{tmp_path / 's.toml'}: {match}"

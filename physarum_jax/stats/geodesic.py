@@ -19,8 +19,8 @@ Coordinates are continuous ``(x, y)``: x along columns, y along rows; the centre
 """
 from __future__ import annotations
 
-import math
 from functools import lru_cache
+import math
 
 import numpy as np
 from scipy import sparse
@@ -427,3 +427,10 @@ class Geodesic:
         s = _scale_for([start, goal])
         length, poly = self.space(s).shortest(np.asarray(start, float) * s, np.asarray(goal, float) * s)
         return length / s, (None if poly is None else poly / s)
+
+
+def reference_octile(arena, i=0, j=1):
+    """Octile optimum (lattice px) between the query cells of sources i and j of an arena drawn
+    coarser than its map (``Arena.reference``): measured on the map, times the scale.  Shared
+    by the host reading (metrics.ArenaOptimum) and the native one (native.make_headline)."""
+    return arena.scale * octile_length(arena.reference, arena.query[i], arena.query[j])

@@ -16,7 +16,7 @@ from scipy.spatial.distance import directed_hausdorff
 
 from . import optimum_store
 from .blob import band_width, blob_mask, components, loops, skeleton_length, source_components
-from .geodesic import Geodesic, octile_length, octile_path
+from .geodesic import Geodesic, octile_length, octile_path, reference_octile
 from .thresholds import BRANCH_MIN_AREA, CONVERGED_TOL, MAX_COVER, MAX_SPREAD, SINGLE_PATH_RADIUS, THIN_WIDTH
 
 
@@ -73,13 +73,6 @@ class ArenaOptimum:
             for b in range(a + 1, n):
                 d[a, b] = self.pair(which[a], which[b])[0]
         return float(minimum_spanning_tree(d).sum())
-
-
-def reference_octile(arena, i=0, j=1):
-    """Octile optimum (lattice px) between the query cells of sources i and j of an arena drawn
-    coarser than its map (``Arena.reference``): measured on the map, times the scale.  Shared
-    by the host reading and the native one (native.make_headline)."""
-    return arena.scale * octile_length(arena.reference, arena.query[i], arena.query[j])
 
 
 def _densify(poly, step=0.5):
@@ -257,11 +250,21 @@ def series_metrics(frames, times, opt: ArenaOptimum, pair=(0, 1), closing=3) -> 
         if np.all(np.abs(ratio[k:] - ratio[k]) < CONVERGED_TOL * ratio[k]):
             conv = k
     ro = int(np.flatnonzero(found)[-1]) if found.any() else None
-    return {"single_path_step": single_step,
-            "converged_step": int(times[conv]) if conv is not None else None,
-            "readout_step": None if ro is None else int(times[ro]), "readout_index": ro,
-            "series": {"t": [int(t) for t in times], "path_found": found.tolist(), "connected": [r["connected"] for r in rows],
-                       "width": [r["width"] for r in rows], "spread": [r["spread"] for r in rows],
-                       "cover": [r["cover"] for r in rows],
-                       "single_path": single.tolist(), "n_loops": [r["n_loops"] for r in rows],
-                       "octile_ratio": ratio.tolist(), "population": [r["population"] for r in rows]}}
+    return {
+        "single_path_step": single_step,
+        "converged_step": int(times[conv]) if conv is not None else None,
+        "readout_step": None if ro is None else int(times[ro]),
+        "readout_index": ro,
+        "series": {
+            "t": [int(t) for t in times],
+            "path_found": found.tolist(),
+            "connected": [r["connected"] for r in rows],
+            "width": [r["width"] for r in rows],
+            "spread": [r["spread"] for r in rows],
+            "cover": [r["cover"] for r in rows],
+            "single_path": single.tolist(),
+            "n_loops": [r["n_loops"] for r in rows],
+            "octile_ratio": ratio.tolist(),
+            "population": [r["population"] for r in rows],
+        },
+    }

@@ -14,6 +14,7 @@ from jax import lax
 import jax.numpy as jnp
 import numpy as np
 
+from .geodesic import reference_octile
 from .thresholds import MAX_COVER, MAX_SPREAD, THIN_WIDTH
 
 INF = jnp.float32(jnp.inf)
@@ -136,10 +137,11 @@ def make_headline(arena, pair=(0, 1), thin_width=None, max_spread=None, max_cove
     a, b = (int(pts[k][1]) * w + int(pts[k][0]) for k in pair)
     free = fs | (src > 0)
     if arena.reference is not None:   # coarser than its map: the optimum is the map's, as on the host
-        from .metrics import reference_octile   # here: metrics imports blob, which imports this module
         opt = jnp.float32(reference_octile(arena, *pair))
     else:
-        opt = jax.jit(lambda: octile_field(free, jnp.zeros(free.size, bool).at[a].set(True).reshape(free.shape)).reshape(-1)[b])()
+        opt = jax.jit(
+            lambda: octile_field(free, jnp.zeros(free.size, bool).at[a].set(True).reshape(free.shape)).reshape(-1)[b]
+        )()
     tw = jnp.float32(THIN_WIDTH if thin_width is None else thin_width)
     ms = jnp.float32(MAX_SPREAD if max_spread is None else max_spread)
     mc = jnp.float32(MAX_COVER if max_cover is None else max_cover)
