@@ -5,7 +5,7 @@ batch / devices vmapped runs per device; with a single run beside them.
     python experiments/batch_groups.py [--batch 8] [--repeats 8] [--out FILE.json]
 
 The benchmark's case (c) arena (200x200, 24,000 agents), 100 steps per repeat, every
-mechanism on (physarum_jax.benchmark.prepare_case).  The three take turns in each round, the
+mechanism on (physarum_jax.studies.benchmark.prepare_case).  The three take turns in each round, the
 order reversed every other round, so the machine's drift falls on all of them alike.  Run it
 through the CLI's device split: ``--host-devices`` is set here to the core count, as
 ``physarum-jax`` does.
@@ -17,7 +17,7 @@ import json
 import os
 import statistics
 
-from physarum_jax.cli import host_devices
+from physarum_jax.cli.main import host_devices
 
 
 def main(argv=None):
@@ -29,8 +29,8 @@ def main(argv=None):
     host_devices()
     import jax
 
-    from physarum_jax.benchmark import bench_arena, prepare_case
-    from physarum_jax.manifest import environment
+    from physarum_jax.runs.manifest import environment
+    from physarum_jax.studies.benchmark import bench_arena, prepare_case
     arena = bench_arena(200, 24000)
     ndev = jax.device_count()
     cases = {"groups": prepare_case(arena, args.batch, "scatter", 100),

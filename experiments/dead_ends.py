@@ -37,7 +37,7 @@ MARGIN = 8        # wall px round the arena
 
 def tee(width, length):
     """(kind codes, branch box (y0, y1, x0, x1)) of the T arena."""
-    from physarum_jax.arena import HABITABLE, SOURCE, WALL
+    from physarum_jax.model.arena import HABITABLE, SOURCE, WALL
     h, w = 2 * MARGIN + width + length + 4, max(10 * width, 8 * length // 3)
     k = np.full((h, w), WALL, np.uint8)
     top = MARGIN + 4
@@ -67,7 +67,7 @@ def speed(t, depth, length):
 
 
 def reach_table(spec, scale, speed_px):
-    from physarum_jax.movingai import read_map
+    from physarum_jax.planner.movingai import read_map
     from physarum_jax.stats.geodesic import route_reach
     from planner import sample_queries  # the sibling script (run as python experiments/...)
     name, k, seed = spec.split(":")
@@ -115,11 +115,11 @@ def main(argv=None):
             Path(args.out).write_text(json.dumps({"command": vars(args), "queries": rows}, indent=1))
         return rows
 
-    from physarum_jax.arena import arena_from_masks
-    from physarum_jax.batch import run_batch
-    from physarum_jax.plan import PRESETS, preset_params, preset_static
+    from physarum_jax.model.arena import arena_from_masks
+    from physarum_jax.model.step import Model
+    from physarum_jax.planner.plan import PRESETS, preset_params, preset_static
+    from physarum_jax.runs.batch import run_batch
     from physarum_jax.stats.metrics import ArenaOptimum, frame_summary
-    from physarum_jax.step import Model
     preset = PRESETS[args.preset]
     params = {**preset_params(preset, "shrink"),   # a dead end of the shrinking blob
               **{k: float(v) for k, v in (p.split("=", 1) for p in args.param)}}
@@ -145,7 +145,7 @@ def main(argv=None):
                      "branch_agents": branch[s].astype(int).tolist(), "tip_depth": depth[s].astype(int).tolist()})
     if args.pictures:
         from physarum_jax.io import save_image
-        from physarum_jax.viz import frame_rgb, label, montage
+        from physarum_jax.runs.viz import frame_rgb, label, montage
         idx = np.linspace(0, len(res.t) - 1, 8).round().astype(int)
         save_image(args.pictures, montage([label(frame_rgb(kind, res.occ[0, i]),
                                                  f"t={int(res.t[i])} tip {int(depth[0, i])} px") for i in idx], 4))

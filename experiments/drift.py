@@ -4,7 +4,7 @@
         [--variants seq,par] [--every-frac 0.025] [--out docs/results/drift.json]
 
 Each variant runs the same seeds on each arena: the figure arenas at their figure's length,
-generated arenas (``gen:KIND:SEED``, physarum_jax.generate) and Moving AI maps
+generated arenas (``gen:KIND:SEED``, physarum_jax.planner.generate) and Moving AI maps
 (``map:NAME``, from benchmarks/movingai, with the query of ``MAP_QUERIES``) for
 ``--gen-steps``.  Variants:
 
@@ -35,9 +35,9 @@ MAP_QUERIES = {"arena2": ((238, 56), (159, 124))}
 
 def load(name):
     """(arena, steps, pair, after, wall_depth) for an arena name."""
-    from physarum_jax.arena import load_arena
-    from physarum_jax.generate import generated_arena
-    from physarum_jax.movingai import map_arena
+    from physarum_jax.model.arena import load_arena
+    from physarum_jax.planner.generate import generated_arena
+    from physarum_jax.planner.movingai import map_arena
     if name.startswith("gen:"):
         _, kind, seed = name.split(":")
         return generated_arena(kind, int(seed)), None, (0, 1), 0, 1
@@ -45,7 +45,7 @@ def load(name):
         m = name[4:]
         s, g = MAP_QUERIES[m]
         return map_arena(BENCH / f"{m}.map", s, g), None, (0, 1), 0, 1
-    from physarum_jax.reproduce import FIGURES, arena_path
+    from physarum_jax.studies.reproduce import FIGURES, arena_path
     fig = FIGURES[name]
     return load_arena(arena_path(fig.arena)), fig.steps, fig.pair, fig.after, fig.wall_depth
 
@@ -57,9 +57,9 @@ def parse_variant(text):
 
 
 def run_variant(name, variant, seeds, steps, every, workers):
-    from physarum_jax.batch import run_batch
-    from physarum_jax.reference import run_sequential
-    from physarum_jax.step import Model
+    from physarum_jax.model.step import Model
+    from physarum_jax.runs.batch import run_batch
+    from physarum_jax.runs.reference import run_sequential
     arena, _, _, _, wd = load(name)
     kind, opts = parse_variant(variant)
     if kind == "seq":
@@ -75,8 +75,8 @@ def run_variant(name, variant, seeds, steps, every, workers):
 def summarise(res, arena, pair, after):
     import numpy as np
 
-    from physarum_jax.report import seed_metrics
     from physarum_jax.stats.metrics import ArenaOptimum
+    from physarum_jax.stats.report import seed_metrics
     pop = res.population.mean(0)
     t = res.t
     q = {f"pop_{p}": float(pop[int(round(p / 100 * (len(t) - 1)))]) for p in (25, 50, 75, 100)}
@@ -130,7 +130,7 @@ def main(argv=None):
     ap.add_argument("--out", default="docs/results/drift.json")
     a = ap.parse_args(argv)
     from physarum_jax.io import write_json
-    from physarum_jax.report import json_safe
+    from physarum_jax.stats.report import json_safe
     results = []
     out = Path(a.out)
     if out.exists():   # resume: keep what was done

@@ -11,11 +11,11 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from physarum_jax.arena import load_arena
-from physarum_jax.batch import run_batch
-from physarum_jax.reproduce import arena_path
+from physarum_jax.model.arena import load_arena
+from physarum_jax.model.step import Model
+from physarum_jax.runs.batch import run_batch
 from physarum_jax.stats.metrics import ArenaOptimum, path_metrics
-from physarum_jax.step import Model
+from physarum_jax.studies.reproduce import arena_path
 
 
 def main():

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from physarum_jax.movingai import read_map, read_scen
+from physarum_jax.planner.movingai import read_map, read_scen
 from physarum_jax.stats.geodesic import FreeSpace, octile_distances
 
 

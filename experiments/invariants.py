@@ -24,11 +24,11 @@ import time
 
 import numpy as np
 
-from physarum_jax.arena import load_arena
-from physarum_jax.batch import run_batch
 from physarum_jax.io import write_atomic
-from physarum_jax.reproduce import FIGURES, arena_path
-from physarum_jax.step import Model
+from physarum_jax.model.arena import load_arena
+from physarum_jax.model.step import Model
+from physarum_jax.runs.batch import run_batch
+from physarum_jax.studies.reproduce import FIGURES, arena_path
 from physarum_jax.testing import invariant_violations, state_field
 
 

@@ -34,7 +34,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-    from physarum_jax.cli import host_devices
+    from physarum_jax.cli.main import host_devices
     host_devices()   # one XLA:CPU device per core, as plan runs its batches
 MAPS = ("arena2", "Berlin_0_512", "maze512-32-9", "8room_000", "random512-10-0", "random512-20-0", "AR0500SR")
 
@@ -77,9 +77,9 @@ def anyangle_check(name, free, queries):
 
 def run_map(name, args, cfg):
     from physarum_jax.io import write_json
-    from physarum_jax.movingai import auto_scale, read_map
-    from physarum_jax.plan import draw_plans, grow_arenas, query_arenas, run_plans, sample_scenarios
-    from physarum_jax.report import json_safe
+    from physarum_jax.planner.movingai import auto_scale, read_map
+    from physarum_jax.planner.plan import draw_plans, grow_arenas, query_arenas, run_plans, sample_scenarios
+    from physarum_jax.stats.report import json_safe
     path, scen = map_files(name)
     free = read_map(path)
     queries = sample_scenarios(scen, args.scenarios, args.sample_seed, args.min_optimum)
@@ -170,7 +170,7 @@ def main(argv=None):
     ap.add_argument("--out", default=str(ROOT / "results" / "plan_benchmark"))
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
-    from physarum_jax.plan import resolve
+    from physarum_jax.planner.plan import resolve
     cfg = resolve(args.preset, args.mode, params={k: float(v) for k, v in (p.split("=", 1) for p in args.param)})
     Path(args.out).mkdir(parents=True, exist_ok=True)
     table = []

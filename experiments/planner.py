@@ -6,7 +6,7 @@
 
 Arena specs:
 
-- ``gen:KIND:SEED[:HxW]``: a generated arena (physarum_jax.generate; 160x240 px unless HxW), its
+- ``gen:KIND:SEED[:HxW]``: a generated arena (physarum_jax.planner.generate; 160x240 px unless HxW), its
   own two sources;
 - ``fig:NAME``: a figure arena of the paper (its first two sources);
 - ``map:NAME:K:SEED``: K scenarios of benchmarks/movingai/NAME.map.scen with
@@ -40,7 +40,7 @@ BENCH = ROOT / "benchmarks" / "movingai"
 
 def arena_batches(spec, scale, source_radius, islands="auto", exposure_min_width=0.0):
     """[(label, arenas, queries)] for one arena spec (one compiled geometry each)."""
-    from physarum_jax.plan import Query, query_arenas
+    from physarum_jax.planner.plan import Query, query_arenas
 
     def on_map(path, queries):   # a .map's queries, drawn at the (resolved) scale and islands
         return [(spec, query_arenas(path, queries, source_radius, scale=_scale(scale, path), islands=islands,
@@ -48,20 +48,20 @@ def arena_batches(spec, scale, source_radius, islands="auto", exposure_min_width
 
     kind, _, rest = spec.partition(":")
     if kind == "gen":
-        from physarum_jax.generate import generated_arena
+        from physarum_jax.planner.generate import generated_arena
         g, seed, *more = rest.split(":")
         shape = tuple(int(v) for v in more[0].split("x")) if more else (160, 240)
         arenas = [generated_arena(g, int(seed), shape)]
     elif kind == "fig":
-        from physarum_jax.arena import load_arena
-        from physarum_jax.reproduce import FIGURES, arena_path
+        from physarum_jax.model.arena import load_arena
+        from physarum_jax.studies.reproduce import FIGURES, arena_path
         arenas = [load_arena(arena_path(FIGURES[rest].arena))]
     elif kind == "genmap":
         g, seed, d, *more = rest.split(":")
         shape = tuple(int(v) for v in more[0].split("x")) if more else (160, 240)
         path, query = _generated_map(g, int(seed), int(d), shape)
         if len(more) > 1:
-            from physarum_jax.movingai import read_map
+            from physarum_jax.planner.movingai import read_map
             queries = sample_map_queries(read_map(path), int(more[1].lstrip("q")), int(seed))
         else:
             queries = [query]
@@ -72,7 +72,7 @@ def arena_batches(spec, scale, source_radius, islands="auto", exposure_min_width
     else:
         raise SystemExit(f"planner: unknown arena spec {spec!r}")
     if islands == "exposure":   # as plan reads a PNG: wall islands as exposure obstacles ("auto": wall at scale 1)
-        from physarum_jax.arena import wall_islands_as_obstacles
+        from physarum_jax.model.arena import wall_islands_as_obstacles
         arenas = [wall_islands_as_obstacles(a) for a in arenas]
     pts = [np.floor(a.source_points()[:2]).astype(int) for a in arenas]
     return [(spec, arenas, [Query(tuple(p[0].tolist()), tuple(p[1].tolist())) for p in pts])]
@@ -81,7 +81,7 @@ def arena_batches(spec, scale, source_radius, islands="auto", exposure_min_width
 def sample_queries(name, k, seed):
     """(map path, K Queries) of ``NAME.map.scen`` among the rows with optimal length >= 100,
     sampled with numpy's default_rng(seed) (plan.sample_scenarios, as ``plan --sample``)."""
-    from physarum_jax.plan import sample_scenarios
+    from physarum_jax.planner.plan import sample_scenarios
     return BENCH / f"{name}.map", sample_scenarios(BENCH / f"{name}.map.scen", k, seed, 100)
 
 
@@ -92,7 +92,7 @@ def sample_map_queries(free, k, seed, min_optimal=100, tol=2.0):
     queries per 4-cell bucket of optimal length, so lengths are near uniform; we keep those
     >= 100 as for the benchmark's own).  numpy's default_rng(seed); starts whose furthest
     cell is nearer than ``min_optimal`` are drawn again."""
-    from physarum_jax.plan import Query
+    from physarum_jax.planner.plan import Query
     from physarum_jax.stats.geodesic import octile_distances
     rng = np.random.default_rng(seed)
     ys, xs = np.nonzero(free)
@@ -116,7 +116,7 @@ def sample_map_queries(free, k, seed, min_optimal=100, tol=2.0):
 
 
 def _scale(scale, path):
-    from physarum_jax.movingai import auto_scale, parse_scale, read_map
+    from physarum_jax.planner.movingai import auto_scale, parse_scale, read_map
     scale = parse_scale(scale)
     return auto_scale(read_map(path)) if scale == "auto" else scale
 
@@ -125,9 +125,9 @@ def _generated_map(kind, seed, d, shape=(160, 240), folder=ROOT / "results" / "p
     """Write ``genmap`` KIND:SEED:D[:HxW] as a .map file; returns (path, Query)."""
     from scipy import ndimage
 
-    from physarum_jax.arena import HABITABLE, SOURCE
-    from physarum_jax.generate import generate
-    from physarum_jax.plan import Query
+    from physarum_jax.model.arena import HABITABLE, SOURCE
+    from physarum_jax.planner.generate import generate
+    from physarum_jax.planner.plan import Query
     k = generate(kind, seed, shape)
     h, w = k.shape[0] // d, k.shape[1] // d
     free = np.isin(k, (HABITABLE, SOURCE))[:h * d, :w * d].reshape(h, d, w, d).mean((1, 3)) > 0.5
@@ -150,7 +150,7 @@ def _generated_map(kind, seed, d, shape=(160, 240), folder=ROOT / "results" / "p
 
 
 def evaluate(spec, args, params, static):
-    from physarum_jax.plan import grow_arenas, run_plans
+    from physarum_jax.planner.plan import grow_arenas, run_plans
     out = []
     for label, arenas, queries in arena_batches(spec, args.scale, args.source_radius, args.islands,
                                                  args.exposure_min_width):
@@ -211,8 +211,8 @@ def _pictures(folder, label, arenas, rows, res, conv, n_panels=8):
     step, population and reading (path found / ratio), to look at before believing a ratio.
     The readings are the convergence rule's own (``conv.rows``), not read again."""
     from physarum_jax.io import save_image
-    from physarum_jax.viz import frame_rgb, montage, upscale
-    from physarum_jax.viz import label as title
+    from physarum_jax.runs.viz import frame_rgb, montage, upscale
+    from physarum_jax.runs.viz import label as title
     folder.mkdir(parents=True, exist_ok=True)
     for b, r in enumerate(rows):
         a = arenas[r["query"]]
@@ -316,7 +316,7 @@ def main(argv=None):
         return None
     if not args.arenas:
         ap.error("--arenas is required")
-    from physarum_jax.plan import resolve
+    from physarum_jax.planner.plan import resolve
     cfg = resolve(args.preset, args.mode, args.scale, args.islands,
                   {k: float(v) for k, v in (p.split("=", 1) for p in args.param)},
                   occlusion_samples=args.occlusion, occluders=args.occluders)

@@ -1,12 +1,12 @@
 """Where a step's time goes: each stage of ``step`` timed alone, on the benchmark's arenas.
 
     python experiments/stages.py [--cases a,c] [--warm 200] [--repeats 30] [--out FILE.json]
-    python experiments/stages.py --motor-against OTHER/physarum_jax/motion.py [--cases a,c] [--repeats 60]
-    python experiments/stages.py --step-against population=OTHER/physarum_jax/population.py [--cases a,c]
+    python experiments/stages.py --motor-against OTHER/physarum_jax/model/motion.py [--cases a,c] [--repeats 60]
+    python experiments/stages.py --step-against population=OTHER/physarum_jax/model/population.py [--cases a,c]
 
 Case (a): one run, 416x416, 70,000 agents; case (b): one run, 200x200, 24,000 agents (what
 each CPU device runs in turn in a batch as run_batch runs it); case (c): a vmapped batch of 8
-on 200x200 with 24,000 agents each (physarum_jax.benchmark's arenas).  The state is taken after ``--warm``
+on 200x200 with 24,000 agents each (physarum_jax.studies.benchmark's arenas).  The state is taken after ``--warm``
 steps of the real model, so the blob is as the benchmark's repeats see it.  Each stage is then
 jitted on its own, with the inputs the step gives it at that state, and timed as the minimum
 over ``--repeats`` calls (each call blocks until done): project, motor (its claim rounds
@@ -38,11 +38,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from physarum_jax import field, motion, population, sensing
-from physarum_jax.batch import stack_params, state_axes
-from physarum_jax.benchmark import bench_arena
-from physarum_jax.rng import draws
-from physarum_jax.rollout import seed_keys
-from physarum_jax.step import Model, fusion_boundary, see_through
+from physarum_jax.model.rng import draws
+from physarum_jax.model.step import Model, fusion_boundary, see_through
+from physarum_jax.runs.batch import stack_params, state_axes
+from physarum_jax.runs.rollout import seed_keys
+from physarum_jax.studies.benchmark import bench_arena
 
 CASES = {"a": (416, 70000, 1), "b": (200, 24000, 1), "c": (200, 24000, 8)}
 
@@ -160,7 +160,7 @@ def _load(name, path):
     """``path`` (another version of one of this package's modules) loaded beside it, with this
     package's other modules."""
     import importlib.util
-    spec = importlib.util.spec_from_file_location(f"physarum_jax._{name}_other", path)
+    spec = importlib.util.spec_from_file_location(f"physarum_jax.model._{name}_other", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -205,7 +205,7 @@ def motor_against(case, other, warm, repeats):
 def step_against(case, name, other, warm, repeats):
     """This checkout's whole step against one whose stage module ``name`` is ``other``."""
     from physarum_jax import step as step_module
-    from physarum_jax.rollout import make_advance
+    from physarum_jax.runs.rollout import make_advance
     theirs = _load(name, other)
     model, sax, state, run_keys = setup(case)
     ours = getattr(step_module, name)
@@ -241,7 +241,7 @@ def main(argv=None):
     ap.add_argument("--motor-against", metavar="FILE", help="another version's motion.py (see above)")
     ap.add_argument("--step-against", metavar="NAME=FILE", help="another version of a stage module (see above)")
     args = ap.parse_args(argv)
-    from physarum_jax.manifest import environment
+    from physarum_jax.runs.manifest import environment
     env = environment()
     rows = []
     for case in args.cases.split(","):

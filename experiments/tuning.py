@@ -5,7 +5,7 @@
         [--test-seed 100] [--pool] [--best-rule pooled|every_arena] [--space NAME=LO:HI ...]
         [--out results/tuning.json]
 
-For each training arena (a figure's name, or ``gen:KIND:SEED`` from physarum_jax.generate,
+For each training arena (a figure's name, or ``gen:KIND:SEED`` from physarum_jax.planner.generate,
 written to a PNG beside the output), the same tuning spec runs with ``--strategy`` and with
 ``random_search``, on the same budget of runs. Both are then compared on the same held-out
 seeds: the strategy's best against the defaults, and against random search's best, by paired
@@ -32,7 +32,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-    from physarum_jax.cli import host_devices
+    from physarum_jax.cli.main import host_devices
     host_devices()   # one XLA:CPU device per core, as the CLI does, so each generation's batch fills the cores
 
 SPEC = """arena = {arena}
@@ -55,7 +55,7 @@ SPACE = ("sensor_offset=3:15", "rotation_angle=15:75")
 def space_lines(items):
     """The spec's [tune] lines for ``NAME=LO:HI`` items (each starts at its default: the spec
     loader fills in ``init`` and checks the name and the range)."""
-    from physarum_jax.params import PAPER_DEFAULTS
+    from physarum_jax.model.params import PAPER_DEFAULTS
     lines = []
     for item in items:
         name, _, rng = item.partition("=")
@@ -72,13 +72,13 @@ def space_lines(items):
 
 def arena_file(name, folder):
     """The PNG of a figure arena or of a generated one (written into ``folder``)."""
-    from physarum_jax.reproduce import arena_path
+    from physarum_jax.studies.reproduce import arena_path
     if not name.startswith("gen:"):
         return arena_path(name)
     from PIL import Image
 
-    from physarum_jax.arena import HABITABLE, OBSTACLE, SOURCE, WALL
-    from physarum_jax.generate import generate
+    from physarum_jax.model.arena import HABITABLE, OBSTACLE, SOURCE, WALL
+    from physarum_jax.planner.generate import generate
     _, kind, seed = name.split(":")
     k = generate(kind, int(seed))
     grey = np.zeros(k.shape, np.uint8)
@@ -94,7 +94,7 @@ def arena_file(name, folder):
 def look(arena, finals, path, seeds=4):
     """The final blobs of the first ``seeds`` held-out seeds, one row per labelled point."""
     from physarum_jax.io import save_image
-    from physarum_jax.viz import frame_rgb, label, montage, upscale
+    from physarum_jax.runs.viz import frame_rgb, label, montage, upscale
     scale = max(1, 240 // max(arena.kind.shape))
     panels = [label(upscale(frame_rgb(arena.kind, occ), scale), f"{name} seed {i}")
               for name, occs in finals.items() for i, occ in enumerate(occs[:seeds])]
@@ -103,14 +103,14 @@ def look(arena, finals, path, seeds=4):
 
 def tune_one(spec_path):
     """Tune one spec, checkpointing every generation beside it (an interrupted run resumes)."""
-    from physarum_jax.tune import Tuner, load_tune_spec
+    from physarum_jax.studies.tune import Tuner, load_tune_spec
     t = Tuner(load_tune_spec(spec_path))
     state, record = t.run(progress=True, checkpoint=spec_path.with_suffix(".checkpoint"))
     return t, state, record
 
 
 def main(argv=None):
-    from physarum_jax.tune import BEST_RULES
+    from physarum_jax.studies.tune import BEST_RULES
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--arenas", default="fig1")
     ap.add_argument("--strategy", default="cma_es")
@@ -126,7 +126,7 @@ def main(argv=None):
     ap.add_argument("--space", nargs="+", default=list(SPACE), metavar="NAME=LO:HI",
                     help="the parameters tuned, each from its default within [LO, HI]")
     ap.add_argument("--best-rule", choices=BEST_RULES, default="pooled",
-                    help="the tuning spec's best_rule (physarum_jax.tune): with every_arena a pooled best "
+                    help="the tuning spec's best_rule (physarum_jax.studies.tune): with every_arena a pooled best "
                          "must also be no worse than the defaults on each training arena")
     ap.add_argument("--retest", metavar="FILE",
                     help="tune nothing: run each row of FILE (this script's output) on gen:KIND:TEST "
@@ -134,9 +134,9 @@ def main(argv=None):
     ap.add_argument("--out", default="results/tuning.json")
     a = ap.parse_args(argv)
     from physarum_jax.io import write_json
-    from physarum_jax.report import json_safe
-    from physarum_jax.studies import t_interval
-    from physarum_jax.tune import compare
+    from physarum_jax.stats.report import json_safe
+    from physarum_jax.studies.tune import compare
+    from physarum_jax.studies.variability import t_interval
     out = Path(a.out)
     work = out.parent / (out.stem + "_arenas")
     work.mkdir(parents=True, exist_ok=True)
@@ -164,7 +164,7 @@ def main(argv=None):
         tests = [f"gen:{n.split(':')[1]}:{a.test_seed}" for n in arenas if n.startswith("gen:")]
         if not tests:
             return None
-        from physarum_jax.tune import Tuner, load_tune_spec
+        from physarum_jax.studies.tune import Tuner, load_tune_spec
         tt = Tuner(load_tune_spec(spec_file(work / f"{tag}_test.toml", tests, a.strategy)))
         finals = {}
         th = tt.heldout({"defaults": tt.z0, "best": best_of(tt)}, finals)

@@ -15,7 +15,7 @@
 # # Path quality across a parameter sweep
 #
 # A grid over sensor offset and rotation angle on the Fig. 1 arena, several seeds each, run as
-# vmapped batches by `physarum_jax.sweep`.  We look at the distribution of `length_ratio`
+# vmapped batches by `physarum_jax.studies.sweep`.  We look at the distribution of `length_ratio`
 # (blob path / Euclidean geodesic optimum), success rates, a heatmap over the two parameters,
 # and example final frames.  Set `PHYSARUM_SMOKE=1` for a tiny, fast version (CI does).
 
@@ -27,8 +27,7 @@ from _common import SMOKE, arena_path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from physarum_jax.results import load
-from physarum_jax.sweep import read_results, run_sweep
+from physarum_jax.studies import load, read_results, run_sweep
 
 work = Path(tempfile.mkdtemp())
 offsets = [5.0, 7.0] if SMOKE else [5.0, 7.0, 9.0]
@@ -84,10 +83,8 @@ print("finite ratios:", np.isfinite(r).sum(), "of", r.size, "min", np.nanmin(r) 
 # ## Example final frames (paper defaults vs the first grid point)
 
 # %%
-from physarum_jax import viz
-from physarum_jax.arena import load_arena
-from physarum_jax.batch import run_batch
-from physarum_jax.step import Model
+from physarum_jax import Model, load_arena, run_batch
+from physarum_jax.runs import viz
 
 arena = load_arena(arena_path())
 model = Model.build(arena)

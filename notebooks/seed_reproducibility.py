@@ -23,11 +23,8 @@ from _common import SMOKE, arena_path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from physarum_jax.arena import load_arena
-from physarum_jax.batch import run_batch
-from physarum_jax.report import seed_metrics
-from physarum_jax.stats.metrics import ArenaOptimum
-from physarum_jax.step import Model
+from physarum_jax import ArenaOptimum, Model, load_arena, run_batch
+from physarum_jax.stats import seed_metrics
 from physarum_jax.studies import bootstrap_ci, seeds_needed
 
 arena = load_arena(arena_path())

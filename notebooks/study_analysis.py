@@ -15,7 +15,7 @@
 # # A study with pandas: populations, path quality against a parameter, convergence, the planner
 #
 # The outputs of `physarum-jax run`, `sweep` and `plan` load as DataFrames
-# (`physarum_jax.results.load`, `load_series`; the columns are listed in docs/outputs.md).
+# (`physarum_jax.studies.results.load`, `load_series`; the columns are listed in docs/outputs.md).
 # On the Fig. 1 arena (24,000 agents) we sweep the sensor offset over several seeds and look at
 #
 # 1. the population against time per parameter set, with bands across seeds;
@@ -38,9 +38,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from physarum_jax.cli import main as cli
-from physarum_jax.results import load, load_series
-from physarum_jax.studies import t_interval
+from physarum_jax.cli.main import main as cli
+from physarum_jax.studies import load, load_series, t_interval
 
 work = Path(tempfile.mkdtemp())
 arena = arena_path()

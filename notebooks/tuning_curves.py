@@ -32,7 +32,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from physarum_jax.tune import Tuner, compare, load_tune_spec
+from physarum_jax.studies import Tuner, compare, load_tune_spec
 
 work = Path(tempfile.mkdtemp())
 gens, size, steps, held, restarts = (2, 4, 60, 2, 1) if SMOKE else (4, 4, 3000, 8, 2)

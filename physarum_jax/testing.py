@@ -9,8 +9,8 @@ from pathlib import Path
 from PIL import Image
 import numpy as np
 
-from .arena import HABITABLE, SOURCE, WALL
-from .state import Agents
+from .model.arena import HABITABLE, SOURCE, WALL
+from .model.state import Agents
 
 # Grey levels of the PNG palette (arena.classify): habitable, wall, source.
 GREY_HABITABLE, GREY_WALL, GREY_SOURCE = 0, 100, 255
@@ -94,7 +94,7 @@ def state_field(state, name):
 def two_source_arena(h=60, w=100):
     """A walled 60 x 100 room with two 3 x 3 sources on its middle row, centres 79 px apart
     (the band tests of the statistics and the tuning objective)."""
-    from .arena import arena_from_masks
+    from .model.arena import arena_from_masks
     k = np.full((h, w), HABITABLE, np.uint8)
     k[:2, :] = k[-2:, :] = WALL
     k[:, :2] = k[:, -2:] = WALL

@@ -5,9 +5,9 @@ import tempfile
 import jax
 import pytest
 
-from physarum_jax.arena import arena_from_masks
-from physarum_jax.batch import run_batch
-from physarum_jax.step import Model
+from physarum_jax.model.arena import arena_from_masks
+from physarum_jax.model.step import Model
+from physarum_jax.runs.batch import run_batch
 from physarum_jax.testing import small_kind
 
 # The suite's compiled programs go to a cache of its own, not the user's (compile_cache.py).

@@ -3,8 +3,8 @@ from PIL import Image
 import numpy as np
 import pytest
 
-from physarum_jax.arena import HABITABLE, OBSTACLE, SOURCE, WALL, classify, load_arena
 from physarum_jax.errors import InputError
+from physarum_jax.model.arena import HABITABLE, OBSTACLE, SOURCE, WALL, classify, load_arena
 
 
 def write_png(path, grey):
@@ -134,8 +134,8 @@ def test_other_formats_named_png_and_huge_headers_are_refused(tmp_path):
 
     from PIL import Image
 
-    from physarum_jax.arena import load_arena
     from physarum_jax.errors import InputError
+    from physarum_jax.model.arena import load_arena
     g = np.zeros((30, 40), np.uint8)
     g[5, 5] = g[20, 30] = 255
     for fmt in ("JPEG", "BMP", "GIF"):
@@ -157,7 +157,7 @@ def test_other_formats_named_png_and_huge_headers_are_refused(tmp_path):
 def test_window_room_is_the_widest_window_a_corridor_holds(width):
     """A straight corridor ``width`` px wide: a 9x9 window on it holds 9 * min(width, 9) px,
     whatever the walls outside it; an open arena holds the whole window."""
-    from physarum_jax.arena import arena_from_masks
+    from physarum_jax.model.arena import arena_from_masks
     kind = np.full((40, 60), WALL, np.uint8)
     kind[10:10 + width, 3:57] = HABITABLE
     kind[10, 3] = kind[10, 56] = SOURCE

@@ -1,7 +1,7 @@
 """The benchmark harness on a tiny case: every field the docs' tables and JSON promise."""
 import json
 
-from physarum_jax import benchmark
+from physarum_jax.studies import benchmark
 
 
 def test_time_cases_reports_each_case(tmp_path, monkeypatch):
@@ -35,10 +35,10 @@ def test_main_writes_json(tmp_path, monkeypatch):
     monkeypatch.setattr(benchmark, "bench_arena", lambda size, agents: real(40, 500))
     monkeypatch.setattr(benchmark, "time_reference", lambda arena, steps: 1000.0)
     out = tmp_path / "bench.json"
-    from physarum_jax.cli import build_parser
+    from physarum_jax.cli.main import build_parser
     benchmark.run(build_parser().parse_args(["bench", "--quick", "--cases", "b", "--json", str(out)]))
     rows = json.loads(out.read_text())
-    from physarum_jax.reference import has_compiler
+    from physarum_jax.runs.reference import has_compiler
     seq = "sequential (numba)" if has_compiler() else "sequential (interpreted)"
     assert [r["claim"] for r in rows] == ["scatter", "sort", seq]
     for r in rows[:2]:
@@ -61,7 +61,7 @@ def test_whole_run_case_reports_both_settings(monkeypatch):
 
 
 def test_unknown_case_or_claim_is_one_message(capsys):
-    from physarum_jax.cli import main
+    from physarum_jax.cli.main import main
     assert main(["bench", "--cases", "a,x"]) == 2
     assert "--cases: unknown 'x'; choose from a, b, c, gpu, run" in capsys.readouterr().err
     assert main(["bench", "--claims", "fast"]) == 2

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from physarum_jax.cli import main
+from physarum_jax.cli.main import main
 from physarum_jax.testing import tiny_room
 
 DATA = Path(__file__).parent / "data"
@@ -124,7 +124,7 @@ def test_version_and_host_devices_after_the_subcommand(capsys, monkeypatch):
     with pytest.raises(SystemExit) as e:
         main(["--version"])
     assert e.value.code == 0 and capsys.readouterr().out.startswith("physarum-jax ")
-    from physarum_jax.cli import _host_devices
+    from physarum_jax.cli.main import _host_devices
     monkeypatch.setenv("XLA_FLAGS", "")
     assert _host_devices(["optimum", "x.map", "--host-devices", "3", "--start", "-1,2"]) == \
         ["optimum", "x.map", "--start=-1,2"]
@@ -199,7 +199,7 @@ def test_parser_does_not_import_jax():
     subcommand's options) imports neither jax nor scipy."""
     import subprocess
     import sys
-    code = ("import sys; from physarum_jax.cli import build_parser; build_parser(); "
+    code = ("import sys; from physarum_jax.cli.main import build_parser; build_parser(); "
             "bad = [m for m in ('jax', 'scipy') if m in sys.modules]; assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
 
@@ -235,7 +235,7 @@ def test_ctrl_c_is_one_line_and_exit_130(tiny_png, tmp_path, when):
     import time
     out = tmp_path / "o"
     env = {**os.environ, "PHYSARUM_JAX_CACHE": "off"}
-    proc = subprocess.Popen([sys.executable, "-m", "physarum_jax.cli", "run", str(tiny_png), "--steps", "20000",
+    proc = subprocess.Popen([sys.executable, "-m", "physarum_jax.cli.main", "run", str(tiny_png), "--steps", "20000",
                              "--every", "100", "--chunk", "100", "--seeds", "1", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
     deadline = time.time() + 120

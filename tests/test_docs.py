@@ -8,7 +8,7 @@ import subprocess
 
 import pytest
 
-from physarum_jax.cli import build_parser
+from physarum_jax.cli.main import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -69,14 +69,14 @@ def test_model_doc_parameter_tables_match_the_code():
     spec.loader.exec_module(mod)
     text = (DOCS / "model.md").read_text()
     assert mod.with_parameter_tables(text) == text, \
-        "docs/model.md's parameter tables differ from physarum_jax.params: run experiments/collect_docs.py"
+        "docs/model.md's parameter tables differ from physarum_jax.model.params: run experiments/collect_docs.py"
 
 
 def test_output_doc_lists_every_column(tmp_path):
     pd = pytest.importorskip("pandas")
-    from physarum_jax.cli import main
-    from physarum_jax.params import SCALAR_FIELDS
-    from physarum_jax.results import load
+    from physarum_jax.cli.main import main
+    from physarum_jax.model.params import SCALAR_FIELDS
+    from physarum_jax.studies.results import load
     from physarum_jax.testing import tiny_room
     png = tiny_room(tmp_path, population=300)
     assert main(["run", str(png), "--steps", "40", "--every", "20", "--seeds", "2", "--out",
@@ -146,3 +146,13 @@ def test_pointers_into_the_docs_name_real_headings():
         if heading not in headings:
             missing.append(f"{page}: {heading}")
     assert not missing, missing
+
+
+def test_api_page_lists_exactly_the_public_names():
+    """docs/api.md is written from each package's ``__all__`` (experiments/collect_docs.py), and
+    every public name resolves."""
+    spec = importlib.util.spec_from_file_location("collect_docs", ROOT / "experiments" / "collect_docs.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.api_page() == (DOCS / "api.md").read_text(), \
+        "docs/api.md differs from the packages' __all__: run experiments/collect_docs.py"

@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from physarum_jax.reference import has_compiler
+from physarum_jax.runs.reference import has_compiler
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from physarum_jax import field
-from physarum_jax.arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
-from physarum_jax.params import make_params
-from physarum_jax.state import make_geometry
+from physarum_jax.model import field
+from physarum_jax.model.arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
+from physarum_jax.model.params import make_params
+from physarum_jax.model.state import make_geometry
 
 
 def test_diffusion_edge_mirror_conserves_wall_absorbs():
@@ -42,7 +42,7 @@ def test_diffusion_decays_exactly_by_damping_in_interior():
 
 def _boundaries():
     """``own`` as the step passes it: none, off, on (step.fusion_boundary)."""
-    from physarum_jax.step import fusion_boundary
+    from physarum_jax.model.step import fusion_boundary
     return [None, fusion_boundary(jnp.int32(1), False), fusion_boundary(jnp.int32(1), True)]
 
 
@@ -66,7 +66,7 @@ BOX = (10, 15, 10, 15)   # the obstacle's box in _obstacle_arena (state.obstacle
 
 
 def test_obstacle_box_and_cropped_counts_are_exact():
-    from physarum_jax.state import obstacle_box
+    from physarum_jax.model.state import obstacle_box
     arena = _obstacle_arena()
     assert obstacle_box(arena.obstacle) == BOX and obstacle_box(np.zeros((4, 4), bool)) == ()
     # The cropped exposure count equals the count over the whole lattice, obstacle px by px,
@@ -126,7 +126,7 @@ def test_schedule_switches_sources_and_repellent():
 def test_wall_absorption_stops_diffusion_through_a_thin_wall_but_not_round_an_island():
     """wall_absorption = 1 makes walls joined to the lattice edge field sinks: trail no longer
     crosses a one-px wall; a wall island (not joined to the edge) keeps Jones's diffusion."""
-    from physarum_jax.state import border_walls
+    from physarum_jax.model.state import border_walls
     wall = np.zeros((20, 30), bool)
     wall[:, 15] = True                       # a one-px wall from edge to edge
     wall[8:11, 5:8] = True                   # an island
@@ -141,7 +141,7 @@ def test_wall_absorption_stops_diffusion_through_a_thin_wall_but_not_round_an_is
 
 
 def _diffuse_n(x, wall, absorption, n):
-    from physarum_jax.state import border_walls
+    from physarum_jax.model.state import border_walls
     t = jnp.asarray(x)
     for _ in range(n):
         t = field.diffuse(t, jnp.float32(0.9), 3, "wall", jnp.asarray(border_walls(wall)), jnp.float32(absorption))
@@ -152,7 +152,7 @@ def _diffuse_n(x, wall, absorption, n):
 def test_sliced_windows_equal_reduce_window(k):
     """The shifted-slice window sums and minima (read at few agents) equal the lattice
     ``reduce_window`` ones exactly, off-lattice cells included (17: past uint8, the fallback)."""
-    from physarum_jax.population import at_cells, counts_at, window_min
+    from physarum_jax.model.population import at_cells, counts_at, window_min
     rng = np.random.default_rng(k)
     occ = jnp.asarray(rng.random((23, 31)) < 0.6)
     assert np.array_equal(np.asarray(field.window_count(occ, k, sliced=True)), np.asarray(field.window_count(occ, k)))

@@ -11,10 +11,10 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from physarum_jax.arena import load_arena  # noqa: E402
-from physarum_jax.cli import main  # noqa: E402
+from physarum_jax.cli.main import main  # noqa: E402
 from physarum_jax.errors import InputError  # noqa: E402
-from physarum_jax.movingai import map_arena  # noqa: E402
+from physarum_jax.model.arena import load_arena  # noqa: E402
+from physarum_jax.planner.movingai import map_arena  # noqa: E402
 from physarum_jax.testing import tiny_room  # noqa: E402
 
 FAST = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -106,7 +106,7 @@ class Accepted(Exception):
 
 # Every module that binds run_batch by name, each patched where it is used.  Importing them
 # first matters: a module first imported under the patch would keep the fake for good.
-SIMULATING = ("batch", "plan", "reproduce", "sweep", "tune")
+SIMULATING = ("runs.batch", "planner.plan", "studies.reproduce", "studies.sweep", "studies.tune")
 
 
 @pytest.fixture

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from physarum_jax.arena import HABITABLE, SOURCE, WALL
-from physarum_jax.generate import KINDS, MARGIN, generate
+from physarum_jax.model.arena import HABITABLE, SOURCE, WALL
+from physarum_jax.planner.generate import KINDS, MARGIN, generate
 
 
 @pytest.mark.parametrize("kind", KINDS)

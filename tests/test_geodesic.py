@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from physarum_jax.movingai import read_map, read_scen
+from physarum_jax.planner.movingai import read_map, read_scen
 from physarum_jax.stats.geodesic import FreeSpace, Geodesic, octile_length, octile_path, route_reach
 
 DATA = Path(__file__).parent / "data"

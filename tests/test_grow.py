@@ -9,16 +9,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from physarum_jax.arena import HABITABLE, SOURCE, WALL
-from physarum_jax.batch import run_batch
-from physarum_jax.chemotaxis import FLOOR_MARGIN, division_limit, log_field, pull, steady_state
-from physarum_jax.cli import main
+from physarum_jax.cli.main import main
 from physarum_jax.errors import InputError
-from physarum_jax.generate import generate
 from physarum_jax.io import save_image
-from physarum_jax.params import make_params
-from physarum_jax.plan import Query, grow_arenas, pick_shortest, query_arenas, run_plans
-from physarum_jax.step import Model
+from physarum_jax.model.arena import HABITABLE, SOURCE, WALL
+from physarum_jax.model.chemotaxis import FLOOR_MARGIN, division_limit, log_field, pull, steady_state
+from physarum_jax.model.params import make_params
+from physarum_jax.model.step import Model
+from physarum_jax.planner.generate import generate
+from physarum_jax.planner.plan import Query, grow_arenas, pick_shortest, query_arenas, run_plans
+from physarum_jax.runs.batch import run_batch
 
 
 def test_corridor_field_decays_as_the_screened_equation_says():
@@ -125,7 +125,7 @@ def test_grow_chunks_and_resume_are_bit_identical(loop_queries, tmp_path, monkey
     m = Model.build(arenas[0])
     p = make_params(arenas[0])
     whole = run_batch(m, p, [3], 400, 100, chunk_steps=400)
-    import physarum_jax.checkpoint as ck
+    import physarum_jax.runs.checkpoint as ck
     real, calls = ck.ChunkStore.save, []
 
     def save_then_stop(self, i, *a, **kw):
@@ -181,7 +181,7 @@ def test_plan_cli_grow_mode_with_picks_and_png_islands(tmp_path):
 
 
 def test_wall_islands_of_a_png_become_exposure_obstacles(tmp_path):
-    from physarum_jax.arena import OBSTACLE, load_arena, wall_islands_as_obstacles
+    from physarum_jax.model.arena import OBSTACLE, load_arena, wall_islands_as_obstacles
     a = wall_islands_as_obstacles(load_arena(_two_source_png(tmp_path)))
     assert a.obstacle_mode == "exposure" and (a.kind == OBSTACLE).sum() == 12 * 8
     assert (a.kind[:2] == WALL).all()                   # the border stays wall

@@ -3,8 +3,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from physarum_jax.motion import claim_scatter, claim_sort, motor, occupancy, propose
-from physarum_jax.rng import agent_bits, priorities
+from physarum_jax.model.motion import claim_scatter, claim_sort, motor, occupancy, propose
+from physarum_jax.model.rng import agent_bits, priorities
 
 
 def test_claims_identical_on_heavy_contention():
@@ -47,7 +47,7 @@ def _inv_lowbias32(x):
 
 
 def test_priorities_never_the_fill_value():
-    from physarum_jax.rng import lowbias32
+    from physarum_jax.model.rng import lowbias32
     r = np.random.default_rng(0).integers(0, 2**32, 1000, dtype=np.uint64).astype(np.uint32)
     assert np.array_equal(_inv_lowbias32(np.asarray(lowbias32(jnp.asarray(r)))), r)
     # For each seed, the one agent id that hashes to 2**32 - 1; take a seed where it is small.

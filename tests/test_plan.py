@@ -6,10 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from physarum_jax.cli import main
+from physarum_jax.cli.main import main
 from physarum_jax.errors import InputError
-from physarum_jax.movingai import map_arena, read_map
-from physarum_jax.plan import Query, query_arenas, run_plans
+from physarum_jax.planner.movingai import map_arena, read_map
+from physarum_jax.planner.plan import Query, query_arenas, run_plans
 from physarum_jax.stats.geodesic import octile_length
 
 MAP = Path(__file__).parent / "data" / "arena.map"   # Moving AI arena.map (49x49), see data/PROVENANCE.md
@@ -96,7 +96,7 @@ def test_coarse_lattice_scale_measures_on_the_map():
     the coarser scale is refused in one line."""
     import jax
 
-    from physarum_jax.movingai import coarsen, parse_scale
+    from physarum_jax.planner.movingai import coarsen, parse_scale
     from physarum_jax.stats import native
     from physarum_jax.stats.metrics import ArenaOptimum, frame_summary
     free = read_map(MAP)
@@ -147,8 +147,8 @@ def test_auto_scale_coarsens_wide_maps_and_auto_islands_follow_the_scale():
     AUTO_COARSEN_WIDTH px across at 1/2, a narrower one at an integer scale; islands "auto" are
     exposure obstacles on the coarse lattice and wall at scale >= 1, and walls joined to the
     border stay wall."""
-    from physarum_jax.arena import OBSTACLE, WALL
-    from physarum_jax.movingai import AUTO_COARSEN_WIDTH, auto_scale, open_fraction
+    from physarum_jax.model.arena import OBSTACLE, WALL
+    from physarum_jax.planner.movingai import AUTO_COARSEN_WIDTH, auto_scale, open_fraction
     free = np.ones((120, 160), bool)
     free[:2], free[-2:], free[:, :2], free[:, -2:] = False, False, False, False
     free[50:70, 70:90] = False                                  # a pillar: a wall island
@@ -164,7 +164,7 @@ def test_open_fraction_tells_open_ground_from_corridors_of_the_same_skeleton_wid
     """open_fraction of a strip w cells wide is ~1 for discs up to w across and 0 beyond; an
     open square crossed by rows of 1-cell posts 6 cells apart has a narrow skeleton median, like a
     corridor network, but most of its area stays open, and only it is drawn at 1/2."""
-    from physarum_jax.movingai import auto_scale, corridor_width, open_fraction
+    from physarum_jax.planner.movingai import auto_scale, corridor_width, open_fraction
     strip = np.zeros((100, 200), bool)
     strip[40:64, 10:190] = True
     assert open_fraction(strip, 24) > 0.95 and open_fraction(strip, 26) == 0.0
@@ -184,7 +184,7 @@ def test_open_fraction_tells_open_ground_from_corridors_of_the_same_skeleton_wid
 def test_thin_islands_stay_wall_under_exposure_min_width():
     """exposure_min_width: an island thinner than it (twice its inscribed radius) stays wall,
     a thicker one becomes exposure obstacle; 0 makes every island an obstacle."""
-    from physarum_jax.arena import OBSTACLE, WALL
+    from physarum_jax.model.arena import OBSTACLE, WALL
     free = np.ones((60, 80), bool)
     free[:2], free[-2:], free[:, :2], free[:, -2:] = False, False, False, False
     free[20:23, 10:40] = False                 # a 3-px slab: width 2 * 2 = 4
@@ -201,7 +201,7 @@ def test_planner_preset_draws_the_map_at_its_auto_scale(tmp_path):
     """--preset planner: walls as field sinks and the automatic lattice scale (arena.map's
     corridors are about 12 cells wide: scale 2); lengths stay in map cells, so the optimum
     equals the paper preset's."""
-    from physarum_jax.movingai import auto_scale, corridor_width
+    from physarum_jax.planner.movingai import auto_scale, corridor_width
     free = read_map(MAP)
     assert 10 < corridor_width(free) < 20 and auto_scale(free) == 2
     outs = {}
@@ -241,7 +241,7 @@ def test_map_population_is_checked_before_any_work(tmp_path, capsys, flag, value
 def test_wall_islands_as_exposure_obstacles(tmp_path, capsys):
     """--islands exposure: blocked cells 8-joined to the map's border stay wall, the others
     become exposure obstacles; free space, sources and the optimum do not change."""
-    from physarum_jax.arena import OBSTACLE, WALL
+    from physarum_jax.model.arena import OBSTACLE, WALL
     from physarum_jax.stats.metrics import ArenaOptimum
     rows = ["@" * 12] + ["@" + "." * 10 + "@"] * 8 + ["@" * 12]
     rows[3] = "@..@@......@"                           # an island of 2x2 blocked cells
@@ -282,7 +282,7 @@ def test_convergence_waits_for_a_network_to_stop_withdrawing():
     """A single path converges after WINDOW steady readings; a network with a branch only
     after NETWORK_WINDOW readings with the same counts and branch area, and not while that area
     still shrinks (a dead end withdrawing); a reading without a path restarts the count."""
-    from physarum_jax.plan import NETWORK_WINDOW, WINDOW, Convergence
+    from physarum_jax.planner.plan import NETWORK_WINDOW, WINDOW, Convergence
 
     def reading(single, area, branches=0, found=True, ratio=1.01):
         return {"path_found": found, "single_path": single and found, "octile_ratio": ratio,

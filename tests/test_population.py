@@ -4,9 +4,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from physarum_jax.params import make_params
-from physarum_jax.population import divide, remove
-from physarum_jax.state import Agents
+from physarum_jax.model.params import make_params
+from physarum_jax.model.population import divide, remove
+from physarum_jax.model.state import Agents
 
 P = make_params()
 
@@ -42,7 +42,7 @@ def test_removal_window():
 
 def _divide(pos, heading, alive, moved, occ, passable, seeds, claim, ids=None, full=False):
     """(pos, heading, alive, moved, occ, lost), or with ``full`` also ids and next_id."""
-    from physarum_jax.rng import Draws
+    from physarum_jax.model.rng import Draws
     d = Draws(*([jnp.uint32(0)] * 4), *seeds, jnp.uint32(0))
     cap = alive.shape[0]
     ids = jnp.arange(cap, dtype=jnp.uint32) if ids is None else ids
@@ -126,7 +126,7 @@ def test_division_batched_with_and_without_parents_equals_each_alone():
     loop, population.one_pass_if); under vmap a batch runs them if any run has parents.  A
     batch of a run with parents, one without (nobody moved) and one of a crowd equals each
     run divided alone, leaf for leaf."""
-    from physarum_jax.rng import Draws
+    from physarum_jax.model.rng import Draws
     shape, cap = (30, 30), 40
     lone = [(5, 5), (24, 6)]
     crowd = [(x, y) for y in range(18, 22) for x in range(18, 22)]
@@ -155,7 +155,7 @@ def test_division_batched_with_and_without_parents_equals_each_alone():
 
 def _dense_block(seed, density, size=30):
     """Agents on a random ``density`` fill of a (size - 6)-square block: many over the limit."""
-    from physarum_jax.rng import priorities
+    from physarum_jax.model.rng import priorities
     rng = np.random.default_rng(seed)
     occ = np.zeros((size, size), bool)
     occ[3:size - 3, 3:size - 3] = rng.random((size - 6, size - 6)) < density
@@ -219,7 +219,7 @@ def test_first_true_and_running_count_equal_numpy(n, size, p):
     np.cumsum and np.nonzero(size=, fill_value=) exactly: within a word, across word
     boundaries (32 entries a word), a last word part-filled, none, all and a lattice's worth of
     entries, and too few and too many True entries for ``size``."""
-    from physarum_jax.population import first_true, running_count
+    from physarum_jax.model.population import first_true, running_count
     mask = np.random.default_rng(n + size).random(n) < p
     assert np.array_equal(np.asarray(running_count(jnp.asarray(mask))), np.cumsum(mask))
     want = np.full(size, n, np.int32)

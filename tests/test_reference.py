@@ -3,10 +3,10 @@ tracks it at scale (>= 10k agents, >= 1,000 steps)."""
 import numpy as np
 import pytest
 
-from physarum_jax.batch import run_batch
-from physarum_jax.generate import generated_arena
-from physarum_jax.reference import SequentialModel, has_compiler, run_sequential
-from physarum_jax.step import Model
+from physarum_jax.model.step import Model
+from physarum_jax.planner.generate import generated_arena
+from physarum_jax.runs.batch import run_batch
+from physarum_jax.runs.reference import SequentialModel, has_compiler, run_sequential
 
 needs_numba = pytest.mark.skipif(not has_compiler(), reason="numba not installed (pip install -e '.[reference]')")
 

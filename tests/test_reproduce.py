@@ -4,7 +4,7 @@ import json
 from PIL import Image
 import pytest
 
-from physarum_jax.reproduce import FIGURES, run_figure
+from physarum_jax.studies.reproduce import FIGURES, run_figure
 
 
 @pytest.mark.parametrize("name", sorted(FIGURES))

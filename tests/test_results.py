@@ -5,10 +5,10 @@ from pathlib import Path
 
 import pytest
 
-from physarum_jax.cli import main
+from physarum_jax.cli.main import main
 from physarum_jax.errors import InputError
-from physarum_jax.params import SCALAR_FIELDS
-from physarum_jax.results import load, load_series
+from physarum_jax.model.params import SCALAR_FIELDS
+from physarum_jax.studies.results import load, load_series
 from physarum_jax.testing import tiny_room
 
 pd = pytest.importorskip("pandas")
@@ -41,7 +41,7 @@ def test_run_and_plan_folders_load(tmp_path):
 
 
 def test_sweep_folder_loads_with_param_ids(tmp_path):
-    from physarum_jax.sweep import run_sweep
+    from physarum_jax.studies.sweep import run_sweep
     tiny_room(tmp_path, population=400, name="t")
     (tmp_path / "spec.toml").write_text('arena = "t.png"\nsteps = 50\nevery = 50\nseeds = 2\n'
                                         '[params]\ndamping = 0.8\n[grid]\nsensor_offset = [5.0, 7.0]\n')

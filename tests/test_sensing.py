@@ -3,8 +3,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from physarum_jax.params import make_params
-from physarum_jax.sensing import ray_cells, read_sensors, sense, sensor_cells, turn
+from physarum_jax.model.params import make_params
+from physarum_jax.model.sensing import ray_cells, read_sensors, sense, sensor_cells, turn
 
 P = make_params()
 

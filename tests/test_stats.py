@@ -5,7 +5,7 @@ import jax
 import numpy as np
 import pytest
 
-from physarum_jax.arena import HABITABLE, SOURCE, arena_from_masks
+from physarum_jax.model.arena import HABITABLE, SOURCE, arena_from_masks
 from physarum_jax.stats import blob, native
 from physarum_jax.stats.geodesic import octile_distances
 from physarum_jax.stats.metrics import ArenaOptimum, frame_summary, network_metrics, path_metrics, series_metrics
@@ -196,7 +196,7 @@ def test_native_metrics_vmap(small_arena, small_run):
 def test_arena_optimum_is_kept_per_machine(monkeypatch, tmp_path):
     """The arena's any-angle optimum is stored once and read back bit for bit, without the
     visibility graph; a damaged entry is computed afresh."""
-    from physarum_jax.arena import arena_from_masks
+    from physarum_jax.model.arena import arena_from_masks
     from physarum_jax.stats import optimum_store
     from physarum_jax.stats.geodesic import Geodesic
     from physarum_jax.stats.metrics import ArenaOptimum

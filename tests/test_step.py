@@ -5,10 +5,10 @@ import jax
 import numpy as np
 import pytest
 
-from physarum_jax.batch import group_size_for, run_batch
-from physarum_jax.checkpoint import load_checkpoint, save_checkpoint
-from physarum_jax.rollout import seed_keys
-from physarum_jax.step import Model
+from physarum_jax.model.step import Model
+from physarum_jax.runs.batch import group_size_for, run_batch
+from physarum_jax.runs.checkpoint import load_checkpoint, save_checkpoint
+from physarum_jax.runs.rollout import seed_keys
 from physarum_jax.testing import invariant_violations, state_field
 
 
@@ -48,7 +48,7 @@ def test_invariants_over_rollout(small_model, jstep):
 
 @pytest.mark.parametrize("unit", ["px", "obstacle"])
 def test_invariants_with_obstacles_exposure(unit):
-    from physarum_jax.arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
+    from physarum_jax.model.arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
     k = np.full((30, 40), HABITABLE, np.uint8)
     k[0, :] = WALL
     k[10:20, 15:25] = OBSTACLE
@@ -107,7 +107,7 @@ def test_checkpoint_resume_bit_identical(small_model, tmp_path, jstep):
 
 
 def test_interrupted_chunked_run_resumes_identically(small_model, tmp_path, monkeypatch):
-    import physarum_jax.checkpoint as ck
+    import physarum_jax.runs.checkpoint as ck
     p = small_model.params()
     full = run_batch(small_model, p, [4, 5], 300, 50, chunk_steps=100)
     calls = {"n": 0}
@@ -166,7 +166,7 @@ def test_rollout_shrinks(small_run):
 def _corridor_kind(pad):
     """A room with two sources and a 6-px corridor running east to x=89: the lattice edge
     (pad 0) or a wall of ``pad`` px."""
-    from physarum_jax.arena import HABITABLE, SOURCE, WALL
+    from physarum_jax.model.arena import HABITABLE, SOURCE, WALL
     k = np.full((40, 90 + pad), WALL, np.uint8)
     k[3:37, 3:50] = HABITABLE
     k[17:23, 50:90] = HABITABLE
@@ -179,7 +179,7 @@ def test_dead_end_at_lattice_edge_retracts_like_one_at_a_wall():
     """With the lattice edge as wall, a corridor dead-ending at the edge empties like the same
     corridor ending at a wall (agents in its far 30 px agree within seed noise); with the
     mirrored edge of old it stays full."""
-    from physarum_jax.arena import arena_from_masks
+    from physarum_jax.model.arena import arena_from_masks
     seeds, steps = [0, 1, 2], 1200
 
     def corridor(pad, edge):
@@ -360,8 +360,8 @@ def test_groups_stopped_at_different_chunks_join_into_one_result(small_arena):
 def test_compaction_redoes_a_chunk_that_outgrows_its_bucket():
     """A blob that grows past its bucket within a chunk: the chunk is run again at a larger
     one, so children are lost only where they would be at full capacity."""
-    from physarum_jax.arena import arena_from_masks
-    from physarum_jax.batch import bucket_above, buckets, capacity_for
+    from physarum_jax.model.arena import arena_from_masks
+    from physarum_jax.runs.batch import bucket_above, buckets, capacity_for
     from physarum_jax.testing import small_kind
     arena = arena_from_masks(small_kind(), "sparse", population=300)     # 1,700 free cells
     # Room for 4x the blob, not all 1,700 cells: the blob outgrows its buckets one by one and
@@ -383,7 +383,7 @@ def test_compaction_redoes_a_chunk_that_outgrows_its_bucket():
 
 
 def test_compile_cache_folder(monkeypatch, tmp_path):
-    from physarum_jax.compile_cache import default_dir
+    from physarum_jax.runs.compile_cache import default_dir
     monkeypatch.setenv("PHYSARUM_JAX_CACHE", str(tmp_path / "c"))
     assert default_dir() == tmp_path / "c"
     monkeypatch.setenv("PHYSARUM_JAX_CACHE", "off")
@@ -396,7 +396,7 @@ def test_compile_cache_folder(monkeypatch, tmp_path):
 def test_executable_store_loads_what_it_stored(small_model, monkeypatch, tmp_path):
     """A second program with the same inputs is loaded whole from the store (no tracing) and
     gives the same bits; a damaged entry is compiled afresh; another model is another key."""
-    from physarum_jax import compile_cache
+    from physarum_jax.runs import compile_cache
     monkeypatch.setattr(compile_cache, "executable_dir", lambda: tmp_path / "executables")
     m = Model.build(small_model.arena, capacity=1301)   # programs no other test compiles
     first = run_batch(m, m.params(), [5], 70, 35, chunk_steps=70, compaction=False)
@@ -420,7 +420,7 @@ def test_executable_store_loads_what_it_stored(small_model, monkeypatch, tmp_pat
     # Each damaged entry is compiled afresh: XLA's cache hands its copy back, which cannot be
     # stored, so the program is traced once more under a fresh name and stored again.
     assert len(traced) == 4
-    from physarum_jax import store
+    from physarum_jax.runs import store
     assert all(store.unseal(f, f.stem) is not None for f in stored)
     other = Model.build(small_model.arena, wall_depth=2)
     args = (np.zeros((1, 2), np.uint32),)
@@ -437,7 +437,7 @@ def test_a_compacted_run_loads_its_next_bucket_in_the_background(small_arena, mo
     the same process it loads nothing (compile_cache.remembered)."""
     import threading
 
-    from physarum_jax import compile_cache
+    from physarum_jax.runs import compile_cache
     monkeypatch.setattr(compile_cache, "executable_dir", lambda: tmp_path / "executables")
     # A capacity and snapshots every 25 steps that no other test uses: programs no other test in
     # this process compiles (XLA's cache would hand them back, and they would not be stored).
@@ -487,8 +487,8 @@ def test_occlusion_changes_only_agents_near_walls(small_arena):
 def test_edge_occluders_are_the_walls_joined_to_the_lattice_edge():
     """``occluders="edge"``: a wall joined to the border blocks a sensor's view, a wall island
     (a pillar) does not; ``"all"``: both do (every impassable px)."""
-    from physarum_jax.arena import HABITABLE, SOURCE, WALL, arena_from_masks
-    from physarum_jax.step import see_through
+    from physarum_jax.model.arena import HABITABLE, SOURCE, WALL, arena_from_masks
+    from physarum_jax.model.step import see_through
     k = np.full((30, 40), HABITABLE, np.uint8)
     k[0, :] = k[-1, :] = k[:, 0] = k[:, -1] = WALL
     k[:12, 20] = WALL                 # joined to the top wall
@@ -502,7 +502,7 @@ def test_edge_occluders_are_the_walls_joined_to_the_lattice_edge():
 
 def test_static_rejects_unknown_choices_by_name():
     from physarum_jax.errors import InputError
-    from physarum_jax.params import Static
+    from physarum_jax.model.params import Static
     for field, bad in (("exposure_unit", "building"), ("claim", "bogus"), ("edge", "torus")):
         with pytest.raises(InputError, match=field):
             Static(10, 10, 16, **{field: bad})

@@ -8,10 +8,10 @@ import time
 import numpy as np
 import pytest
 
-from physarum_jax import store
-from physarum_jax.batch import run_batch
-from physarum_jax.cli import main
-from physarum_jax.step import Model
+from physarum_jax.cli.main import main
+from physarum_jax.model.step import Model
+from physarum_jax.runs import store
+from physarum_jax.runs.batch import run_batch
 
 
 def test_sealed_entries_check_their_key_and_bytes(tmp_path, capsys):
@@ -74,7 +74,7 @@ def test_cache_info_and_clear_commands(tmp_path, monkeypatch, capsys):
 def test_swapped_program_entries_are_compiled_afresh(small_model, monkeypatch, tmp_path, capsys):
     """Two stored programs with their bytes swapped: neither is loaded; both are compiled again,
     with one warning each, stored again, and the run has the same bits."""
-    from physarum_jax import compile_cache
+    from physarum_jax.runs import compile_cache
     monkeypatch.setattr(compile_cache, "executable_dir", lambda: tmp_path / "executables")
     m = Model.build(small_model.arena, capacity=1303)   # programs no other test compiles
     run = lambda: run_batch(m, m.params(), [2], 60, 30, chunk_steps=60, compaction=False)  # noqa: E731
@@ -96,7 +96,7 @@ def test_swapped_program_entries_are_compiled_afresh(small_model, monkeypatch, t
 def test_the_store_stays_under_its_cap(small_model, monkeypatch, tmp_path):
     """Programs of three models into a store capped at about two of them: after each run the
     store holds at most its cap, the newest entry kept."""
-    from physarum_jax import compile_cache
+    from physarum_jax.runs import compile_cache
     monkeypatch.setattr(compile_cache, "executable_dir", lambda: tmp_path / "executables")
     sizes = []
     for cap_slots in (1305, 1307, 1309):

@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from physarum_jax.errors import InputError
-from physarum_jax.sweep import load_spec, parameter_sets, read_results, run_sweep
+from physarum_jax.studies.sweep import load_spec, parameter_sets, read_results, run_sweep
 from physarum_jax.testing import tiny_room
 
 SPEC = """
@@ -77,7 +77,7 @@ def test_sweep_table_and_resume(spec_dir, tmp_path, monkeypatch):
         assert k in cols
     assert (tmp_path / "a" / "manifest.json").exists()
     # interrupt after two chunks, then resume: identical table
-    import physarum_jax.sweep as sw
+    import physarum_jax.studies.sweep as sw
     real = sw.write_text
     count = {"n": 0}
 
@@ -100,7 +100,7 @@ def test_sweep_table_and_resume(spec_dir, tmp_path, monkeypatch):
 def test_four_devices_identical_to_one(spec_dir, tmp_path):
     one = run_sweep(spec_dir / "spec.toml", tmp_path / "one", progress=False, chunk=4, n_devices=1)
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
-    code = ("import jax, sys; from physarum_jax.sweep import run_sweep; assert jax.device_count() == 4; "
+    code = ("import jax, sys; from physarum_jax.studies.sweep import run_sweep; assert jax.device_count() == 4; "
             f"run_sweep({str(spec_dir / 'spec.toml')!r}, {str(tmp_path / 'four')!r}, progress=False, chunk=4)")
     subprocess.run([sys.executable, "-c", code], check=True, env=env)
     man = (tmp_path / "four" / "manifest.json").read_text()
@@ -112,7 +112,7 @@ def test_four_devices_identical_to_one(spec_dir, tmp_path):
     (b"", "empty results table"), (b"a,b\n1\n", "row has 1 fields, the header 2 at line 2"),
     (bytes(range(256)), "cannot read a results table"), (b"a,b\n1,2\n", "no 'seed' column")])
 def test_study_refuses_a_bad_table_in_one_line(tmp_path, capsys, content, msg):
-    from physarum_jax.cli import main
+    from physarum_jax.cli.main import main
     (tmp_path / "r.csv").write_bytes(content)
     assert main(["study", str(tmp_path / "r.csv")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -130,9 +130,9 @@ def test_two_processes_identical_to_one(spec_dir, tmp_path):
         port = s.getsockname()[1]
     env = dict(os.environ, JAX_PLATFORMS="cpu", PHYSARUM_JAX_CACHE="off")
     one = tmp_path / "one"
-    subprocess.run([sys.executable, "-m", "physarum_jax.cli", "--host-devices", "1", "sweep",
+    subprocess.run([sys.executable, "-m", "physarum_jax.cli.main", "--host-devices", "1", "sweep",
                     str(spec_dir / "spec.toml"), "--out", str(one)], check=True, env=env, capture_output=True)
-    procs = [subprocess.Popen([sys.executable, "-m", "physarum_jax.cli", "sweep", str(spec_dir / "spec.toml"),
+    procs = [subprocess.Popen([sys.executable, "-m", "physarum_jax.cli.main", "sweep", str(spec_dir / "spec.toml"),
                                "--out", str(tmp_path / f"p{k}"), "--host-devices", "1",
                                "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(k)],
                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for k in (0, 1)]

@@ -8,17 +8,17 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from physarum_jax.gradients import record_agents, replay_field
-from physarum_jax.rollout import seed_keys
-from physarum_jax.studies import bootstrap_ci, seed_study, seeds_needed
+from physarum_jax.model.gradients import record_agents, replay_field
+from physarum_jax.runs.rollout import seed_keys
+from physarum_jax.studies.tune import STRATEGIES, Tuner, compare, load_tune_spec
+from physarum_jax.studies.variability import bootstrap_ci, seed_study, seeds_needed
 from physarum_jax.testing import tiny_room
-from physarum_jax.tune import STRATEGIES, Tuner, compare, load_tune_spec
 
 
 def test_intervals_and_seeds_needed():
     from scipy import stats
 
-    from physarum_jax.studies import t_interval
+    from physarum_jax.studies.variability import t_interval
     # n = 2: the t-interval is wide, as it must be (a percentile bootstrap gave [600, 602]).
     m, lo, hi = t_interval([600.0, 602.0])
     assert m == 601 and abs(lo - (601 - stats.t.ppf(0.975, 1))) < 1e-9 and lo < 589 and hi > 613
@@ -175,8 +175,8 @@ def test_tuning_resumes_bit_identically(tmp_path):
 
 
 def test_tune_command_writes_its_outputs_and_says_when_it_loses(tmp_path, capsys):
-    from physarum_jax.cli import main
-    from physarum_jax.results import load
+    from physarum_jax.cli.main import main
+    from physarum_jax.studies.results import load
     _tuner(tmp_path, generations=2)
     assert main(["tune", str(tmp_path / "cma_es.toml"), "--out", str(tmp_path / "o"), "--quiet"]) == 0
     res = json.loads((tmp_path / "o" / "tune.json").read_text())
@@ -195,7 +195,7 @@ def test_tune_command_writes_its_outputs_and_says_when_it_loses(tmp_path, capsys
 def test_the_objective_ranks_constructed_blobs_honestly():
     """A thin path beats a thick band, which beats a filled blob; a broken thin band beats every
     blob that has not thinned; thinning a filled blob lowers its score."""
-    from physarum_jax.objective import make_objective
+    from physarum_jax.studies.objective import make_objective
     from physarum_jax.testing import two_source_arena
     a = two_source_arena()
     f = jax.jit(make_objective(a, penalty=1.0))

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import store
-from ..compile_cache import ensure_cache, source_hash
+from ..digest import array_sha256
 from ..io import write_atomic
-from ..manifest import array_sha256
+from ..runs import store
+from ..runs.compile_cache import ensure_cache, source_hash
 
 
 def key(free, radius, start, goal) -> str:

@@ -34,16 +34,17 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from .arena import load_arena
-from .batch import group_size_for, run_batch
-from .errors import InputError
-from .io import make_folder, read_toml, write_json, write_text
-from .manifest import environment, file_sha256, input_digests
-from .params import INT_PARAMS, NEVER, check_param_overrides, params_to_dict
-from .report import json_safe, seed_metrics
-from .spec import OPTIONAL, REQUIRED, check, resolve_file, validate
-from .stats.metrics import ArenaOptimum
-from .step import Model
+from ..digest import file_sha256
+from ..errors import InputError
+from ..io import make_folder, read_toml, write_json, write_text
+from ..model.arena import load_arena
+from ..model.params import INT_PARAMS, NEVER, check_param_overrides, params_to_dict
+from ..model.step import Model
+from ..runs.batch import group_size_for, run_batch
+from ..runs.manifest import environment, input_digests
+from ..spec import OPTIONAL, REQUIRED, check, resolve_file, validate
+from ..stats.metrics import ArenaOptimum
+from ..stats.report import json_safe, seed_metrics
 
 # key: (kind for spec.check, lo, hi, default); seeds (a count or a list) are checked in load_spec.
 SPEC_SCHEMA = {"arena": ("str", None, None, REQUIRED), "steps": ("int", 1, NEVER, REQUIRED),

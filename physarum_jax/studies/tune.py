@@ -55,19 +55,19 @@ import numpy as np
 import optax
 from tqdm import tqdm
 
-from .arena import load_arena
-from .batch import COMPACT_STEPS, divisor_at_most, run_batch
-from .checkpoint import discard, load_checkpoint, save_checkpoint
-from .errors import InputError
-from .io import OutputLock, check_out, make_folder, read_toml, write_json, write_text
-from .manifest import file_sha256
+from ..digest import file_sha256
+from ..errors import InputError
+from ..io import OutputLock, check_out, make_folder, read_toml, write_json, write_text
+from ..model.arena import load_arena
+from ..model.params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
+from ..model.step import Model
+from ..runs.batch import COMPACT_STEPS, divisor_at_most, run_batch
+from ..runs.checkpoint import discard, load_checkpoint, save_checkpoint
+from ..spec import OPTIONAL, REQUIRED, resolve_file, validate
+from ..stats.metrics import ArenaOptimum
+from ..stats.report import seed_metrics
 from .objective import make_objective
-from .params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
-from .report import seed_metrics
-from .spec import OPTIONAL, REQUIRED, resolve_file, validate
-from .stats.metrics import ArenaOptimum
-from .step import Model
-from .studies import t_interval
+from .variability import t_interval
 
 STRATEGIES = ("cma_es", "open_es", "snes", "pgpe", "random_search")
 BEST_RULES = ("pooled", "every_arena")
@@ -369,7 +369,7 @@ class _Checkpoint:
 
 
 def write_generations(path, history):
-    """generations.csv: one row per generation (physarum_jax.results.load reads it)."""
+    """generations.csv: one row per generation (physarum_jax.studies.results.load reads it)."""
     if not history:
         return
     buf = io.StringIO()

@@ -28,8 +28,8 @@ import numpy as np
 from scipy import ndimage, sparse
 from scipy.sparse.linalg import splu
 
-from .errors import InputError
-from .manifest import array_sha256
+from ..digest import array_sha256
+from ..errors import InputError
 
 FLOOR_MARGIN = 16.0   # ours: px below the field's least free value read at walls and obstacles
 

@@ -12,15 +12,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .errors import InputError
-from .params import SCALAR_FIELDS
+from ..errors import InputError
+from ..model.params import SCALAR_FIELDS
 
 
 def _pandas():
     try:
         import pandas as pd
     except ImportError:
-        raise InputError("physarum_jax.results", "needs pandas: pip install 'physarum-jax[analysis]'") from None
+        raise InputError("physarum_jax.studies.results", "needs pandas: pip install 'physarum-jax[analysis]'") from None
     return pd
 
 

@@ -20,14 +20,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .arena import load_arena
-from .batch import run_batch
-from .errors import InputError
-from .io import make_folder, write_json
-from .report import json_safe, seed_metrics, write_pictures
-from .rng import MAX_SEEDS
-from .stats.metrics import ArenaOptimum, path_metrics
-from .step import Model
+from ..errors import InputError
+from ..io import make_folder, write_json
+from ..model.arena import load_arena
+from ..model.rng import MAX_SEEDS
+from ..model.step import Model
+from ..runs.batch import run_batch
+from ..stats.metrics import ArenaOptimum, path_metrics
+from ..stats.report import json_safe, seed_metrics, write_pictures
 
 
 def arena_path(name):

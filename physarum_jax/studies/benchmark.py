@@ -29,15 +29,15 @@ from PIL import Image, ImageDraw
 import jax
 import numpy as np
 
-from .arena import arena_from_masks, classify, load_arena
-from .batch import Batch, divisor_at_most, group_size_for, run_batch, stack_params
-from .compile_cache import forget_loaded
-from .errors import InputError
-from .io import write_json
-from .manifest import environment
-from .reference import SequentialModel, has_compiler
+from ..errors import InputError
+from ..io import write_json
+from ..model.arena import arena_from_masks, classify, load_arena
+from ..model.step import Model
+from ..runs.batch import Batch, divisor_at_most, group_size_for, run_batch, stack_params
+from ..runs.compile_cache import forget_loaded
+from ..runs.manifest import environment
+from ..runs.reference import SequentialModel, has_compiler
 from .reproduce import arena_path
-from .step import Model
 
 
 def bench_arena(size, agents):

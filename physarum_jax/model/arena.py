@@ -19,10 +19,10 @@ from PIL import Image, UnidentifiedImageError
 import numpy as np
 from scipy import ndimage
 
-from .errors import InputError
-from .io import read_toml
+from ..errors import InputError
+from ..io import read_toml
+from ..spec import OPTIONAL, REQUIRED, validate
 from .params import check_param_overrides
-from .spec import OPTIONAL, REQUIRED, validate
 
 HABITABLE, WALL, OBSTACLE, SOURCE = 0, 1, 2, 3
 OBSTACLE_MODES = ("exposure", "solid")

@@ -5,9 +5,9 @@ import math
 
 import numpy as np
 
-from . import viz
-from .io import save_image, write_json
-from .stats.metrics import ArenaOptimum, network_metrics, path_metrics, series_metrics
+from ..io import save_image, write_json
+from ..runs import viz
+from .metrics import ArenaOptimum, network_metrics, path_metrics, series_metrics
 
 
 def seed_metrics(result, opt: ArenaOptimum, pair=(0, 1), after=0, network=True) -> list[dict]:

@@ -12,8 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .errors import InputError
-from .manifest import array_sha256
+from ..digest import array_sha256
+from ..errors import InputError
 
 NEVER = np.iinfo(np.int32).max  # step at which a never-happening event happens
 MAX_OCCLUSION_SAMPLES = 64      # ours: the most samples per sensor ray (Static.occlusion_samples)

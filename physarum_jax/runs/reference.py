@@ -25,8 +25,8 @@ from scipy import ndimage
 from tqdm import tqdm
 
 from .batch import BatchResult
-from .params import PAPER_DEFAULTS, make_params
-from .state import Agents, State, border_walls, wall_sites
+from ..model.params import PAPER_DEFAULTS, make_params
+from ..model.state import Agents, State, border_walls, wall_sites
 
 try:  # optional: the compiled engine
     import numba

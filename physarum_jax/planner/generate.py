@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from .arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
+from ..model.arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
 
 KINDS = ("rooms", "pillars", "corridors", "obstacles", "maze", "loops", "doors", "roomgrid", "blocks", "city")
 MARGIN = 8          # wall px around the arena
@@ -305,7 +305,7 @@ def generate(kind: str, seed: int, shape=(160, 240)) -> np.ndarray:
 
 
 def generated_arena(kind: str, seed: int, shape=(160, 240), **kw):
-    """:func:`generate` as an :class:`~physarum_jax.arena.Arena` (``kw``: population, density,
+    """:func:`generate` as an :class:`~physarum_jax.model.arena.Arena` (``kw``: population, density,
     obstacle_mode, coverage).  Obstacle fields default to exposure mode, the rest to solid."""
     k = generate(kind, seed, shape)
     kw.setdefault("obstacle_mode", "exposure" if kind == "obstacles" else "solid")

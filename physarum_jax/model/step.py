@@ -7,8 +7,8 @@ import functools
 import jax
 from jax import lax
 
+from ..digest import array_sha256
 from . import chemotaxis, field, motion, population, sensing
-from .manifest import array_sha256
 from .params import Params, Static, make_params
 from .rng import draws
 from .state import Geometry, State, init_state, make_geometry, obstacle_box

@@ -9,9 +9,9 @@ import sys
 import numpy as np
 from scipy import stats
 
-from .errors import InputError
-from .io import write_json
-from .report import json_safe
+from ..errors import InputError
+from ..io import write_json
+from ..stats.report import json_safe
 from .sweep import load_spec, read_results, run_sweep
 
 FEW_SEEDS = 5   # below this, intervals are shown with a warning: they say little

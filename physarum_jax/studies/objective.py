@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .stats import native
-from .stats.thresholds import MAX_COVER, MAX_SPREAD, THIN_WIDTH
+from ..stats import native
+from ..stats.thresholds import MAX_COVER, MAX_SPREAD, THIN_WIDTH
 
 BROKEN = 0.25   # ours: class 2's offset above 1 + penalty
 UNTHINNED = 0.5  # ours: class 3's offset; its thickness term adds at most another 0.5

@@ -2,7 +2,6 @@
 parameter, seeds, steps and the command line (``manifest.json``)."""
 from __future__ import annotations
 
-import hashlib
 import importlib.metadata as md
 import os
 from pathlib import Path
@@ -13,24 +12,9 @@ import sys
 import jax
 import numpy as np
 
+from ..digest import file_sha256
+
 PACKAGES = ("physarum-jax", "jax", "jaxlib", "numpy", "scipy", "scikit-image", "optax", "numba")
-
-
-def file_sha256(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def array_sha256(*arrays) -> str:
-    """sha256 of arrays' bytes, dtypes and shapes (one digest for all of them)."""
-    h = hashlib.sha256()
-    for a in arrays:
-        a = np.ascontiguousarray(np.asarray(a))
-        h.update(a.tobytes() + str((a.dtype, a.shape)).encode())
-    return h.hexdigest()
 
 
 def git_commit():

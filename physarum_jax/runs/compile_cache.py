@@ -38,7 +38,7 @@ from jax.experimental import serialize_executable
 import jaxlib
 
 from . import store
-from .io import write_atomic
+from ..io import write_atomic
 
 _DONE = False
 

@@ -1,25 +1,17 @@
 """Command line: ``physarum-jax run | plan | optimum | reproduce | bench | sweep | study | tune | cache``."""
 from __future__ import annotations
 
-import signal
+import argparse
+import json
+import math
+import os
+from pathlib import Path
 import sys
 
-from .errors import INTERRUPTED, FaultError, InputError, on_sigint
+import numpy as np
 
-if (
-    __name__ == "__main__"
-):  # ``python -m physarum_jax.cli``: Ctrl-C taken over before NumPy's import, as console.py does
-    signal.signal(signal.SIGINT, on_sigint)
-
-import argparse  # noqa: E402
-import json  # noqa: E402
-import math  # noqa: E402
-import os  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from .io import OutputLock, check_out
+from ..errors import INTERRUPTED, FaultError, InputError
+from ..io import OutputLock, check_out
 
 
 def _param_pairs(items):
@@ -34,13 +26,13 @@ def _param_pairs(items):
             raise InputError("--param", f"value of {k!r} is not a number: {v!r}") from None
         if not math.isfinite(out[k.strip()]):
             raise InputError("--param", f"value of {k!r} must be finite, got {v!r}")
-    from .params import INT_PARAMS
+    from ..model.params import INT_PARAMS
     return {k: int(v) if k in INT_PARAMS and v == int(v) else v for k, v in out.items()}
 
 
 def _write_manifest(out, inputs, params, seeds, steps, **extra):
-    from .io import write_json
-    from .manifest import make_manifest
+    from ..io import write_json
+    from ..runs.manifest import make_manifest
     write_json(Path(out) / "manifest.json", make_manifest(" ".join(["physarum-jax", *sys.argv[1:]]), inputs,
                                                           params, seeds, steps, **extra))
 
@@ -71,7 +63,7 @@ def _timing(res):
 
 
 def _check_occlusion(n):
-    from .params import MAX_OCCLUSION_SAMPLES
+    from ..model.params import MAX_OCCLUSION_SAMPLES
     if n is not None and not 0 <= n <= MAX_OCCLUSION_SAMPLES:
         raise InputError("--occlusion", f"must be 0..{MAX_OCCLUSION_SAMPLES} samples per ray (0: sensors see "
                                         f"through walls), got {n}")
@@ -80,7 +72,7 @@ def _check_occlusion(n):
 def _restart(out, args):
     """``--restart``: discard the folder's checkpoint before running."""
     if getattr(args, "restart", False):
-        from .checkpoint import discard
+        from ..runs.checkpoint import discard
         discard(out)
 
 
@@ -89,14 +81,14 @@ def load_any_arena(path, args):
     kw = dict(obstacle_mode=getattr(args, "obstacle_mode", None), coverage=getattr(args, "coverage", None),
               population=getattr(args, "population", None), density=getattr(args, "density", None))
     if str(path).endswith(".map"):
-        from .movingai import map_arena
+        from ..planner.movingai import map_arena
         s = getattr(args, "start", None)
         g = getattr(args, "goal", None)
         if not (s and g):
             raise InputError(path, "a .map arena needs --start X,Y and --goal X,Y cells for its two sources")
         if getattr(args, "sidecar", None):
             raise InputError("--sidecar", "is for PNG arenas; a .map takes --population/--density and --param")
-        from .movingai import parse_xy
+        from ..planner.movingai import parse_xy
 
         def cell(text, flag):   # a map's query is a cell: integers only
             xy = parse_xy(text, flag)
@@ -114,22 +106,22 @@ def load_any_arena(path, args):
             raise InputError(
                 f"--{flag.replace('_', '-')}", "is for .map arenas; a PNG arena's sources are its white pixels"
             )
-    from .arena import load_arena
+    from ..model.arena import load_arena
     return load_arena(path, getattr(args, "sidecar", None), **kw)
 
 
 def cmd_run(args):
-    from .batch import run_batch
-    from .manifest import arena_inputs
-    from .params import params_to_dict
-    from .report import seed_metrics, write_metrics, write_pictures
-    from .step import Model
+    from ..model.params import params_to_dict
+    from ..model.step import Model
+    from ..runs.batch import run_batch
+    from ..runs.manifest import arena_inputs
+    from ..stats.report import seed_metrics, write_metrics, write_pictures
 
     check_out(args.out)
     for flag, v in (("--steps", args.steps), ("--seeds", args.seeds), ("--chunk", args.chunk)):
         if v < 1:
             raise InputError(flag, f"must be >= 1, got {v}")
-    from .rng import MAX_SEEDS
+    from ..model.rng import MAX_SEEDS
     if args.seeds > MAX_SEEDS:
         raise InputError("--seeds", f"at most {MAX_SEEDS} in one command, got {args.seeds}; "
                          "use a sweep spec's seed list")
@@ -153,11 +145,11 @@ def cmd_run(args):
     _warn_no_removal(arena, params, model.static.adapt_window, "draw the arena larger")
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
     if args.engine == "sequential":
-        from .reference import has_compiler, run_sequential
+        from ..runs.reference import has_compiler, run_sequential
         if not has_compiler():
             raise InputError("--engine", "the sequential engine needs numba: pip install -e '.[reference]'")
     out = Path(args.out)
-    from .stats.metrics import ArenaOptimum
+    from ..stats.metrics import ArenaOptimum
     opt = ArenaOptimum(arena)
     with OutputLock(out):
         _restart(out, args)
@@ -167,7 +159,7 @@ def cmd_run(args):
         else:
             conv = None
             if args.until == "converged":
-                from .plan import Convergence
+                from ..planner.plan import Convergence
                 conv = Convergence([opt] * len(seeds), [(0, 1)] * len(seeds))
             res = run_batch(model, params, seeds, args.steps, every, chunk_steps=args.chunk,
                             progress=not args.quiet, checkpoint_dir=out / "checkpoint",
@@ -190,17 +182,17 @@ def cmd_run(args):
 
 
 def cmd_plan(args):
-    from .io import write_json
-    from .params import params_to_dict
+    from ..io import write_json
+    from ..model.params import params_to_dict
     check_out(args.out)
-    from .plan import Query, draw_plans, query_arenas, read_queries, run_plans, summarise
-    from .report import json_safe
+    from ..planner.plan import Query, draw_plans, query_arenas, read_queries, run_plans, summarise
+    from ..stats.report import json_safe
 
     for flag, v, lo in (("--seeds", args.seeds, 1), ("--max-steps", args.max_steps, 1), ("--every", args.every, 1),
                         ("--sample", args.sample or 1, 1)):
         if v < lo:
             raise InputError(flag, f"must be >= {lo}, got {v}")
-    from .rng import MAX_SEEDS
+    from ..model.rng import MAX_SEEDS
     if args.seeds > MAX_SEEDS:
         raise InputError("--seeds", f"at most {MAX_SEEDS} in one command, got {args.seeds}")
     if args.max_steps % args.every:
@@ -210,7 +202,7 @@ def cmd_plan(args):
         raise InputError("--source-radius", f"must be in 0..32 px, got {r}")
     path = Path(args.arena)
     kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
-    from .plan import grow_arenas, pick_shortest, resolve, summarise_picks
+    from ..planner.plan import grow_arenas, pick_shortest, resolve, summarise_picks
     _check_occlusion(args.occlusion)
     cfg = resolve(args.preset, args.mode, args.scale, args.islands, _param_pairs(args.param),
                   occlusion_samples=args.occlusion, occluders=args.occluders)
@@ -223,7 +215,7 @@ def cmd_plan(args):
             raise InputError("--scale", "is for .map arenas; draw a PNG arena at the size you want")
         scale = 1
     if str(path).endswith(".map"):
-        from .movingai import auto_scale, read_map
+        from ..planner.movingai import auto_scale, read_map
         free = read_map(path)
         kw["scale"] = auto_scale(free) if scale == "auto" else scale
         queries = read_queries(args)
@@ -231,7 +223,7 @@ def cmd_plan(args):
     else:
         if args.start or args.goal or args.scen:
             raise InputError(path, "a PNG arena's own sources are its query; --start/--goal/--scen are for .map files")
-        from .arena import load_arena, wall_islands_as_obstacles
+        from ..model.arena import load_arena, wall_islands_as_obstacles
         a = load_arena(path, **kw)
         if islands == "exposure":   # "auto" on a PNG (drawn at scale 1) keeps walls, as on a .map
             a = wall_islands_as_obstacles(a)
@@ -242,7 +234,7 @@ def cmd_plan(args):
     if mode == "grow":
         arenas = grow_arenas(arenas)
     overrides = cfg.params
-    from .params import Static, make_params
+    from ..model.params import Static, make_params
     # Every query's parameters (and grow mode's field) checked before anything is written.
     params = [make_params(a, overrides, "--param") for a in arenas]
     _warn_no_removal(arenas[0], params[0], static.get("adapt_window", Static.adapt_window),
@@ -271,26 +263,26 @@ def cmd_plan(args):
 
 
 def cmd_optimum(args):
-    from .stats.geodesic import Geodesic, octile_length
+    from ..stats.geodesic import Geodesic, octile_length
 
     path = Path(args.arena)
     if str(path).endswith(".map"):
-        from .movingai import read_map
+        from ..planner.movingai import read_map
         free = read_map(path)
         corner = True   # Moving AI convention: octile between cell centres, any-angle between corners
     else:
-        from .arena import load_arena
+        from ..model.arena import load_arena
         arena = load_arena(path)
         free = arena.free_space | (arena.sources > 0)
         corner = False
     queries = []
     if args.scen:
-        from .movingai import read_scen
+        from ..planner.movingai import read_scen
         queries = [(s.start, s.goal) for s in read_scen(args.scen)]
     elif args.start or args.goal:
         if not (args.start and args.goal):
             raise InputError("--start/--goal", "give both --start X,Y and --goal X,Y")
-        from .movingai import parse_xy
+        from ..planner.movingai import parse_xy
         queries = [(parse_xy(args.start, "--start"), parse_xy(args.goal, "--goal"))]
     elif not str(path).endswith(".map"):
         pts = arena.source_points()
@@ -507,18 +499,18 @@ def build_parser():
     r.add_argument("--quick", action="store_true", help="fewer seeds, for a quick check of every figure")
     r.add_argument("--smoke", action="store_true", help="100 steps per figure: checks the pipeline only")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
-    r.set_defaults(func=_lazy("reproduce", "_cmd"))
+    r.set_defaults(func=_lazy("studies.reproduce", "_cmd"))
 
     b = sub.add_parser("bench", help="throughput benchmark (agent-steps/s)")
     bench_arguments(b)
-    b.set_defaults(func=_lazy("benchmark", "run"))
+    b.set_defaults(func=_lazy("studies.benchmark", "run"))
 
     w = sub.add_parser("sweep", help="run a parameter sweep from a TOML spec")
     w.add_argument("spec", help="sweep spec (TOML): arena, steps, seeds, [params], [grid] and/or [random]")
     w.add_argument("--out", required=True, help="output folder (an interrupted sweep resumes there)")
     w.add_argument("--chunk", type=_int, help="runs per compiled batch (default: from memory_gb)")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
-    w.set_defaults(func=_lazy("sweep", "_cmd"))
+    w.set_defaults(func=_lazy("studies.sweep", "_cmd"))
 
     t = sub.add_parser("study", help="seed-to-seed variability of a sweep's metrics (t and BCa intervals)",
                        epilog="example: physarum-jax study results/sweep_fig1/results.csv --width 0.01")
@@ -527,14 +519,14 @@ def build_parser():
     t.add_argument("--width", type=float, help="target CI width (default 10 %% of each mean)")
     t.add_argument("--level", type=float, default=0.95, help="confidence level of the intervals")
     t.add_argument("--metric", action="append", help="metric column(s); default all")
-    t.set_defaults(func=_lazy("studies", "_cmd"))
+    t.set_defaults(func=_lazy("studies.variability", "_cmd"))
 
     u = sub.add_parser("tune", help="evolution-strategies tuning of parameters (evosax), resumable")
     u.add_argument("spec", help="tuning spec (TOML): arena, steps, strategy, generations, [tune] ranges")
     u.add_argument("--out", required=True, help="output folder")
     u.add_argument("--restart", action="store_true", help="discard the folder's checkpoint and start again")
     u.add_argument("--quiet", action="store_true", help="no progress bar")
-    u.set_defaults(func=_lazy("tune", "_cmd"))
+    u.set_defaults(func=_lazy("studies.tune", "_cmd"))
 
     c = sub.add_parser("cache", help="the compiled-program and optimum store: info, or clear it",
                        epilog="the folder is $PHYSARUM_JAX_CACHE (default ~/.cache/physarum-jax/xla); its size cap "
@@ -548,8 +540,8 @@ def build_parser():
 
 def cmd_cache(args):
     """``cache info``: the store's folder, entries, size and cap; ``cache clear``: empty it."""
-    from . import store
-    from .compile_cache import default_dir
+    from ..runs import store
+    from ..runs.compile_cache import default_dir
     folder = default_dir()
     if folder is None:
         print(json.dumps({"path": None, "note": "PHYSARUM_JAX_CACHE=off: nothing is stored"}))
@@ -565,7 +557,7 @@ def _lazy(module, name):
     """A command function that imports ``physarum_jax.<module>`` when it runs."""
     def run(args):
         import importlib
-        return getattr(importlib.import_module(f".{module}", __package__), name)(args)
+        return getattr(importlib.import_module(f"physarum_jax.{module}"), name)(args)
     return run
 
 
@@ -678,7 +670,3 @@ def main(argv=None):
     except KeyboardInterrupt:
         return _interrupted(console)
     return 0
-
-
-if __name__ == "__main__":   # the handler is installed at the top; console.main would import this module again
-    sys.exit(main())

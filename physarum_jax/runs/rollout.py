@@ -11,7 +11,7 @@ import jax
 from jax import lax
 import jax.numpy as jnp
 
-from .state import State
+from ..model.state import State
 
 
 def seed_keys(seed):

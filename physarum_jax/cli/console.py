@@ -3,10 +3,10 @@ JAX are imported, so that an interrupt at any moment after start-up gives one li
 status 130 and no half-written file (errors.on_sigint)."""
 import signal
 
-from .errors import on_sigint
+from ..errors import on_sigint
 
 
 def main():
     signal.signal(signal.SIGINT, on_sigint)
-    from .cli import main as cli_main
+    from .main import main as cli_main
     return cli_main()

@@ -16,16 +16,16 @@ import math
 from PIL import Image, ImageDraw
 import numpy as np
 
-from .batch import run_batch
-from .errors import InputError
-from .io import save_image
-from .manifest import array_sha256
+from ..digest import array_sha256
+from ..errors import InputError
+from ..io import save_image
+from ..model.params import Static, check_param_overrides, make_params
+from ..model.step import Model
+from ..runs.batch import run_batch
+from ..runs.viz import label, montage
+from ..stats.geodesic import Geodesic, octile_length
+from ..stats.metrics import CONVERGED_TOL, ArenaOptimum, frame_summary, path_metrics
 from .movingai import map_arena, parse_scale, parse_xy, read_map, read_scen
-from .params import Static, check_param_overrides, make_params
-from .stats.geodesic import Geodesic, octile_length
-from .stats.metrics import CONVERGED_TOL, ArenaOptimum, frame_summary, path_metrics
-from .step import Model
-from .viz import label, montage
 
 WINDOW = 5   # ours: snapshots a single path must hold, ratio within CONVERGED_TOL, to count as converged
 # Ours: snapshots a network (loops or side branches) must hold unchanged, its ratio within

@@ -26,10 +26,10 @@ from tqdm import tqdm
 
 from .checkpoint import ChunkStore
 from .compile_cache import compiled, ensure_cache, prefetch
-from .errors import InputError
-from .params import Params
+from ..errors import InputError
+from ..model.params import Params
 from .rollout import Snapshots, make_advance, seed_keys
-from .state import Agents, State, dead_heading
+from ..model.state import Agents, State, dead_heading
 
 
 def stack_params(plist) -> tuple[Params, Params]:

@@ -9,9 +9,9 @@ import numpy as np
 from scipy import ndimage
 from skimage.morphology import skeletonize
 
-from .arena import HABITABLE, MAX_PIXELS, OBSTACLE, SOURCE, WALL, arena_from_masks
-from .errors import InputError
-from .state import border_walls
+from ..errors import InputError
+from ..model.arena import HABITABLE, MAX_PIXELS, OBSTACLE, SOURCE, WALL, arena_from_masks
+from ..model.state import border_walls
 
 PASSABLE = set(".GS")
 BLOCKED = set("@OTW")

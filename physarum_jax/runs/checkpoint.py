@@ -13,10 +13,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .errors import InputError
-from .io import make_folder, read_npz, write_atomic, write_text
-from .manifest import array_sha256
-from .params import array_digests, params_to_dict
+from ..errors import InputError
+from ..io import make_folder, read_npz, write_atomic, write_text
+from ..digest import array_sha256
+from ..model.params import array_digests, params_to_dict
 from .rollout import Snapshots
 
 

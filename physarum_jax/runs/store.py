@@ -25,7 +25,7 @@ from pathlib import Path
 import re
 import sys
 
-from .errors import InputError
+from ..errors import InputError
 
 MAGIC = b"physarum-jax store entry\n"
 DEFAULT_CAP = 4 * 1024 ** 3   # ours: 4 GiB, about 2,500 programs of Fig. 1's size
