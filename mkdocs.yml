@@ -10,6 +10,7 @@ theme:
     - content.code.copy
 nav:
   - Home: index.md
+  - Getting started: getting-started.md
   - Guide:
       - Command line: cli.md
       - The model: model.md
@@ -23,6 +24,11 @@ nav:
       - Accuracy of the optimum: accuracy.md
       - Performance: performance.md
       - Result files: results/README.md
+  - Tutorials:
+      - Path quality across a sweep: tutorials/path_quality.ipynb
+      - Reproducibility by seed: tutorials/seed_reproducibility.ipynb
+      - A study's analysis: tutorials/study_analysis.ipynb
+      - Tuning curves: tutorials/tuning_curves.ipynb
   - API reference: api.md
 markdown_extensions:
   - tables
@@ -33,6 +39,9 @@ markdown_extensions:
   - pymdownx.superfences
 plugins:
   - search
+  - mkdocs-jupyter:
+      execute: false        # the notebooks' stored outputs, as tests/test_notebooks.py keeps them
+      include: ["tutorials/*.ipynb"]
   - mkdocstrings:
       handlers:
         python:

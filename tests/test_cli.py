@@ -235,7 +235,7 @@ def test_ctrl_c_is_one_line_and_exit_130(tiny_png, tmp_path, when):
     import time
     out = tmp_path / "o"
     env = {**os.environ, "PHYSARUM_JAX_CACHE": "off"}
-    proc = subprocess.Popen([sys.executable, "-m", "physarum_jax.cli.main", "run", str(tiny_png), "--steps", "20000",
+    proc = subprocess.Popen([sys.executable, "-m", "physarum_jax.cli", "run", str(tiny_png), "--steps", "20000",
                              "--every", "100", "--chunk", "100", "--seeds", "1", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
     deadline = time.time() + 120

@@ -1,6 +1,7 @@
 """The documentation agrees with the code: every CLI option, the parameter tables, the output
 columns, the README's synopsis, the results index, and the repository's own voice."""
 import argparse
+import fnmatch
 import importlib.util
 from pathlib import Path
 import re
@@ -138,7 +139,7 @@ def test_pointers_into_the_docs_name_real_headings():
     for f in files:
         if f.endswith(".py"):
             text = re.sub(r"\s*\n\s*#?\s*", " ", (ROOT / f).read_text())   # pointers may wrap
-            refs |= set(re.findall(r"docs/([a-z_]+\.md), \*([^*]+)\*", text))
+            refs |= set(re.findall(r"docs/([a-z_-]+\.md), \*([^*]+)\*", text))
     assert len(refs) >= 5
     missing = []
     for page, heading in sorted(refs):
@@ -156,3 +157,54 @@ def test_api_page_lists_exactly_the_public_names():
     spec.loader.exec_module(mod)
     assert mod.api_page() == (DOCS / "api.md").read_text(), \
         "docs/api.md differs from the packages' __all__: run experiments/collect_docs.py"
+
+
+def _doc_texts():
+    return {p: p.read_text() for p in [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *sorted(DOCS.rglob("*.md"))]}
+
+
+def test_every_result_file_named_in_the_docs_exists():
+    """Each `NAME.json` a page names is a file under docs/results/ (a brace or glob pattern: at
+    least one file matches), so a table's backing can always be found."""
+    have = {p.name for p in (DOCS / "results").rglob("*.json")}
+    rel = {str(p.relative_to(DOCS / "results")) for p in (DOCS / "results").rglob("*.json")}
+    missing = []
+    for path, text in _doc_texts().items():
+        if path.parent.name == "results":
+            continue   # the index is checked against the folder by its own test
+        for name in re.findall(r"`([^`\s]*?\.json)`", text):
+            name = name.removeprefix("docs/results/")
+            outputs = {"metrics.json", "manifest.json", "plans.json", "summary.json", "picks.json", "tune.json",
+                       "study.json", "table.json", "FILE.json"}   # a command's outputs, not result files
+            folder = name.split("/")[0] if "/" in name else None
+            if name.startswith(("results/", "runs/", "OUT/", "DIR/")) or name in outputs or \
+                    folder not in (None, "planner", "dead_ends", "repro"):
+                continue
+            pattern = re.sub(r"\{[^}]*\}", "*", name).replace("..", "*")
+            if not any(fnmatch.fnmatch(n, pattern) for n in have | rel):
+                missing.append(f"{path.name}: {name}")
+    assert not missing, missing
+
+
+def _script_options():
+    """Every --option an experiments/ script's parser defines."""
+    opts = set()
+    for f in (ROOT / "experiments").glob("*.py"):
+        opts |= set(re.findall(r"add_argument\(\s*\"(--[a-z0-9-]+)\"", f.read_text()))
+    return opts
+
+
+def test_every_option_named_in_the_docs_exists():
+    """Each `--option` a page names is an option of the command line or of an experiments/
+    script (pytest's and pip's own aside)."""
+    parser = build_parser()
+    known = _options(parser) | {o for sub in _subparsers(parser).values() for o in _options(sub)} | \
+        _script_options() | {"--help", "--version"}
+    outside = {"--durations", "--maxprocesses", "--dist", "--strict", "--quiet", "--upgrade", "--site-dir",
+               "--no-deps", "--update", "--to", "--fix", "--diff", "--range"}
+    missing = []
+    for path, text in _doc_texts().items():
+        for opt in set(re.findall(r"(?<![\w-])(--[a-z][a-z0-9-]*)(?!\w)", text)):
+            if opt not in known and opt not in outside:
+                missing.append(f"{path.relative_to(ROOT)}: {opt}")
+    assert not missing, sorted(missing)

@@ -130,9 +130,9 @@ def test_two_processes_identical_to_one(spec_dir, tmp_path):
         port = s.getsockname()[1]
     env = dict(os.environ, JAX_PLATFORMS="cpu", PHYSARUM_JAX_CACHE="off")
     one = tmp_path / "one"
-    subprocess.run([sys.executable, "-m", "physarum_jax.cli.main", "--host-devices", "1", "sweep",
+    subprocess.run([sys.executable, "-m", "physarum_jax.cli", "--host-devices", "1", "sweep",
                     str(spec_dir / "spec.toml"), "--out", str(one)], check=True, env=env, capture_output=True)
-    procs = [subprocess.Popen([sys.executable, "-m", "physarum_jax.cli.main", "sweep", str(spec_dir / "spec.toml"),
+    procs = [subprocess.Popen([sys.executable, "-m", "physarum_jax.cli", "sweep", str(spec_dir / "spec.toml"),
                                "--out", str(tmp_path / f"p{k}"), "--host-devices", "1",
                                "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(k)],
                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for k in (0, 1)]

@@ -95,8 +95,8 @@ SOURCE_RADIUS = 3   # ours: px radius of the source disc of a point query (docs/
 # (scale 3 found no more paths than 2 on the training maps it would be chosen for, at 2.25x the cost).
 AUTO_SCALE_WIDTH = 20.0
 AUTO_SCALE_MAX = 2
-# Ours, chosen on the planner's training set (docs/planner.md, *How the preset was chosen*): a map where at least
-# AUTO_COARSEN_SHARE of the free space lies in discs AUTO_COARSEN_WIDTH px across once n x n
+# Ours, chosen on the planner's training set (docs/design-notes.md, *Shrink mode: the chosen values*):
+# a map where at least AUTO_COARSEN_SHARE of the free space lies in discs AUTO_COARSEN_WIDTH px across once n x n
 # cells become one px (open_fraction) is drawn at 1/n, n at most AUTO_COARSEN_MAX: there the
 # shrinking blob crosses the map in 1/n of the steps with 1/n^2 of the agents, and wall islands
 # can be exposure obstacles.  (The same rule on corridor_width, the skeleton's median, cannot
@@ -152,7 +152,7 @@ def query_disc(free, cell, radius):
     return lab == lab[y, x]
 
 
-# "auto" (the planner preset's; docs/planner.md, *How the preset was chosen*): exposure obstacles
+# "auto" (the planner preset's; docs/design-notes.md, *Shrink mode: the chosen values*): exposure obstacles
 # on a map drawn coarser than its cells, where Fig. 7's shrinking sheet gave the shorter paths,
 # wall otherwise, where exposure lost paths round pillars on the training maps.
 ISLANDS = ("wall", "exposure", "auto")

@@ -91,7 +91,8 @@ def route_reach(free, start_cell, goal_cell):
     """Octile distance from the optimal route between two cells (col, row) (every cell on some
     octile shortest path) to the free cell of their component furthest from it; inf if they
     are disconnected.  How far a dead end can reach from the path: a shrinking blob keeps
-    each dead end's band until its tip has withdrawn to the route (docs/planner.md, *Known limits, and why*)."""
+    each dead end's band until its tip has withdrawn to the route (docs/design-notes.md,
+    *The shrink model on the benchmark maps*)."""
     free = np.asarray(free, bool)
     ds, dg = octile_distances(free, start_cell), octile_distances(free, goal_cell)
     best = ds[goal_cell[1], goal_cell[0]]
