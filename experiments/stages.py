@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from physarum_jax import field, motion, population, sensing
+from physarum_jax.model import field, motion, population, sensing
 from physarum_jax.model.rng import draws
 from physarum_jax.model.step import Model, fusion_boundary, see_through
 from physarum_jax.runs.batch import stack_params, state_axes
@@ -204,7 +204,7 @@ def motor_against(case, other, warm, repeats):
 
 def step_against(case, name, other, warm, repeats):
     """This checkout's whole step against one whose stage module ``name`` is ``other``."""
-    from physarum_jax import step as step_module
+    from physarum_jax.model import step as step_module
     from physarum_jax.runs.rollout import make_advance
     theirs = _load(name, other)
     model, sax, state, run_keys = setup(case)

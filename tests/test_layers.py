@@ -89,3 +89,15 @@ def test_no_import_circle():
         done.add(m)
     for m in graph:
         visit(m)
+
+
+def test_every_package_folder_is_a_tracked_package():
+    """Each subpackage has an ``__init__.py`` that git tracks (an ignore rule once hid one, so a
+    clean clone got a namespace package without its public names)."""
+    import subprocess
+    folders = sorted({p.parent for p in PKG.rglob("*.py") if "__pycache__" not in p.parts})
+    for folder in folders:
+        init = folder / "__init__.py"
+        assert init.exists(), f"{folder} has no __init__.py"
+        ignored = subprocess.run(["git", "check-ignore", "-q", str(init)], cwd=PKG.parent, capture_output=True)
+        assert ignored.returncode != 0, f"{init} is ignored by git"

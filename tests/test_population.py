@@ -226,3 +226,33 @@ def test_first_true_and_running_count_equal_numpy(n, size, p):
     hits = np.flatnonzero(mask)[:size]
     want[:len(hits)] = hits
     assert np.array_equal(np.asarray(first_true(jnp.asarray(mask), size, n)), want)
+
+
+@pytest.mark.parametrize("prio", [None, "sequential"])
+def test_free_share_ranges_thin_a_corridor_narrower_than_the_window(prio):
+    """A corridor 5 px wide filled with agents: no 9x9 window holds more than 45, so with
+    Jones's ranges nobody is removed; with the ranges scaled by the window's passable share
+    (adapt_free_share = 1) the packed corridor thins, and judged one at a time every survivor's
+    count lies within its scaled range; scale 0 is Jones's result bit for bit."""
+    from physarum_jax.model.state import window_room
+    shape = (15, 40)
+    passable = np.zeros(shape, bool)
+    passable[5:10, 1:39] = True
+    room = jnp.asarray(window_room(passable, 9))
+    cells = [(x, y) for y in range(5, 10) for x in range(1, 39)]
+    pos, alive = _agents(cells, 40, 256)
+    occ = _occ(cells, shape)
+    order = None if prio is None else jnp.asarray(np.random.default_rng(0).permutation(256).astype(np.uint32))
+    a0, o0 = remove(pos, alive, occ, P, 9, order, room=room)
+    ref, oref = remove(pos, alive, occ, P, 9, order)
+    assert np.array_equal(a0, ref) and np.array_equal(o0, oref) and np.asarray(a0).sum() == len(cells)
+    p1 = make_params(overrides={"adapt_free_share": 1.0})
+    a1, o1 = remove(pos, alive, occ, p1, 9, order, room=room)
+    a1, o1 = np.asarray(a1), np.asarray(o1)
+    assert o1.sum() == a1.sum() < len(cells)
+    if prio is None:   # judged at once, every packed window is over its range
+        return
+    assert a1.sum() > 0
+    counts = np.array([o1[max(y - 4, 0):y + 5, max(x - 4, 0):x + 5].sum() for (x, y), k in zip(cells, a1) if k])
+    limit = np.array([79 * float(room[y, x]) for (x, y), k in zip(cells, a1) if k])
+    assert (counts <= limit + 1e-4).all()

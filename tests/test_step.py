@@ -233,7 +233,7 @@ def test_fusion_boundaries_change_no_decision(small_arena):
 
 def test_advance_compiles_once_across_groups_and_chunks(small_model):
     """One compiled program serves every group and every chunk of a batch."""
-    from physarum_jax import batch as B
+    from physarum_jax.runs import batch as B
     made = []
     real = B.Batch
 
@@ -273,7 +273,7 @@ def _equal_runs(a, b):
 
 def _capacities(fn):
     """The agent capacities of the programs that ``fn()`` ran (each once), and its result."""
-    from physarum_jax import batch as B
+    from physarum_jax.runs import batch as B
     caps, real = [], B.Batch
 
     class Counting(real):
@@ -325,7 +325,7 @@ def test_a_run_compacted_below_its_initial_blob_resumes_from_its_checkpoint(smal
 def test_a_compacted_run_on_one_device_fetches_each_program_once(small_arena, monkeypatch):
     """On one device a re-packed (host) state and a program's own output have the same
     signature, so each bucket's program is compiled (or loaded) once, not twice."""
-    from physarum_jax import batch as B
+    from physarum_jax.runs import batch as B
     fetched, real = [], B.compiled
 
     def counting(fn, args, fingerprint, loaded=None):

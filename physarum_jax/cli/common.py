@@ -47,7 +47,7 @@ def warn_no_removal(arena, params, window, how):
     ``removal_max``: removal then never fires, so the blob cannot thin."""
     rmax, rmin = float(params.removal_max), float(params.removal_min)
     room = arena.window_room(window)
-    if rmin <= 0 and room <= rmax:
+    if rmin <= 0 and room <= rmax and float(params.adapt_free_share) == 0:   # scaled ranges thin any window
         print(f"physarum-jax: warning: {arena.path}: no {window}x{window} window holds more than {room} passable px, "
               f"so no agent is ever removed (removal_max = {rmax:g}) and the blob cannot thin; {how}",
               file=sys.stderr)

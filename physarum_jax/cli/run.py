@@ -129,6 +129,9 @@ def cmd_run(args):
     params = model.params(overrides, "--param")
     warn_no_removal(arena, params, model.static.adapt_window, "draw the arena larger")
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
+    if args.engine == "sequential" and float(params.adapt_free_share) != 0:
+        raise InputError("--param", "adapt_free_share: the sequential engine is Jones's update, with his division "
+                                    "and removal ranges")
     if args.engine == "sequential":
         from ..runs.reference import has_compiler, run_sequential
         if not has_compiler():

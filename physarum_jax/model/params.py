@@ -42,6 +42,9 @@ PAPER_DEFAULTS = {
     "removal_min": (0.0, "6.3 an agent survives if its 9x9 count is in [min, max]: min", (0.0, 81.0)),
     "removal_max": (79.0, "6.3 upper end of the survival range", (0.0, 81.0)),
     "random_side": (0.0, "ours: P(random side) when F is weakest; 0 = Jones's code, 1 = 2010 papers", (0.0, 1.0)),
+    "adapt_free_share": (0.0, "ours: how far the division and removal ranges scale with the passable share of "
+                         "the agent's window (1: walls and pillars are not space, so a window that cannot hold "
+                         "more than removal_max agents still thins); 0 = Jones", (0.0, 1.0)),
     # Grow mode (plan --mode grow; chemotaxis.py): read only where the arena has an emitting target.
     "chemo_decay": (10.0, "ours: decay length of the target's chemo-attractant (screened diffusion), chosen on "
                     "the planner's training set", (1.0, 1e4)),
@@ -59,7 +62,7 @@ UNITS = {"sensor_angle": "deg", "rotation_angle": "deg", "sensor_offset": "px", 
          "obstacle_exposed": "units/step", "obstacle_covered": "units/step", "obstacle_factor": "-",
          "exposure_threshold": "agents", "damping": "-", "wall_absorption": "fraction", "division_interval": "steps",
          "division_min": "agents", "division_max": "agents", "removal_interval": "steps", "removal_min": "agents",
-         "removal_max": "agents", "random_side": "probability",
+         "removal_max": "agents", "random_side": "probability", "adapt_free_share": "fraction",
          "chemo_decay": "px", "chemo_gain": "units/px", "chemo_covered": "fraction", "grow_division_max": "agents"}
 
 
@@ -105,6 +108,7 @@ class Params:
     removal_min: jax.Array
     removal_max: jax.Array
     random_side: jax.Array
+    adapt_free_share: jax.Array
     chemo_decay: jax.Array
     chemo_gain: jax.Array
     chemo_covered: jax.Array

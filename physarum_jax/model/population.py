@@ -111,34 +111,47 @@ def one_pass_if(need, f, value):
     return lax.while_loop(lambda c: c[1], lambda c: (f(), jnp.zeros((), bool)), (value, need))[0]
 
 
-def adapt_stage(*, step, agents, next_id, occ, passable, params, draws, window, claim, removal, own=None):
+def range_scale(params, room, cells):
+    """(C,) float32: the factor of each agent's division and removal ranges, ``1 - s + s * room``
+    at its cell (``s``: Params.adapt_free_share; ``room``: Geometry.room).  Exactly 1 with
+    ``s = 0``, so Jones's thresholds stay bit for bit."""
+    s = params.adapt_free_share
+    return (1.0 - s) + s * room.reshape(-1)[cells]
+
+
+def adapt_stage(*, step, agents, next_id, occ, passable, room, params, draws, window, claim, removal, own=None):
     """The step's population adaptation: division every ``division_interval`` steps, then
     removal every ``removal_interval`` (in the sequential order with ``removal="sequential"``,
     from ``draws.removal``).  Returns (agents, next_id, occ, n_lost); an agent removed on the
-    step it moved no longer counts as a mover.  ``own``: the step's fusion boundary, for the
-    window counts over the whole lattice (field.window_sum)."""
+    step it moved no longer counts as a mover.  ``room``: Geometry.room, for the ranges
+    (:func:`range_scale`).  ``own``: the step's fusion boundary, for the window counts over
+    the whole lattice (field.window_sum)."""
     def div(a):
         agents, next_id, occ = a
         agents, next_id, occ, lost = divide(agents=agents, next_id=next_id, occ=occ, passable=passable,
-                                            params=params, draws=draws, window=window, claim=claim, own=own)
+                                            room=room, params=params, draws=draws, window=window, claim=claim,
+                                            own=own)
         return (agents, next_id, occ), lost
 
     (agents, next_id, occ), lost = lax.cond(step % params.division_interval == 0, div,
                                             lambda a: (a, jnp.int32(0)), (agents, next_id, occ))
     order = (lambda: priorities(draws.removal, agents.ids)) if removal == "sequential" else (lambda: None)
     alive, occ = lax.cond(step % params.removal_interval == 0,
-                          lambda a: remove(agents.pos, a[0], a[1], params, window, order(), own=own), lambda a: a,
+                          lambda a: remove(agents.pos, a[0], a[1], params, window, order(), own=own, room=room),
+                          lambda a: a,
                           (agents.alive, occ))
     return agents.replace(alive=alive, moved=agents.moved & alive), next_id, occ, lost
 
 
-def divide(*, agents, next_id, occ, passable, params, draws, window, claim, own=None):
+def divide(*, agents, next_id, occ, passable, params, draws, window, claim, own=None, room=None):
     """Division test (random numbers from ``draws.div_*`` keyed by the parents' ids).  Returns
-    (agents, next_id, occ, n_lost).  ``own``: see :func:`counts_at`."""
+    (agents, next_id, occ, n_lost).  ``room``: Geometry.room, where the ranges scale with it
+    (:func:`range_scale`).  ``own``: see :func:`counts_at`."""
     pos, ids, alive, moved = agents.pos, agents.ids, agents.alive, agents.moved
     cells = cell_of(pos, occ.shape[1])
     n = counts_at(occ, cells, window, own)
-    want = alive & moved & (n >= params.division_min) & (n <= params.division_max)
+    f = 1.0 if room is None else range_scale(params, room, cells)
+    want = alive & moved & (n >= params.division_min * f) & (n <= params.division_max * f)
     target, found = pick_empty_neighbour(cells, occ, passable, to_uniform(agent_bits(draws.div_pick, ids)))
     contend = want & found
     # Most division steps of a shrinking blob have no parent (most of Fig. 1's): then the rest
@@ -197,9 +210,9 @@ def waiting_slots(capacity):
     return tuple(sorted({min(capacity, 128), min(capacity, max(256, capacity // 64))}))
 
 
-def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None):
+def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None, room=None):
     """Removal test.  Returns (alive, occ).  An agent survives iff its window count is in
-    ``removal_min..removal_max``.
+    ``removal_min..removal_max`` (each times :func:`range_scale` at its cell, given ``room``).
 
     ``prio=None``: every agent is judged on the occupancy at the start of the test, at once.
     With ``prio`` ((C,) distinct uint32), agents are judged one at a time in priority order,
@@ -216,17 +229,20 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None):
     ``own``: see :func:`counts_at`."""
     h, w = occ.shape
     cells = cell_of(pos, w)
-    out = lambda c: (c < params.removal_min) | (c > params.removal_max)  # noqa: E731
+
+    def out(c, f):
+        return (c < params.removal_min * f) | (c > params.removal_max * f)
     if prio is None:
         # Decided per cell (one agent per occupied cell), so the occupancy update is elementwise.
         n = window_count(occ, window, own=own)
-        keep = ~out(n)
+        keep = ~out(n, 1.0 if room is None else (1.0 - params.adapt_free_share) + params.adapt_free_share * room)
         return alive & keep.reshape(-1)[cells], occ & keep
+    scale = jnp.ones(cells.shape, jnp.float32) if room is None else range_scale(params, room, cells)
     top = NO_PRIORITY
     cap = alive.shape[0]
     tiers = waiting_slots(cap) if slots is None else tuple(sorted({min(k, cap) for k in np.atleast_1d(slots)}))
     count = counts_at(occ, cells, window, own)
-    waiting = alive & out(count)
+    waiting = alive & out(count, scale)
     n_wait = jnp.sum(waiting, dtype=jnp.int32)
     fits = n_wait <= tiers[-1]
 
@@ -238,7 +254,7 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None):
     # runs a larger buffer, or every slot, only if one of its runs needs it.
     buffered = first_true(waiting & fits, tiers[-1], cap)
     at = jnp.minimum(buffered, cap - 1)
-    buf_cells, buf_prio, buf_count = cells[at], prio[at], count[at]
+    buf_cells, buf_prio, buf_count, buf_scale = cells[at], prio[at], count[at], scale[at]
 
     def judge(k, run):
         """(k,) bool: which of the first ``k`` buffered agents go, where ``run``."""
@@ -252,7 +268,7 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None):
                 least = jnp.min(jnp.where(near & wait[None, :], sel_prio[None, :], top), axis=1)
                 first = wait & (least == sel_prio)
                 count = count - jnp.sum(near & first[None, :], axis=1, dtype=jnp.int32).astype(count.dtype)
-                return wait & ~first & out(count), gone | first, count
+                return wait & ~first & out(count, buf_scale[:k]), gone | first, count
 
             init = ((buffered[:k] < cap) & run, jnp.zeros(k, bool), buf_count[:k])
             return lax.while_loop(lambda c: jnp.any(c[0]), few, init)[1]
@@ -275,7 +291,7 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None):
         first = wait & (least == prio)
         alive = alive & ~first
         occ = set_cells(occ, cells, first, False)
-        return alive, occ, wait & ~first & out(counts_at(occ, cells, window, own))
+        return alive, occ, wait & ~first & out(counts_at(occ, cells, window, own), scale)
 
     alive, occ, _ = lax.while_loop(lambda c: jnp.any(c[2]), every, (alive, occ, waiting & ~fits))
     return alive, occ

@@ -26,6 +26,9 @@ class Geometry:
     absorbing: jax.Array      # (H, W) bool: wall px joined (8-connected) to the lattice edge, where
                               # Params.wall_absorption acts; wall islands are not
                               # (sources are data of the run: Params.source_labels)
+    room: jax.Array           # (H, W) float32, fraction: passable px in the adaptation window
+                              # (Static.adapt_window) round each px over the window's px; 1 in
+                              # open space (Params.adapt_free_share)
 
 
 def wall_sites(wall, depth=1):
@@ -48,7 +51,14 @@ def obstacle_box(obstacle) -> tuple:
     return (int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1)
 
 
-def make_geometry(arena, wall_depth=1) -> Geometry:
+def window_room(passable, k):
+    """(H, W) float32: the share of the k x k window round each px that is passable (px off the
+    lattice are not), in float32 exactly as counts / k**2."""
+    counts = ndimage.convolve(np.asarray(passable, np.int32), np.ones((k, k), np.int32), mode="constant", cval=0)
+    return (counts.astype(np.float32) / np.float32(k * k)).astype(np.float32)
+
+
+def make_geometry(arena, wall_depth=1, adapt_window=9) -> Geometry:
     wall = arena.wall
     edge = wall_sites(wall, wall_depth)
     return Geometry(
@@ -58,6 +68,7 @@ def make_geometry(arena, wall_depth=1) -> Geometry:
         obstacle=jnp.asarray(arena.obstacle),
         obstacle_label=jnp.asarray(ndimage.label(arena.obstacle, structure=np.ones((3, 3), bool))[0], jnp.int32),
         absorbing=jnp.asarray(border_walls(wall)),
+        room=jnp.asarray(window_room(~wall, adapt_window)),
     )
 
 

@@ -66,7 +66,7 @@ def make_step(static: Static, geom: Geometry):
         trail = field.diffuse(trail, p.damping, static.diffusion_window, static.edge, geom.absorbing,
                               p.wall_absorption, own)
         agents, next_id, occ, lost = population.adapt_stage(
-            step=s, agents=agents, next_id=state.next_id, occ=occ, passable=geom.passable, draws=d,
+            step=s, agents=agents, next_id=state.next_id, occ=occ, passable=geom.passable, room=geom.room, draws=d,
             params=dataclasses.replace(p, division_max=chemotaxis.division_limit(p, reached)) if grow else p,
             window=static.adapt_window, claim=static.claim, removal=static.removal, own=own)
 
@@ -97,7 +97,7 @@ class Model:
         # The fusion boundaries were measured on XLA:CPU only; elsewhere they stay off.
         static_kw.setdefault("fusion_boundaries", jax.default_backend() == "cpu")
         static = Static(h, w, cap, claim=claim, **static_kw)
-        return cls(arena, static, make_geometry(arena, static.wall_depth))
+        return cls(arena, static, make_geometry(arena, static.wall_depth, static.adapt_window))
 
     def with_capacity(self, capacity: int) -> "Model":
         """The same model with ``capacity`` agent slots (a re-packed batch's program)."""

@@ -22,6 +22,9 @@ OBSTACLE, SOURCE) with a wall margin, and two source discs far apart in free spa
 - ``city``: an old-town map: buildings scattered over open ground at one street angle of the
   map (some turned) and one size for the map, as solid slabs, rows of houses or perimeter
   blocks round a courtyard, with gaps down to 4 px between them; most ground stays open.
+- ``random``: open ground with single wall px blocked at random, each with a probability drawn
+  for the map (0.08-0.25), as Moving AI's random maps are drawn: every 9 x 9 window holds
+  some wall, so a window rarely has room for more agents than ``removal_max``.
 
 Every random choice comes from ``numpy.random.default_rng(seed)``, so (kind, seed, shape)
 fixes the arena.
@@ -33,7 +36,8 @@ from scipy import ndimage
 
 from ..model.arena import HABITABLE, OBSTACLE, SOURCE, WALL, arena_from_masks
 
-KINDS = ("rooms", "pillars", "corridors", "obstacles", "maze", "loops", "doors", "roomgrid", "blocks", "city")
+KINDS = ("rooms", "pillars", "corridors", "obstacles", "maze", "loops", "doors", "roomgrid", "blocks", "city",
+         "random")
 MARGIN = 8          # wall px around the arena
 SOURCE_RADIUS = 3   # px
 
@@ -273,8 +277,15 @@ def _city(rng, h, w):
     return k
 
 
-_DRAW = {"rooms": _rooms, "pillars": _pillars, "corridors": _corridors, "obstacles": _obstacles, "maze": _maze,
-         "loops": _loops, "doors": _doors, "roomgrid": _roomgrid, "blocks": _blocks, "city": _city}
+def _random(rng, h, w):
+    k = np.full((h, w), HABITABLE, np.uint8)
+    k[rng.random((h, w)) < rng.uniform(0.08, 0.25)] = WALL
+    return k
+
+
+_DRAW = {"random": _random, "rooms": _rooms, "pillars": _pillars, "corridors": _corridors,
+         "obstacles": _obstacles, "maze": _maze, "loops": _loops, "doors": _doors,
+         "roomgrid": _roomgrid, "blocks": _blocks, "city": _city}
 
 
 def generate(kind: str, seed: int, shape=(160, 240)) -> np.ndarray:

@@ -24,12 +24,12 @@ from jax.sharding import PartitionSpec as P
 import numpy as np
 from tqdm import tqdm
 
-from .checkpoint import ChunkStore
-from .compile_cache import compiled, ensure_cache, prefetch
 from ..errors import InputError
 from ..model.params import Params
-from .rollout import Snapshots, make_advance, seed_keys
 from ..model.state import Agents, State, dead_heading
+from .checkpoint import ChunkStore
+from .compile_cache import compiled, ensure_cache, prefetch
+from .rollout import Snapshots, make_advance, seed_keys
 
 
 def stack_params(plist) -> tuple[Params, Params]:

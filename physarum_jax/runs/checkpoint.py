@@ -13,9 +13,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..digest import array_sha256
 from ..errors import InputError
 from ..io import make_folder, read_npz, write_atomic, write_text
-from ..digest import array_sha256
 from ..model.params import array_digests, params_to_dict
 from .rollout import Snapshots
 

@@ -37,8 +37,8 @@ import jax
 from jax.experimental import serialize_executable
 import jaxlib
 
-from . import store
 from ..io import write_atomic
+from . import store
 
 _DONE = False
 

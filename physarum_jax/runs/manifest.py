@@ -10,7 +10,6 @@ import subprocess
 import sys
 
 import jax
-import numpy as np
 
 from ..digest import file_sha256
 

@@ -24,9 +24,9 @@ import numpy as np
 from scipy import ndimage
 from tqdm import tqdm
 
-from .batch import BatchResult
 from ..model.params import PAPER_DEFAULTS, make_params
 from ..model.state import Agents, State, border_walls, wall_sites
+from .batch import BatchResult
 
 try:  # optional: the compiled engine
     import numba

@@ -4,8 +4,8 @@ from __future__ import annotations
 from PIL import Image, ImageDraw
 import numpy as np
 
-from ..model.arena import HABITABLE, OBSTACLE, SOURCE, WALL
 from ..io import save_image
+from ..model.arena import HABITABLE, OBSTACLE, SOURCE, WALL
 
 _ARENA_GREY = {HABITABLE: 0, WALL: 90, OBSTACLE: 170, SOURCE: 255}
 BLOB = np.array([255, 200, 40], np.uint8)   # agents drawn in amber over the grey arena
