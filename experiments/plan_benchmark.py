@@ -2,14 +2,16 @@
 
     python experiments/plan_benchmark.py [--maps arena2,8room_000,...] [--scenarios 16]
         [--sample-seed 0] [--min-optimum 100] [--preset planner] [--mode grow|shrink]
-        [--seeds 1] [--max-steps 12000] [--every 100] [--param NAME=VALUE ...]
+        [--seeds 1] [--max-steps 12000] [--every 100] [--max-agents 50000] [--param NAME=VALUE ...]
         [--out results/plan_benchmark]
 
 Per map, ``--scenarios`` rows of its ``.scen`` file with an octile optimum of at least
 ``--min-optimum`` cells are drawn with numpy's ``default_rng(--sample-seed)``
 (plan.sample_scenarios, the same rows as ``plan --scen --sample K --sample-seed S
 --min-length L``) and run as one ``plan`` batch, each query until its reading has converged
-or the step budget is spent.  Each map's rows go to ``OUT/NAME.json`` and its picture to
+or the step budget is spent, or stopped once its population passes ``--max-agents`` (a blob
+that floods the map; 50,000 is above the peak of every query that found a path in
+docs/planner.md's table, at most 28,166 agents).  Each map's rows go to ``OUT/NAME.json`` and its picture to
 ``OUT/NAME.png`` as soon as the map is done; run again, finished maps are read back, so an
 interrupted benchmark resumes with the map it was on.  ``OUT/table.md`` and
 ``OUT/table.json`` hold the table this prints: found, within 5 %, median Euclidean ratio,
@@ -90,7 +92,8 @@ def run_map(name, args, cfg):
     t0 = time.perf_counter()
     rows, res, _ = run_plans(arenas, queries, list(range(args.seeds)), args.max_steps, args.every, True,
                              cfg.params, progress=not args.quiet, static=cfg.static,
-                             checkpoint_dir=Path(args.out) / f"{name}.checkpoint")
+                             checkpoint_dir=Path(args.out) / f"{name}.checkpoint",
+                             max_agents=args.max_agents or None)
     wall = time.perf_counter() - t0
     draw_plans(Path(args.out) / f"{name}.png", arenas, rows, res)
     for r in rows:
@@ -107,7 +110,23 @@ def config_key(args, cfg):
     return {"scenarios": args.scenarios, "sample_seed": args.sample_seed, "min_optimum": args.min_optimum,
             "seeds": args.seeds, "max_steps": args.max_steps, "every": args.every, "preset": cfg.preset,
             "mode": cfg.mode, "params": cfg.params, "static": cfg.static, "scale": str(cfg.scale),
-            "islands": cfg.islands}
+            "islands": cfg.islands, "max_agents": args.max_agents or None}
+
+
+def reusable(d, key):
+    """Whether a finished map's result ``d`` is the one ``key`` would compute: the same config,
+    or one that differs only in the agent cap where no run of ``d`` was capped and none passes
+    the new cap (a cap that is never passed changes nothing)."""
+    if d is None:
+        return False
+    have, want = dict(d["config"]), dict(key)
+    cap, new_cap = have.pop("max_agents", None), want.pop("max_agents")
+    if have != want:
+        return False
+    if cap == new_cap:
+        return True
+    return all(r.get("capped_step") is None and (new_cap is None or r["peak_population"] <= new_cap)
+               for r in d["rows"])
 
 
 def map_row(d):
@@ -123,6 +142,7 @@ def map_row(d):
             "median_ratio": float(np.median(ratios)) if ratios else None,
             "single_path": sum(1 for r in found if r["single_path"]),
             "converged": sum(1 for r in rows if r["converged_step"] is not None),
+            "capped": sum(1 for r in rows if r.get("capped_step") is not None),
             "long_queries": len(long), "long_found": sum(1 for r in long if r["path_found"]),
             "peak_agents_median": float(np.median(peaks)), "peak_agents_max": int(max(peaks)),
             "wall_s_per_query": d["wall_s"] / n, "anyangle_check": d["anyangle_check"]}
@@ -130,8 +150,8 @@ def map_row(d):
 
 def markdown(table):
     head = ("| map | scale | found | within 5 % | median ratio | single path (of found) | converged | "
-            "longest half found | peak agents, median (max) | wall s / query | any-angle optimum vs Anya |")
-    out = [head, "|" + "---|" * 11]
+            "longest half found | capped | peak agents, median (max) | wall s / query | any-angle optimum vs Anya |")
+    out = [head, "|" + "---|" * 12]
     for t in table:
         n = t["queries"]
         ratio = "-" if t["median_ratio"] is None else f"{t['median_ratio']:.3f}"
@@ -139,6 +159,7 @@ def markdown(table):
             f"{t['anyangle_check']['max_rel_diff']:.1e} ({t['anyangle_check']['queries']} queries)"
         out.append(f"| `{t['map']}` | {t['scale']:g} | {t['found']}/{n} | {t['within_5pct']}/{n} | {ratio} | "
                    f"{t['single_path']}/{t['found']} | {t['converged']}/{n} | {t['long_found']}/{t['long_queries']} | "
+                   f"{t.get('capped', 0)}/{n} | "
                    f"{t['peak_agents_median']:,.0f} ({t['peak_agents_max']:,}) | {t['wall_s_per_query']:.0f} | {aa} |")
     return "\n".join(out)
 
@@ -166,6 +187,8 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=1, help="seeds per query")
     ap.add_argument("--max-steps", type=int, default=12000, help="step budget per query")
     ap.add_argument("--every", type=int, default=100, help="snapshot interval")
+    ap.add_argument("--max-agents", type=int, default=50000,
+                    help="stop a query whose population passes this (plan --max-agents; 0: no cap)")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--out", default=str(ROOT / "results" / "plan_benchmark"))
     ap.add_argument("--quiet", action="store_true")
@@ -177,7 +200,7 @@ def main(argv=None):
     for name in args.maps.split(","):
         f = Path(args.out) / f"{name}.json"
         d = json.loads(f.read_text()) if f.exists() else None
-        if d is None or d.get("config") != json.loads(json.dumps(config_key(args, cfg))):
+        if not reusable(d, json.loads(json.dumps(config_key(args, cfg)))):
             d = run_map(name, args, cfg)
         table.append(map_row(d))
         print(json.dumps(table[-1]), flush=True)

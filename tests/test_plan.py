@@ -300,3 +300,23 @@ def test_convergence_waits_for_a_network_to_stop_withdrawing():
     assert first_settled(broken) == 4 + WINDOW - 1
     drifting = [reading(True, 500, ratio=1.0 + 0.003 * k) for k in range(12)]
     assert first_settled(drifting) is None
+
+
+def test_an_agent_cap_stops_a_flooding_run_at_the_first_snapshot_past_it():
+    """``max_agents``: a growing blob is stopped at the first snapshot whose population passes
+    the cap, read no later than there, and is bit for bit the uncapped run up to it."""
+    from physarum_jax.planner.plan import grow_arenas
+    arenas = grow_arenas(query_arenas(MAP, Q[:1], 3))
+    free, res, _ = run_plans(arenas, Q[:1], [0], 600, 50, until_converged=False, progress=False, chunk_steps=100)
+    pop = res.population[0]
+    assert pop[-1] > pop[0]                        # grow mode: the blob grows
+    cap = int(pop[len(pop) // 2])
+    k = int(np.argmax(pop > cap))                  # the first snapshot past the cap
+    capped, cres, _ = run_plans(arenas, Q[:1], [0], 600, 50, until_converged=False, progress=False, chunk_steps=100,
+                                max_agents=cap)
+    row = capped[0]
+    assert free[0]["capped_step"] is None
+    assert row["capped_step"] == int(res.t[k]) and row["peak_population"] == int(pop[k])
+    assert row["steps_run"] < 600 and row["steps_run"] <= row["capped_step"] + 100
+    assert row["readout_step"] is None or row["readout_step"] <= row["capped_step"]
+    assert np.array_equal(cres.occ[0, :k + 1], res.occ[0, :k + 1])

@@ -42,6 +42,9 @@ def add_parser(sub):
     q.add_argument("--until", type=until_arg, choices=UNTIL, default="converged",
                    help="stop when every run's path has converged (default), or run all --max-steps "
                         "(steps; the older word max-steps is accepted)")
+    q.add_argument("--max-agents", type=int_arg, default=None,
+                   help="stop a run whose population passes this many agents (a blob flooding the map; "
+                        "its row's capped_step); default: no cap")
     q.add_argument("--source-radius", type=int_arg, default=3, help="px radius of the query source discs")
     q.add_argument(
         "--scale",
@@ -92,7 +95,7 @@ def cmd_plan(args):
     from ..stats.report import json_safe
 
     check_counts(("--seeds", args.seeds, 1), ("--max-steps", args.max_steps, 1), ("--every", args.every, 1),
-                 ("--sample", args.sample or 1, 1))
+                 ("--sample", args.sample or 1, 1), ("--max-agents", args.max_agents or 1, 1))
     check_seeds(args.seeds)
     if args.max_steps % args.every:
         raise InputError("--every", f"{args.every} does not divide --max-steps {args.max_steps}")
@@ -143,7 +146,7 @@ def cmd_plan(args):
         restart(out, args)
         rows, res, _ = run_plans(arenas, queries, seeds, args.max_steps, args.every, args.until == "converged",
                                  overrides, progress=not args.quiet, checkpoint_dir=out / "checkpoint",
-                                 static=static)
+                                 static=static, max_agents=args.max_agents)
         summary = summarise(rows)
         if args.pick == "shortest":
             picks = pick_shortest(rows)
@@ -155,6 +158,6 @@ def cmd_plan(args):
         write_manifest(out, [path, args.scen], params_to_dict(params[0]), seeds,
                         args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
                         until=args.until, source_radius=r, preset=args.preset, mode=mode, pick=args.pick,
-                        scale=kw.get("scale", 1), islands=islands, **static)
+                        scale=kw.get("scale", 1), islands=islands, max_agents=args.max_agents, **static)
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, {'picks.json, ' if args.pick else ''}summary.json, plans.png")

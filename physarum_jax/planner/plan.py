@@ -112,13 +112,19 @@ class Convergence:
     side branches left) must hold over ``network_window`` snapshots with the same ratio, the
     same loop and branch counts and its area within NETWORK_AREA_TOL, so that no branch or loop
     is still withdrawing.  ``converged_step`` is the step of the first such k.  Readings are
-    cached, so each snapshot is read once."""
+    cached, so each snapshot is read once.  ``max_agents``: a run whose population passes it at
+    a snapshot is stopped there (``capped``), since a blob that floods the map holds no path
+    worth its cost; ``stop_converged``: whether a converged run may stop (``--until
+    converged``) or runs on to its budget."""
 
-    def __init__(self, opts, pairs, window=WINDOW, network_window=NETWORK_WINDOW):
+    def __init__(self, opts, pairs, window=WINDOW, network_window=NETWORK_WINDOW, max_agents=None,
+                 stop_converged=True):
         self.opts, self.pairs, self.window = opts, pairs, window
         self.network_window = max(window, network_window)
+        self.max_agents, self.stop_converged = max_agents, stop_converged
         self.rows = [[] for _ in opts]
         self.converged = [None] * len(opts)    # snapshot index
+        self.capped = [None] * len(opts)       # snapshot index where the population passed max_agents
 
     def settled(self, rows):
         """Whether the last snapshot of ``rows`` (a run's readings so far) ends a settled window."""
@@ -144,11 +150,17 @@ class Convergence:
         runs = range(first, first + occ.shape[0])
         for j, b in enumerate(runs):
             opt, rows = self.opts[b], self.rows[b]
+            if self.capped[b] is not None:   # stopped: its readings end at the cap
+                continue
             for f in range(occ.shape[1]):
                 rows.append(frame_summary(occ[j, f], opt, self.pairs[b]))
                 if self.converged[b] is None and self.settled(rows):
                     self.converged[b] = len(rows) - 1
-        return all(self.converged[b] is not None for b in runs)
+                if self.max_agents is not None and rows[-1]["population"] > self.max_agents:
+                    self.capped[b] = len(rows) - 1
+                    break
+        return all(self.capped[b] is not None or (self.stop_converged and self.converged[b] is not None)
+                   for b in runs)
 
 
 def sample_scenarios(scen, k=0, seed=0, min_length=0.0):
@@ -200,9 +212,10 @@ def grow_arenas(arenas):
 
 
 def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, params=None, progress=True,
-              checkpoint_dir=None, chunk_steps=None, window=WINDOW, static=None):
+              checkpoint_dir=None, chunk_steps=None, window=WINDOW, static=None, max_agents=None):
     """Run every (query, seed) as one batch; returns (rows, result, convergence).
-    ``static``: :class:`Static` fields for the model (``occlusion_samples``, ...)."""
+    ``static``: :class:`Static` fields for the model (``occlusion_samples``, ...);
+    ``max_agents``: stop a run whose population passes it (:class:`Convergence`)."""
     model = Model.build(arenas[0], **(static or {}))
     plist, run_seeds, opts, pairs, qi = [], [], [], [], []
     optima, shared = [], {}
@@ -219,11 +232,11 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
             opts.append(optima[k])
             pairs.append((0, 1))
             qi.append(k)
-    conv = Convergence(opts, pairs, window)
+    conv = Convergence(opts, pairs, window, max_agents=max_agents, stop_converged=until_converged)
+    hook = conv.update if until_converged or max_agents is not None else None
     res = run_batch(model, plist, run_seeds, max_steps, every, chunk_steps=chunk_steps or max(every, 500),
-                    progress=progress, checkpoint_dir=checkpoint_dir, desc="plan",
-                    until=conv.update if until_converged else None)
-    if not until_converged:
+                    progress=progress, checkpoint_dir=checkpoint_dir, desc="plan", until=hook)
+    if hook is None:
         conv.update(res.t, res.occ)
     rows = []
     for b, (s, k) in enumerate(zip(run_seeds, qi)):
@@ -237,6 +250,8 @@ def run_plans(arenas, queries, seeds, max_steps, every, until_converged=True, pa
                "scale": unit, "octile_optimum": opt.octile(0, 1) / unit, "optimal_length": opt_len / unit,
                "optimal_path": None if opt_path is None else (np.asarray(opt_path, float) / unit).tolist(),
                "converged_step": None if c is None else int(res.t[c]), "steps_run": res.steps_run(b),
+               # The step at which the population passed max_agents and the run was stopped.
+               "capped_step": None if conv.capped[b] is None else int(res.t[conv.capped[b]]),
                "readout_step": None if ro is None else int(res.t[ro]),
                # The first snapshot whose blob is a single path: pruned of loops and dead ends.
                "single_path_step": next((int(res.t[i]) for i, r in enumerate(conv.rows[b]) if r["single_path"]), None),
@@ -282,6 +297,7 @@ def summarise(rows):
                 "median_peak_population": float(np.median([r["peak_population"] for r in rs])),
                 "median_length_ratio": float(np.median(ratios)) if ratios else None,
                 "converged_fraction": float(np.mean([r["converged_step"] is not None for r in rs])),
+                "capped_fraction": float(np.mean([r.get("capped_step") is not None for r in rs])),
                 "median_converged_step": float(np.median(conv)) if conv else None}
     out = block(rows)
     buckets = sorted({r["bucket"] for r in rows if r["bucket"] is not None})
