@@ -16,7 +16,7 @@ nav:
       - The model: model.md
       - Outputs: outputs.md
       - The planner: planner.md
-      - "The planner: design notes": design-notes.md
+      - "Design notes": design-notes.md
       - Tuning: tuning.md
   - Results:
       - Reproducing the paper: reproduction.md

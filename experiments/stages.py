@@ -40,8 +40,8 @@ import numpy as np
 from physarum_jax.model import field, motion, population, sensing
 from physarum_jax.model.rng import draws
 from physarum_jax.model.step import Model, fusion_boundary, see_through
-from physarum_jax.runs.batch import stack_params, state_axes
 from physarum_jax.runs.rollout import seed_keys
+from physarum_jax.runs.sharding import stack_params, state_axes
 from physarum_jax.studies.benchmark import bench_arena
 
 CASES = {"a": (416, 70000, 1), "b": (200, 24000, 1), "c": (200, 24000, 8)}

@@ -361,7 +361,7 @@ def test_compaction_redoes_a_chunk_that_outgrows_its_bucket():
     """A blob that grows past its bucket within a chunk: the chunk is run again at a larger
     one, so children are lost only where they would be at full capacity."""
     from physarum_jax.model.arena import arena_from_masks
-    from physarum_jax.runs.batch import bucket_above, buckets, capacity_for
+    from physarum_jax.runs.capacity import bucket_above, buckets, capacity_for
     from physarum_jax.testing import small_kind
     arena = arena_from_masks(small_kind(), "sparse", population=300)     # 1,700 free cells
     # Room for 4x the blob, not all 1,700 cells: the blob outgrows its buckets one by one and

@@ -1,4 +1,4 @@
-"""Batching and sharding: many (seed, parameter set) runs as one compiled program.
+"""Batches: many (seed, parameter set) runs as one compiled program (programs.py), in chunks.
 
 Only the parameter fields that differ across the batch get a batch axis; the step counter
 ``t`` never does, so the population tests stay real ``lax.cond``s under vmap.  With more
@@ -10,175 +10,23 @@ one run per device (:func:`group_size_for`).
 from __future__ import annotations
 
 import dataclasses
-import functools
-import math
 from pathlib import Path
-import time
 import warnings
 
 import jax
-from jax.experimental import multihost_utils
 import jax.numpy as jnp
-from jax.sharding import Mesh, NamedSharding
-from jax.sharding import PartitionSpec as P
 import numpy as np
 from tqdm import tqdm
 
 from ..errors import InputError
 from ..model.params import Params
-from ..model.state import Agents, State, dead_heading
+from ..model.state import State
+from .capacity import COMPACT_STEPS, bucket_above, bucket_below, buckets, capacity_for, repack, with_slots
 from .checkpoint import ChunkStore
-from .compile_cache import compiled, ensure_cache, prefetch
-from .rollout import Snapshots, make_advance, seed_keys
-
-
-def stack_params(plist) -> tuple[Params, Params]:
-    """Stack parameter sets into one Params; fields equal across the list stay unbatched.
-
-    Returns (params, axes) where ``axes`` holds 0 for batched fields and None otherwise."""
-    leaves = [jax.tree_util.tree_leaves(p) for p in plist]
-    treedef = jax.tree_util.tree_structure(plist[0])
-    out, axes = [], []
-    for col in zip(*leaves):
-        col = [np.asarray(c) for c in col]
-        if all(np.array_equal(col[0], c) for c in col[1:]):
-            out.append(jnp.asarray(col[0]))
-            axes.append(None)
-        else:
-            out.append(jnp.asarray(np.stack(col)))
-            axes.append(0)
-    return jax.tree_util.tree_unflatten(treedef, out), jax.tree_util.tree_unflatten(treedef, axes)
-
-
-def state_axes(param_axes: Params) -> State:
-    return State(agents=Agents(pos=0, heading=0, ids=0, alive=0, moved=0), occ=0, trail=0, t=None, overflow=0,
-                 next_id=0, params=param_axes)
-
-
-def mesh_for(n_devices=None) -> Mesh:
-    devs = jax.devices()[: n_devices or len(jax.devices())]
-    return Mesh(np.array(devs), ("batch",))
-
-
-def to_host(x):
-    """A device array as numpy.  With several processes (jax.distributed) a sharded array is
-    gathered from all of them, so each process holds the whole batch and runs the same
-    host-side logic (compaction, checkpoints, metrics) on the same values."""
-    if isinstance(x, jax.Array) and not x.is_fully_addressable:
-        return np.asarray(multihost_utils.process_allgather(x, tiled=True))
-    return np.asarray(x)
-
-
-def per_device(advance, mesh, axes):
-    """``advance`` (batched state, (B, 2) key data) run by each device on its own shard of the
-    batch (``jax.shard_map``), with no communication between them.  Partitioned by XLA
-    instead, the sequential removal's while loops (population.remove) test their condition over
-    the whole batch, an all-reduce at every test that makes the devices wait for each other:
-    Fig. 1's step at 2,304 slots on 2 host devices took 0.81 against 0.92 ms, with the same
-    bits (docs/performance.md, *How the stages are made fast*)."""
-    spec = lambda ax: P("batch") if ax == 0 else P()  # noqa: E731
-    state = jax.tree_util.tree_map(spec, axes, is_leaf=lambda x: x is None)
-    frames = P(None, "batch")   # snapshots are (n, B, ...); t is the same on every device
-    snaps = Snapshots(t=P(), population=frames, moved=frames, occ=frames, trail=frames)
-    return jax.shard_map(advance, mesh=mesh, in_specs=(state, P("batch")), out_specs=(state, snaps),
-                         check_vma=False)
-
-
-def shard_batch(tree, axes, mesh):
-    """Put batched leaves (axis 0) across the mesh's ``batch`` axis; replicate the rest.  One
-    ``device_put`` for the whole tree: Fig. 1's state took 1.3 ms (4.2 ms from the host)
-    against 2.9-3.6 ms (9.3 ms) leaf by leaf."""
-    spec = lambda ax: NamedSharding(mesh, P("batch") if ax == 0 else P())  # noqa: E731
-    shardings = jax.tree_util.tree_map(spec, axes, is_leaf=lambda x: x is None)
-    return jax.device_put(tree, shardings)
-
-
-@dataclasses.dataclass
-class Batch:
-    """Compiled vmapped init and advance for a model, a batch of params and a snapshot plan.
-
-    ``run_init`` and ``run`` compile ahead of time on first use (loaded from the executable
-    store when it holds the program, see compile_cache.py) and add the seconds spent compiling
-    and running to ``timing`` (``compile_s``, ``run_s``); ``init`` and ``advance`` are the
-    same functions jitted, for direct calls."""
-
-    model: object
-    param_axes: Params
-    every: int
-    n_snaps: int
-    frames: bool = True
-    field_frames: bool = False
-    timing: dict = None
-    n_devices: int = 1            # the batch axis is sharded over this many devices (place)
-
-    def __post_init__(self):
-        m = self.model
-        sax = state_axes(self.param_axes)
-        # Keys travel as raw uint32 key data (keys()), so that they shard like any array.
-        self._init = jax.vmap(lambda k, p: m.init(jax.random.wrap_key_data(k), p),
-                              in_axes=(0, self.param_axes), out_axes=sax)
-        adv = make_advance(m.step, self.every, self.n_snaps, self.frames, self.field_frames, state_axes=sax)
-        self._advance = lambda s, k: adv(s, jax.random.wrap_key_data(k))
-        self.mesh = mesh_for(self.n_devices) if self.n_devices > 1 else None
-        if self.mesh is not None:
-            self._advance = per_device(self._advance, self.mesh, sax)
-        self.init, self.advance = jax.jit(self._init), jax.jit(self._advance)
-        self.state_axes = sax
-        self.timing = {} if self.timing is None else self.timing
-        self._exe, self._pending = {}, {}   # signature -> executable; -> Future of a loading one
-        # What each traced function closes over (compile_cache.executable_key adds the arguments).
-        self._closes_over = {"init": (m.fingerprint, repr(self.param_axes)),
-                             "advance": (m.fingerprint, repr(self.param_axes), self.every, self.n_snaps,
-                                         self.frames, self.field_frames)}
-
-    def place(self, tree, axes):
-        """``tree`` (a State with ``axes`` = state_axes, or keys with 0) sharded over the mesh,
-        or on one device put there: so a re-packed (host) state and a program's own output
-        have the same signature, and a bucket's program is fetched once (``_call``)."""
-        return jax.device_put(tree) if self.mesh is None else shard_batch(tree, axes, self.mesh)
-
-    @staticmethod
-    def _signature(name, args):
-        return (name, jax.tree_util.tree_structure(args),
-                tuple((x.shape, getattr(x, "sharding", None)) for x in jax.tree_util.tree_leaves(args)))
-
-    def _call(self, name, fn, *args):
-        sig = self._signature(name, args)
-        t0 = time.perf_counter()
-        if sig not in self._exe:
-            pending = self._pending.pop(sig, None)
-            loaded = pending.result() if pending is not None else None
-            self._exe[sig] = compiled(fn, args, (name, self._closes_over[name]), loaded)
-            t1 = time.perf_counter()
-            self.timing["compile_s"] = self.timing.get("compile_s", 0.0) + t1 - t0
-            t0 = t1
-        out = self._exe[sig](*args)
-        jax.block_until_ready(out)
-        if jax.process_count() > 1:   # every process gets the whole batch (see to_host)
-            out = jax.tree_util.tree_map(to_host, out)
-        self.timing["run_s"] = self.timing.get("run_s", 0.0) + time.perf_counter() - t0
-        return out
-
-    def run_init(self, init_keys, params):
-        return self._call("init", self._init, init_keys, params)
-
-    def run(self, state, run_keys):
-        return self._call("advance", self._advance, state, run_keys)
-
-    def prefetch(self, state, run_keys):
-        """Start loading ``run``'s program for arguments of these shapes and shardings (arrays
-        or ``jax.ShapeDtypeStruct``s) from the executable store on a background thread, so that
-        a later ``run`` need not wait for it (compile_cache.prefetch); a program the store does
-        not hold is compiled by that ``run`` as before."""
-        args = (state, run_keys)
-        sig = self._signature("advance", args)
-        if sig not in self._exe and sig not in self._pending:
-            self._pending[sig] = prefetch(args, ("advance", self._closes_over["advance"]))
-
-    def keys(self, seeds):
-        """(init, run) key data, each (B, 2) uint32 numpy, of rollout.seed_keys."""
-        ks = [seed_keys(int(s)) for s in seeds]
-        return tuple(np.stack([np.asarray(jax.random.key_data(k[i])) for k in ks]) for i in (0, 1))
+from .compile_cache import ensure_cache
+from .programs import Batch
+from .rollout import Snapshots
+from .sharding import stack_params
 
 
 @dataclasses.dataclass
@@ -300,80 +148,6 @@ class Hooks:
     progress: bool = False
     until: object = None
     inspect: object = None
-
-
-def repack(state: State, capacity: int) -> State:
-    """Host-side (numpy): every run's live agents in id order in the first slots of
-    ``capacity`` slots, dead slots zero.  Results do not depend on the slot order (rng.py),
-    so this changes nothing but the cost of the steps that follow."""
-    alive = np.asarray(state.agents.alive)
-    ids = np.asarray(state.agents.ids)
-    n_live = int(alive.sum(-1).max()) if alive.size else 0
-    if n_live > capacity:
-        raise ValueError(f"{n_live} live agents do not fit {capacity} slots")
-    # Live first, by id; the key is 64-bit so that dead slots (key 2**32 + slot) sort last.
-    key = np.where(alive, ids.astype(np.int64), (1 << 32) + np.arange(alive.shape[-1]))
-    order = np.argsort(key, axis=-1, kind="stable")[..., :capacity]
-    live = np.take_along_axis(alive, order, axis=-1)
-    out = {}
-    for f in (f.name for f in dataclasses.fields(Agents)):   # every field has the agent axis last
-        x = np.asarray(getattr(state.agents, f))
-        vector = x.ndim > alive.ndim                      # pos, heading: (..., 2, C)
-        x = np.take_along_axis(x, order[..., None, :] if vector else order, axis=-1)
-        # Dead slots as init_state leaves them: zero, heading +x (state.dead_heading).
-        empty = np.zeros(x.shape[:-1] + (capacity,), x.dtype)
-        if f == "heading":
-            empty[...] = dead_heading(capacity, np)
-        x = np.where(live[..., None, :] if vector else live, x, empty[..., :x.shape[-1]])
-        out[f] = np.concatenate([x, empty[..., x.shape[-1]:]], -1)
-    return state.replace(agents=Agents(**out))
-
-
-def with_slots(state: State, capacity: int) -> State:
-    """A state of ``state``'s structure, shapes and dtypes with ``capacity`` agent slots, every
-    agent field zero: the template a checkpoint saved at that capacity is read into.  (Not
-    :func:`repack`, which must fit the live agents: a run resumed after compaction holds fewer
-    slots than its initial blob has agents.)"""
-    agents = {f.name: np.zeros(np.shape(x)[:-1] + (capacity,), x.dtype)
-              for f in dataclasses.fields(Agents) for x in [getattr(state.agents, f.name)]}
-    return state.replace(agents=Agents(**agents))
-
-
-COMPACT_STEPS = 250   # ours: steps between compaction decisions (a segment of a chunk)
-
-
-BUCKET_RATIO = math.sqrt(2)   # ours: between capacity buckets (finer fits the blob closer, at a compile each)
-BUCKET_ALIGN = 128            # ours: bucket sizes are multiples of this (XLA:CPU ran odd sizes 1.5x slower)
-
-
-@functools.lru_cache(maxsize=None)
-def buckets(full) -> tuple:
-    """The capacity buckets for ``full`` slots, descending: ``full``, then ``full /
-    BUCKET_RATIO**k`` rounded up to a multiple of BUCKET_ALIGN, down to BUCKET_ALIGN."""
-    out, k = [full], 1
-    while out[-1] > BUCKET_ALIGN:
-        c = min(full, math.ceil(full / BUCKET_RATIO ** k / BUCKET_ALIGN) * BUCKET_ALIGN)
-        if c < out[-1]:
-            out.append(c)
-        k += 1
-    return tuple(out)
-
-
-def capacity_for(n_live, full):
-    """The least bucket that holds ``n_live`` agents with Model.build's headroom for divisions
-    (5 % + 64)."""
-    need = int(n_live * 1.05) + 64
-    return min((c for c in buckets(full) if c >= need), default=full)
-
-
-def bucket_above(cap, full):
-    """The next bucket up from ``cap`` (``full`` at most)."""
-    return min((c for c in buckets(full) if c > cap), default=full)
-
-
-def bucket_below(cap, full):
-    """The next bucket down from ``cap`` (the least bucket at least)."""
-    return max((c for c in buckets(full) if c < cap), default=buckets(full)[-1])
 
 
 def _run_group(model, plist, seeds, plan: RunPlan, hooks: Hooks, *, ndev, runners, timing, checkpoint_dir=None,

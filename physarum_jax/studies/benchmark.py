@@ -33,10 +33,12 @@ from ..errors import InputError
 from ..io import write_json
 from ..model.arena import arena_from_masks, classify, load_arena
 from ..model.step import Model
-from ..runs.batch import Batch, divisor_at_most, group_size_for, run_batch, stack_params
+from ..runs.batch import divisor_at_most, group_size_for, run_batch
 from ..runs.compile_cache import forget_loaded
 from ..runs.manifest import environment
+from ..runs.programs import Batch
 from ..runs.reference import SequentialModel, has_compiler
+from ..runs.sharding import stack_params
 from .reproduce import arena_path
 
 

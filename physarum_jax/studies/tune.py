@@ -61,7 +61,8 @@ from ..io import OutputLock, check_out, make_folder, read_toml, write_json, writ
 from ..model.arena import load_arena
 from ..model.params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
 from ..model.step import Model
-from ..runs.batch import COMPACT_STEPS, divisor_at_most, run_batch
+from ..runs.batch import divisor_at_most, run_batch
+from ..runs.capacity import COMPACT_STEPS
 from ..runs.checkpoint import discard, load_checkpoint, save_checkpoint
 from ..spec import OPTIONAL, REQUIRED, resolve_file, validate
 from ..stats.metrics import ArenaOptimum
