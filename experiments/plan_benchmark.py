@@ -11,7 +11,7 @@ Per map, ``--scenarios`` rows of its ``.scen`` file with an octile optimum of at
 --min-length L``) and run as one ``plan`` batch, each query until its reading has converged
 or the step budget is spent, or stopped once its population passes ``--max-agents`` (a blob
 that floods the map; 50,000 is above the peak of every query that found a path in
-docs/planner.md's table, at most 28,166 agents).  Each map's rows go to ``OUT/NAME.json`` and its picture to
+docs/planner.md's table, at most 41,357 agents).  Each map's rows go to ``OUT/NAME.json`` and its picture to
 ``OUT/NAME.png`` as soon as the map is done; run again, finished maps are read back, so an
 interrupted benchmark resumes with the map it was on.  ``OUT/table.md`` and
 ``OUT/table.json`` hold the table this prints: found, within 5 %, median Euclidean ratio,

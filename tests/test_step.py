@@ -325,7 +325,7 @@ def test_a_run_compacted_below_its_initial_blob_resumes_from_its_checkpoint(smal
 def test_a_compacted_run_on_one_device_fetches_each_program_once(small_arena, monkeypatch):
     """On one device a re-packed (host) state and a program's own output have the same
     signature, so each bucket's program is compiled (or loaded) once, not twice."""
-    from physarum_jax.runs import batch as B
+    from physarum_jax.runs import programs as B
     fetched, real = [], B.compiled
 
     def counting(fn, args, fingerprint, loaded=None):

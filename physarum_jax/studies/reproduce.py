@@ -36,7 +36,7 @@ def arena_path(name):
     try:
         base = files("physarum_jax.arenas")
     except ModuleNotFoundError:   # a source tree (editable install): the top-level arenas/
-        base = Path(__file__).resolve().parent.parent / "arenas"
+        base = Path(__file__).resolve().parents[2] / "arenas"
     return Path(str(base / f"{name}.png"))
 
 
