@@ -27,8 +27,6 @@ import datetime
 import json
 import os
 from pathlib import Path
-import platform
-import subprocess
 import sys
 import time
 
@@ -165,15 +163,13 @@ def markdown(table):
 
 
 def conditions(args):
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                                check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        commit = None
-    import jax
-    return {"commit": commit, "date": datetime.date.today().isoformat(), "jax": jax.__version__,
-            "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, {jax.device_count()} XLA devices",
-            "command": " ".join(sys.argv)}
+    """When, where and from what the table was made (manifest.environment: versions, commit,
+    machine, devices)."""
+    from physarum_jax.runs.manifest import environment
+    env = environment()
+    return {"commit": (env["git_commit"] or "")[:7] or None, "date": datetime.date.today().isoformat(),
+            "jax": env["versions"].get("jax"), "machine": f"{env['cpu']}, {env['cores']} cores, "
+            f"{env['device_count']} XLA devices", "command": " ".join(sys.argv), "environment": env}
 
 
 def main(argv=None):
