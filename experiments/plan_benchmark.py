@@ -157,7 +157,7 @@ def markdown(table):
             f"{t['anyangle_check']['max_rel_diff']:.1e} ({t['anyangle_check']['queries']} queries)"
         out.append(f"| `{t['map']}` | {t['scale']:g} | {t['found']}/{n} | {t['within_5pct']}/{n} | {ratio} | "
                    f"{t['single_path']}/{t['found']} | {t['converged']}/{n} | {t['long_found']}/{t['long_queries']} | "
-                   f"{t.get('capped', 0)}/{n} | "
+                   f"{t['capped']}/{n} | "
                    f"{t['peak_agents_median']:,.0f} ({t['peak_agents_max']:,}) | {t['wall_s_per_query']:.0f} | {aa} |")
     return "\n".join(out)
 

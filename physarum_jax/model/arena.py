@@ -23,6 +23,7 @@ from ..errors import InputError
 from ..io import read_toml
 from ..spec import OPTIONAL, REQUIRED, validate
 from .params import check_param_overrides
+from .state import window_counts
 
 HABITABLE, WALL, OBSTACLE, SOURCE = 0, 1, 2, 3
 OBSTACLE_MODES = ("exposure", "solid")
@@ -104,10 +105,7 @@ class Arena:
         counts as wall): the most agents the adaptation's window can ever count here.  Where
         this is at most ``removal_max``, no agent is ever removed for crowding, so the blob
         cannot thin (rooms or corridors narrower than the window)."""
-        p = np.pad(self.passable.astype(np.int64), k // 2)
-        s = np.pad(p.cumsum(0).cumsum(1), ((1, 0), (1, 0)))   # summed-area table
-        h, w = self.shape
-        room = s[k:k + h, k:k + w] - s[:h, k:k + w] - s[k:k + h, :w] + s[:h, :w]
+        room = window_counts(self.passable, k)
         return int(room[self.passable].max()) if self.passable.any() else 0
 
     def source_points(self):

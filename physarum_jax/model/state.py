@@ -51,11 +51,19 @@ def obstacle_box(obstacle) -> tuple:
     return (int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1)
 
 
+def window_counts(mask, k: int) -> np.ndarray:
+    """(H, W) int64: how many px of the boolean (H, W) ``mask`` lie in the k x k window centred
+    on each px (off the lattice counts as False), by a summed-area table."""
+    p = np.pad(np.asarray(mask, np.int64), k // 2)
+    s = np.pad(p.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
+    h, w = np.shape(mask)
+    return s[k:k + h, k:k + w] - s[:h, k:k + w] - s[k:k + h, :w] + s[:h, :w]
+
+
 def window_room(passable, k):
     """(H, W) float32: the share of the k x k window round each px that is passable (px off the
     lattice are not), in float32 exactly as counts / k**2."""
-    counts = ndimage.convolve(np.asarray(passable, np.int32), np.ones((k, k), np.int32), mode="constant", cval=0)
-    return (counts.astype(np.float32) / np.float32(k * k)).astype(np.float32)
+    return (window_counts(passable, k).astype(np.float32) / np.float32(k * k)).astype(np.float32)
 
 
 def make_geometry(arena, wall_depth=1, adapt_window=9) -> Geometry:

@@ -146,7 +146,8 @@ class Convergence:
 
     def update(self, t, occ, first=0):
         """Read the snapshots (B, n, H, W) of runs ``first .. first + B - 1`` that follow those
-        already read; True once those runs have all converged."""
+        already read; True once each of those runs has been capped, or has converged where
+        ``stop_converged``."""
         runs = range(first, first + occ.shape[0])
         for j, b in enumerate(runs):
             opt, rows = self.opts[b], self.rows[b]
@@ -297,7 +298,7 @@ def summarise(rows):
                 "median_peak_population": float(np.median([r["peak_population"] for r in rs])),
                 "median_length_ratio": float(np.median(ratios)) if ratios else None,
                 "converged_fraction": float(np.mean([r["converged_step"] is not None for r in rs])),
-                "capped_fraction": float(np.mean([r.get("capped_step") is not None for r in rs])),
+                "capped_fraction": float(np.mean([r["capped_step"] is not None for r in rs])),
                 "median_converged_step": float(np.median(conv)) if conv else None}
     out = block(rows)
     buckets = sorted({r["bucket"] for r in rows if r["bucket"] is not None})
