@@ -29,6 +29,7 @@ nav:
       - Reproducibility by seed: tutorials/seed_reproducibility.ipynb
       - A study's analysis: tutorials/study_analysis.ipynb
       - Tuning curves: tutorials/tuning_curves.ipynb
+      - "The flow model and its gradients": tutorials/flow_model.ipynb
   - API reference: api.md
 markdown_extensions:
   - tables

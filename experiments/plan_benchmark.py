@@ -1,9 +1,9 @@
 """The planner's benchmark: K scenarios per map on the Moving AI maps in ``benchmarks/``.
 
     python experiments/plan_benchmark.py [--maps arena2,8room_000,...] [--scenarios 16]
-        [--sample-seed 0] [--min-optimum 100] [--preset planner] [--mode grow|shrink]
-        [--seeds 1] [--max-steps 12000] [--every 100] [--max-agents 50000] [--param NAME=VALUE ...]
-        [--out results/plan_benchmark]
+        [--sample-seed 0] [--min-optimum 100] [--preset planner] [--mode grow|shrink|flow]
+        [--scale auto|k|1/n] [--seeds 1] [--max-steps 12000] [--every 100] [--max-agents 50000]
+        [--rule tero|bonifaci] [--solver direct|cg] [--param NAME=VALUE ...] [--out results/plan_benchmark]
 
 Per map, ``--scenarios`` rows of its ``.scen`` file with an octile optimum of at least
 ``--min-optimum`` cells are drawn with numpy's ``default_rng(--sample-seed)``
@@ -14,11 +14,11 @@ that floods the map; 50,000 is above the peak of every query that found a path i
 docs/planner.md's table, at most 41,357 agents).  Each map's rows go to ``OUT/NAME.json`` and its picture to
 ``OUT/NAME.png`` as soon as the map is done; run again, finished maps are read back, so an
 interrupted benchmark resumes with the map it was on.  ``OUT/table.md`` and
-``OUT/table.json`` hold the table this prints: found, within 5 %, median Euclidean ratio,
-single path (of those found), converged, found among the longest half of the queries, peak
-agents and wall time per query; where ``benchmarks/anyangle`` holds Anya's any-angle optima
-for a map, the largest relative difference between them and this project's optimum on the
-same queries.
+``OUT/table.json`` hold the table this prints: found, within 5 %, median Euclidean and octile
+ratios, single path (of those found), converged, found among the longest half of the queries,
+median steps, peak agents (none in flow mode, which has no agents) and wall time per query;
+where ``benchmarks/anyangle`` holds Anya's any-angle optima for a map, the largest relative
+difference between them and this project's optimum on the same queries.
 """
 from __future__ import annotations
 
@@ -88,12 +88,20 @@ def run_map(name, args, cfg):
     if cfg.mode == "grow":
         arenas = grow_arenas(arenas)
     t0 = time.perf_counter()
-    rows, res, _ = run_plans(arenas, queries, list(range(args.seeds)), args.max_steps, args.every, True,
+    if cfg.mode == "flow":
+        from physarum_jax.flow.run import draw_flow, run_flow
+        rows, res = run_flow(arenas, queries, list(range(args.seeds)), args.max_steps, args.every, True,
                              cfg.params, progress=not args.quiet, static=cfg.static,
-                             checkpoint_dir=Path(args.out) / f"{name}.checkpoint",
-                             max_agents=args.max_agents or None)
-    wall = time.perf_counter() - t0
-    draw_plans(Path(args.out) / f"{name}.png", arenas, rows, res)
+                             checkpoint_dir=Path(args.out) / f"{name}.checkpoint")
+        wall = time.perf_counter() - t0
+        draw_flow(Path(args.out) / f"{name}.png", arenas, rows, res)
+    else:
+        rows, res, _ = run_plans(arenas, queries, list(range(args.seeds)), args.max_steps, args.every, True,
+                                 cfg.params, progress=not args.quiet, static=cfg.static,
+                                 checkpoint_dir=Path(args.out) / f"{name}.checkpoint",
+                                 max_agents=args.max_agents or None)
+        wall = time.perf_counter() - t0
+        draw_plans(Path(args.out) / f"{name}.png", arenas, rows, res)
     for r in rows:
         r.pop("path", None)
         r.pop("optimal_path", None)
@@ -108,7 +116,7 @@ def config_key(args, cfg):
     return {"scenarios": args.scenarios, "sample_seed": args.sample_seed, "min_optimum": args.min_optimum,
             "seeds": args.seeds, "max_steps": args.max_steps, "every": args.every, "preset": cfg.preset,
             "mode": cfg.mode, "params": cfg.params, "static": cfg.static, "scale": str(cfg.scale),
-            "islands": cfg.islands, "max_agents": args.max_agents or None}
+            "islands": cfg.islands, "max_agents": None if cfg.mode == "flow" else (args.max_agents or None)}
 
 
 def reusable(d, key):
@@ -134,31 +142,40 @@ def map_row(d):
     ratios = [r["length_ratio"] for r in found if r["length_ratio"] is not None]
     by_length = sorted(rows, key=lambda r: r["octile_optimum"])
     long = by_length[n // 2:]
-    peaks = [r["peak_population"] for r in rows]
+    peaks = [r["peak_population"] for r in rows if r["peak_population"] is not None]   # none in flow mode
+    from physarum_jax.planner.plan import octile_ratio
+    octile = [octile_ratio(r) for r in found if octile_ratio(r) is not None]
     return {"map": d["map"], "scale": d["scale"], "queries": n, "found": len(found),
             "within_5pct": sum(1 for r in found if r["length_ratio"] is not None and r["length_ratio"] <= 1.05),
             "median_ratio": float(np.median(ratios)) if ratios else None,
+            "median_octile_ratio": float(np.median(octile)) if octile else None,
+            "median_steps": float(np.median([r["steps_run"] for r in rows])),
             "single_path": sum(1 for r in found if r["single_path"]),
             "converged": sum(1 for r in rows if r["converged_step"] is not None),
             "capped": sum(1 for r in rows if r.get("capped_step") is not None),
             "long_queries": len(long), "long_found": sum(1 for r in long if r["path_found"]),
-            "peak_agents_median": float(np.median(peaks)), "peak_agents_max": int(max(peaks)),
+            "peak_agents_median": float(np.median(peaks)) if peaks else None,
+            "peak_agents_max": int(max(peaks)) if peaks else None,
             "wall_s_per_query": d["wall_s"] / n, "anyangle_check": d["anyangle_check"]}
 
 
 def markdown(table):
-    head = ("| map | scale | found | within 5 % | median ratio | single path (of found) | converged | "
-            "longest half found | capped | peak agents, median (max) | wall s / query | any-angle optimum vs Anya |")
-    out = [head, "|" + "---|" * 12]
+    head = ("| map | scale | found | within 5 % | median ratio | median octile ratio | single path (of found) | "
+            "converged | longest half found | capped | median steps | peak agents, median (max) | wall s / query | "
+            "any-angle optimum vs Anya |")
+    out = [head, "|" + "---|" * 14]
     for t in table:
         n = t["queries"]
         ratio = "-" if t["median_ratio"] is None else f"{t['median_ratio']:.3f}"
+        octile = "-" if t.get("median_octile_ratio") is None else f"{t['median_octile_ratio']:.4f}"
+        peaks = "-" if t["peak_agents_median"] is None else f"{t['peak_agents_median']:,.0f} ({t['peak_agents_max']:,})"
         aa = "-" if t["anyangle_check"] is None else \
             f"{t['anyangle_check']['max_rel_diff']:.1e} ({t['anyangle_check']['queries']} queries)"
         out.append(f"| `{t['map']}` | {t['scale']:g} | {t['found']}/{n} | {t['within_5pct']}/{n} | {ratio} | "
+                   f"{octile} | "
                    f"{t['single_path']}/{t['found']} | {t['converged']}/{n} | {t['long_found']}/{t['long_queries']} | "
-                   f"{t['capped']}/{n} | "
-                   f"{t['peak_agents_median']:,.0f} ({t['peak_agents_max']:,}) | {t['wall_s_per_query']:.0f} | {aa} |")
+                   f"{t['capped']}/{n} | {t.get('median_steps', float('nan')):.0f} | "
+                   f"{peaks} | {t['wall_s_per_query']:.0f} | {aa} |")
     return "\n".join(out)
 
 
@@ -179,10 +196,13 @@ def main(argv=None):
     ap.add_argument("--sample-seed", type=int, default=0, help="seed of numpy's default_rng for the sample")
     ap.add_argument("--min-optimum", type=float, default=100.0, help="least octile optimum of a scenario, cells")
     ap.add_argument("--preset", default="planner", help="plan's preset (plan.PRESETS)")
-    ap.add_argument("--mode", choices=["grow", "shrink"], default=None, help="default: the preset's")
+    ap.add_argument("--mode", choices=["grow", "shrink", "flow"], default=None, help="default: the preset's")
+    ap.add_argument("--scale", default=None, help="lattice scale (plan --scale); default: the preset's (flow: 1)")
+    ap.add_argument("--rule", choices=["tero", "bonifaci"], default=None, help="flow mode's rule (plan --rule)")
+    ap.add_argument("--solver", choices=["direct", "cg"], default=None, help="flow mode's solver (plan --solver)")
     ap.add_argument("--seeds", type=int, default=1, help="seeds per query")
-    ap.add_argument("--max-steps", type=int, default=12000, help="step budget per query")
-    ap.add_argument("--every", type=int, default=100, help="snapshot interval")
+    ap.add_argument("--max-steps", type=int, default=None, help="step budget per query (default 12000; flow: 400)")
+    ap.add_argument("--every", type=int, default=None, help="snapshot interval (default 100; flow: 5)")
     ap.add_argument("--max-agents", type=int, default=50000,
                     help="stop a query whose population passes this (plan --max-agents; 0: no cap)")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
@@ -190,7 +210,11 @@ def main(argv=None):
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     from physarum_jax.planner.plan import resolve
-    cfg = resolve(args.preset, args.mode, params={k: float(v) for k, v in (p.split("=", 1) for p in args.param)})
+    params = {k: float(v) for k, v in (p.split("=", 1) for p in args.param)}
+    cfg = resolve(args.preset, args.mode, args.scale, params=params, rule=args.rule, solver=args.solver)
+    flow = cfg.mode == "flow"
+    args.max_steps = args.max_steps or (400 if flow else 12000)
+    args.every = args.every or (5 if flow else 100)
     Path(args.out).mkdir(parents=True, exist_ok=True)
     table = []
     for name in args.maps.split(","):

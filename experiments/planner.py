@@ -154,6 +154,17 @@ def evaluate(spec, args, params, static):
     out = []
     for label, arenas, queries in arena_batches(spec, args.scale, args.source_radius, args.islands,
                                                  args.exposure_min_width):
+        if args.mode == "flow":
+            from physarum_jax.flow.run import run_flow
+            t0 = time.perf_counter()
+            rows, _ = run_flow(arenas, queries, list(range(args.seeds)), args.max_steps, args.every,
+                               args.until == "converged", params, progress=not args.quiet, static=static)
+            wall = time.perf_counter() - t0
+            for r in rows:
+                r.update(arena=label, wall_s=wall)
+                r.pop("path", None)
+            out += rows
+            continue
         if args.mode == "grow":
             arenas = grow_arenas(arenas)
         t0 = time.perf_counter()
@@ -228,7 +239,22 @@ def _pictures(folder, label, arenas, rows, res, conv, n_panels=8):
         save_image(folder / name, montage(panels, 4))
 
 
+def flow_summary(rows):
+    """The summary of flow-model rows (flow.run): no agents, an octile ratio of their own."""
+    found = [r for r in rows if r["path_found"]]
+    conv = [r["converged_step"] for r in rows if r["converged_step"] is not None]
+    return {"runs": len(rows), "path_found": len(found) / len(rows),
+            "single_path": float(np.mean([r["single_path"] for r in rows])),
+            "median_ratio": float(np.median([r["length_ratio"] for r in found])) if found else None,
+            "median_octile_ratio": float(np.median([r["octile_ratio"] for r in found])) if found else None,
+            "max_octile_ratio": float(max(r["octile_ratio"] for r in found)) if found else None,
+            "within_5pct": float(np.mean([bool(r["path_found"] and r["length_ratio"] <= 1.05) for r in rows])),
+            "converged": len(conv) / len(rows), "median_converged_step": float(np.median(conv)) if conv else None}
+
+
 def summary(rows):
+    if rows and "octile_ratio" in rows[0]:   # flow-model rows
+        return flow_summary(rows)
     found = [r["path_found"] for r in rows]
     ratios = [r["length_ratio"] for r in rows if r["path_found"]]
     conv = [r for r in rows if r["converged_step"] is not None]
@@ -282,7 +308,7 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--preset", choices=["planner", "paper"], default="planner",
                     help="plan's presets (plan.PRESETS); --scale, --param, --occlusion and --occluders override them")
-    ap.add_argument("--mode", choices=["shrink", "grow"], default=None,
+    ap.add_argument("--mode", choices=["shrink", "grow", "flow"], default=None,
                     help="plan --mode: shrink (the paper's blob) or grow (plan.grow_arenas); default: the preset's")
     ap.add_argument("--scale", default=None, help="lattice px per map cell (k or 1/n), or auto (movingai.auto_scale)")
     ap.add_argument("--source-radius", type=int, default=3)
@@ -317,9 +343,10 @@ def main(argv=None):
     if not args.arenas:
         ap.error("--arenas is required")
     from physarum_jax.planner.plan import resolve
+    flow = args.mode == "flow"
     cfg = resolve(args.preset, args.mode, args.scale, args.islands,
                   {k: float(v) for k, v in (p.split("=", 1) for p in args.param)},
-                  occlusion_samples=args.occlusion, occluders=args.occluders)
+                  **({} if flow else {"occlusion_samples": args.occlusion, "occluders": args.occluders}))
     args.scale, args.islands, args.mode = args.scale or str(cfg.scale), cfg.islands, cfg.mode
     params, static = cfg.params, dict(cfg.static)
     if args.exposure_window is not None:

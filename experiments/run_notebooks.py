@@ -17,7 +17,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--smoke", action="store_true")
     ap.add_argument(
-        "names", nargs="*", default=["path_quality", "seed_reproducibility", "tuning_curves", "study_analysis"]
+        "names", nargs="*",
+        default=["path_quality", "seed_reproducibility", "tuning_curves", "study_analysis", "flow_model"]
     )
     a = ap.parse_args()
     if a.smoke:

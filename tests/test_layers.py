@@ -9,7 +9,7 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "physarum_jax"
 # Lower layers first; a module may import its own layer and those below it.
 LAYERS = {"errors": 0, "io": 0, "spec": 0, "digest": 0, "_exports": 0, "model": 1, "testing": 2, "runs": 2,
-          "stats": 3, "planner": 4, "studies": 4, "cli": 5}
+          "stats": 3, "flow": 3, "planner": 4, "studies": 4, "cli": 5}
 
 
 def module_name(path):

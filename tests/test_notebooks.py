@@ -7,7 +7,7 @@ import nbformat
 import pytest
 
 NB = Path(__file__).resolve().parents[1] / "notebooks"
-NAMES = ["path_quality", "seed_reproducibility", "tuning_curves", "study_analysis"]
+NAMES = ["path_quality", "seed_reproducibility", "tuning_curves", "study_analysis", "flow_model"]
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -32,4 +32,5 @@ def test_notebook_executes(name, monkeypatch):
 KEY_OUTPUT = {"path_quality": "path found fraction:",
               "seed_reproducibility": "== alone, chunked differently: True",
               "tuning_curves": "tuned: {",
-              "study_analysis": "converged fraction per offset:"}
+              "study_analysis": "converged fraction per offset:",
+              "flow_model": "gradient agrees: True"}

@@ -37,8 +37,9 @@ def add_parser(sub):
     q.add_argument("--min-length", type=float, default=0.0, help="only scenarios with optimum >= this (default 0)")
     q.add_argument("--seeds", type=int_arg, default=1, help="seeds per query")
     q.add_argument("--seed0", type=int_arg, default=0, help="first seed")
-    q.add_argument("--max-steps", type=int_arg, default=12000, help="step budget per run")
-    q.add_argument("--every", type=int_arg, default=100, help="snapshot interval")
+    q.add_argument("--max-steps", type=int_arg, default=None,
+                   help="step budget per run (default 12000; flow mode: 400)")
+    q.add_argument("--every", type=int_arg, default=None, help="snapshot interval (default 100; flow mode: 5)")
     q.add_argument("--until", type=until_arg, choices=UNTIL, default="converged",
                    help="stop when every run's path has converged (default), or run all --max-steps "
                         "(steps; the older word max-steps is accepted)")
@@ -59,10 +60,15 @@ def add_parser(sub):
                         "chemo-attractant, then adapts), walls as field sinks that sensors do not see "
                         "through, --scale auto; paper: the published shrink model with the appendix's "
                         "values (docs/planner.md)")
-    q.add_argument("--mode", choices=["shrink", "grow"], default=None,
+    q.add_argument("--mode", choices=["shrink", "grow", "flow"], default=None,
                    help="shrink: the paper's blob fills the map and shrinks onto the path; grow: a small "
-                        "blob at the start grows along the goal's chemo-attractant gradient, then adapts "
+                        "blob at the start grows along the goal's chemo-attractant gradient, then adapts; "
+                        "flow: Tero's adaptive tube network on the free cells, not Jones's agents "
                         "(docs/planner.md); default: the preset's (planner: grow, paper: shrink)")
+    q.add_argument("--rule", choices=["tero", "bonifaci"], default=None,
+                   help="flow mode: the tubes' adaptation, Tero's sigmoid (default) or Bonifaci's linear f(Q) = |Q|")
+    q.add_argument("--solver", choices=["direct", "cg"], default=None,
+                   help="flow mode: Kirchhoff's law by a sparse LU on the host (default) or by CG in JAX")
     q.add_argument("--pick", choices=["shortest"], default=None,
                    help="with --seeds K: also report per query the shortest blob path among the K seeds "
                         "(picks.json, summary's picked)")
@@ -94,20 +100,29 @@ def cmd_plan(args):
     from ..planner.plan import Query, draw_plans, query_arenas, read_queries, run_plans, summarise
     from ..stats.report import json_safe
 
-    check_counts(("--seeds", args.seeds, 1), ("--max-steps", args.max_steps, 1), ("--every", args.every, 1),
-                 ("--sample", args.sample or 1, 1), ("--max-agents", args.max_agents or 1, 1))
-    check_seeds(args.seeds)
-    if args.max_steps % args.every:
-        raise InputError("--every", f"{args.every} does not divide --max-steps {args.max_steps}")
-    r = args.source_radius
-    check_source_radius(r)
     path = Path(args.arena)
-    kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
     from ..planner.plan import grow_arenas, pick_shortest, resolve, summarise_picks
     check_occlusion(args.occlusion)
     cfg = resolve(args.preset, args.mode, args.scale, args.islands, param_pairs(args.param),
-                  occlusion_samples=args.occlusion, occluders=args.occluders)
+                  rule=args.rule, solver=args.solver, occlusion_samples=args.occlusion, occluders=args.occluders)
     mode, islands, scale, static = cfg.mode, cfg.islands, cfg.scale, cfg.static
+    flow = mode == "flow"
+    max_steps = args.max_steps or (400 if flow else 12000)
+    every = args.every or (5 if flow else 100)
+    check_counts(("--seeds", args.seeds, 1), ("--max-steps", max_steps, 1), ("--every", every, 1),
+                 ("--sample", args.sample or 1, 1), ("--max-agents", args.max_agents or 1, 1))
+    check_seeds(args.seeds)
+    if max_steps % every:
+        raise InputError("--every", f"{every} does not divide --max-steps {max_steps}")
+    r = args.source_radius
+    check_source_radius(r)
+    kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
+    if flow:
+        for flag, value in (("--population", args.population), ("--density", args.density),
+                            ("--max-agents", args.max_agents), ("--occlusion", args.occlusion),
+                            ("--occluders", args.occluders)):
+            if value is not None:
+                raise InputError(flag, "is an option of the agent modes (grow, shrink), not of --mode flow")
     if mode == "grow" and kw:
         raise InputError("--population" if "population" in kw else "--density",
                          "grow mode's initial blob fills the start disc; --population/--density are for shrink mode")
@@ -135,18 +150,32 @@ def cmd_plan(args):
     if mode == "grow":
         arenas = grow_arenas(arenas)
     overrides = cfg.params
-    from ..model.params import Static, make_params
-    # Every query's parameters (and grow mode's field) checked before anything is written.
-    params = [make_params(a, overrides, "--param") for a in arenas]
-    warn_no_removal(arenas[0], params[0], static.get("adapt_window", Static.adapt_window),
-                     "try a larger --scale" if str(path).endswith(".map") else "draw the arena larger")
     out = Path(args.out)
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
+    if flow:
+        from ..flow.graph import build_graph
+        from ..flow.run import query_nodes
+        g = build_graph(arenas[0].free_space | (arenas[0].sources > 0))
+        for a in arenas:   # every query's cells checked before anything is written
+            query_nodes(g, a)
+        params_record = overrides
+    else:
+        from ..model.params import Static, make_params
+        # Every query's parameters (and grow mode's field) checked before anything is written.
+        params = [make_params(a, overrides, "--param") for a in arenas]
+        warn_no_removal(arenas[0], params[0], static.get("adapt_window", Static.adapt_window),
+                        "try a larger --scale" if str(path).endswith(".map") else "draw the arena larger")
+        params_record = params_to_dict(params[0])
     with OutputLock(out):
         restart(out, args)
-        rows, res, _ = run_plans(arenas, queries, seeds, args.max_steps, args.every, args.until == "converged",
-                                 overrides, progress=not args.quiet, checkpoint_dir=out / "checkpoint",
-                                 static=static, max_agents=args.max_agents)
+        if flow:
+            from ..flow.run import draw_flow, run_flow
+            rows, res = run_flow(arenas, queries, seeds, max_steps, every, args.until == "converged", overrides,
+                                 progress=not args.quiet, checkpoint_dir=out / "checkpoint", static=static)
+        else:
+            rows, res, _ = run_plans(arenas, queries, seeds, max_steps, every, args.until == "converged",
+                                     overrides, progress=not args.quiet, checkpoint_dir=out / "checkpoint",
+                                     static=static, max_agents=args.max_agents)
         summary = summarise(rows)
         if args.pick == "shortest":
             picks = pick_shortest(rows)
@@ -154,10 +183,15 @@ def cmd_plan(args):
             write_json(out / "picks.json", json_safe(picks))
         write_json(out / "plans.json", json_safe(rows))
         write_json(out / "summary.json", json_safe(summary))
-        draw_plans(out / "plans.png", arenas, rows, res)
-        write_manifest(out, [path, args.scen], params_to_dict(params[0]), seeds,
-                        args.max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
-                        until=args.until, source_radius=r, preset=args.preset, mode=mode, pick=args.pick,
-                        scale=kw.get("scale", 1), islands=islands, max_agents=args.max_agents, **static)
+        if flow:
+            from ..flow.network import FLOW_DEFAULTS
+            params_record = {k: float(overrides.get(k, d[0])) for k, d in FLOW_DEFAULTS.items()}
+            draw_flow(out / "plans.png", arenas, rows, res)
+        else:
+            draw_plans(out / "plans.png", arenas, rows, res)
+        write_manifest(out, [path, args.scen], params_record, seeds,
+                       max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
+                       until=args.until, source_radius=r, preset=args.preset, mode=mode, pick=args.pick,
+                       scale=kw.get("scale", 1), islands=islands, max_agents=args.max_agents, every=every, **static)
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, {'picks.json, ' if args.pick else ''}summary.json, plans.png")

@@ -89,16 +89,32 @@ class PlanConfig:
     islands: str             # "wall", "exposure" or "auto"
 
 
-def resolve(preset="planner", mode=None, scale=None, islands=None, params=None, **static) -> PlanConfig:
+MODES = ("grow", "shrink", "flow")   # flow: Tero's tube network (physarum_jax.flow), not Jones's agents
+FLOW_STATIC = ("rule", "solver")      # the flow model's static options (flow.network.FlowStatic)
+
+
+def resolve(preset="planner", mode=None, scale=None, islands=None, params=None, rule=None, solver=None,
+            **static) -> PlanConfig:
     """The :class:`PlanConfig` of ``preset`` (a PRESETS name) with each given value in place of
     the preset's: ``mode``, ``scale`` (text or number, movingai.parse_scale), ``islands``,
-    ``params`` (overrides, checked) and Static options (``occlusion_samples``, ``occluders``)."""
+    ``params`` (overrides, checked) and Static options (``occlusion_samples``, ``occluders``).
+    In ``flow`` mode the preset's agent parameters do not apply: ``params`` are the flow
+    model's (flow.network.FLOW_DEFAULTS), ``rule`` and ``solver`` its static options, and the
+    scale is 1 (the map's own cells) unless given."""
     if preset not in PRESETS:
         raise InputError("--preset", f"unknown preset {preset!r}; use one of {', '.join(PRESETS)}")
     p = PRESETS[preset]
     mode = mode or p["mode"]
-    if mode not in ("grow", "shrink"):
-        raise InputError("--mode", f"unknown mode {mode!r}; use grow or shrink")
+    if mode not in MODES:
+        raise InputError("--mode", f"unknown mode {mode!r}; use one of {', '.join(MODES)}")
+    if mode == "flow":
+        from ..flow.network import FlowStatic, check_flow_overrides
+        check_flow_overrides("--param", dict(params or {}))
+        flow_static = {"rule": rule or FlowStatic.rule, "solver": solver or FlowStatic.solver}
+        return PlanConfig(preset, mode, dict(params or {}), flow_static,
+                          parse_scale(str(scale if scale is not None else 1)), islands or "wall")
+    if rule is not None or solver is not None:
+        raise InputError("--rule" if rule is not None else "--solver", "is an option of --mode flow")
     params = {**preset_params(p, mode), **(params or {})}
     check_param_overrides("--param", params, where="")
     return PlanConfig(preset, mode, params, preset_static(p, **static),
@@ -285,9 +301,20 @@ def _reading(summary):
     return {k: summary[k] for k in READING}
 
 
+def octile_ratio(row):
+    """A row's octile ratio: the flow model's path, or the blob's octile path at the readout."""
+    if row.get("octile_ratio") is not None:
+        return row["octile_ratio"]
+    r = row.get("reading")
+    v = None if r is None else r.get("octile_ratio")
+    return None if v is None or not math.isfinite(v) else v
+
+
 def summarise(rows):
     def block(rs):
         ratios = [r["length_ratio"] for r in rs if r["path_found"] and r["length_ratio"] is not None]
+        peaks = [r["peak_population"] for r in rs if r["peak_population"] is not None]   # none in flow mode
+        octile = [octile_ratio(r) for r in rs if r["path_found"] and octile_ratio(r) is not None]
         conv = [r["converged_step"] for r in rs if r["converged_step"] is not None]
         found = [r for r in rs if r["path_found"]]
         return {"runs": len(rs), "path_found_fraction": float(np.mean([r["path_found"] for r in rs])),
@@ -295,8 +322,9 @@ def summarise(rows):
                                                             r["length_ratio"] <= 1.05) for r in rs])),
                 # Of the runs that found a path, those whose readout is a single path.
                 "single_path_of_found": float(np.mean([r["single_path"] for r in found])) if found else None,
-                "median_peak_population": float(np.median([r["peak_population"] for r in rs])),
+                "median_peak_population": float(np.median(peaks)) if peaks else None,
                 "median_length_ratio": float(np.median(ratios)) if ratios else None,
+                "median_octile_ratio": float(np.median(octile)) if octile else None,
                 "converged_fraction": float(np.mean([r["converged_step"] is not None for r in rs])),
                 "capped_fraction": float(np.mean([r["capped_step"] is not None for r in rs])),
                 "median_converged_step": float(np.median(conv)) if conv else None}
