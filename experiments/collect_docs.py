@@ -19,7 +19,7 @@ def with_parameter_tables(text):
 
 
 API_PACKAGES = ("physarum_jax", "physarum_jax.model", "physarum_jax.runs", "physarum_jax.stats",
-                "physarum_jax.planner", "physarum_jax.studies", "physarum_jax.cli")
+                "physarum_jax.flow", "physarum_jax.planner", "physarum_jax.studies", "physarum_jax.cli")
 
 
 def api_page():

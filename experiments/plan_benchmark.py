@@ -27,6 +27,7 @@ import datetime
 import json
 import os
 from pathlib import Path
+import resource
 import sys
 import time
 
@@ -75,6 +76,26 @@ def anyangle_check(name, free, queries):
     return {"queries": len(held), "max_rel_diff": float(max(diffs))}
 
 
+def optimum_seconds(name, args):
+    """Wall seconds per query of the exact optima on the map's own cells: the octile Dijkstra
+    and the any-angle visibility-graph solve (its graph built once per map, included)."""
+    from physarum_jax.planner.movingai import read_map
+    from physarum_jax.planner.plan import sample_scenarios
+    from physarum_jax.stats.geodesic import Geodesic, octile_length
+    path, scen = map_files(name)
+    free = read_map(path)
+    queries = sample_scenarios(scen, args.scenarios, args.sample_seed, args.min_optimum)
+    t0 = time.perf_counter()
+    for q in queries:
+        octile_length(free, q.start, q.goal)
+    t1 = time.perf_counter()
+    geo = Geodesic(free)
+    for q in queries:
+        geo.shortest((q.start[0] + 0.5, q.start[1] + 0.5), (q.goal[0] + 0.5, q.goal[1] + 0.5))
+    t2 = time.perf_counter()
+    return {"octile": (t1 - t0) / len(queries), "any_angle": (t2 - t1) / len(queries)}
+
+
 def run_map(name, args, cfg):
     from physarum_jax.io import write_json
     from physarum_jax.planner.movingai import auto_scale, read_map
@@ -106,6 +127,10 @@ def run_map(name, args, cfg):
         r.pop("path", None)
         r.pop("optimal_path", None)
     out = {"map": name, "scale": scale, "lattice": list(arenas[0].shape), "wall_s": wall,
+           "optimum_s_per_query": optimum_seconds(name, args),
+           # The process's peak resident memory by the end of this map (it includes the maps
+           # run before it in the same process: run one map per process for its own).
+           "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
            "anyangle_check": anyangle_check(name, free, queries), "rows": rows}
     write_json(Path(args.out) / f"{name}.json", json_safe({"config": config_key(args, cfg), **out}))
     return out
@@ -156,7 +181,8 @@ def map_row(d):
             "long_queries": len(long), "long_found": sum(1 for r in long if r["path_found"]),
             "peak_agents_median": float(np.median(peaks)) if peaks else None,
             "peak_agents_max": int(max(peaks)) if peaks else None,
-            "wall_s_per_query": d["wall_s"] / n, "anyangle_check": d["anyangle_check"]}
+            "wall_s_per_query": d["wall_s"] / n, "anyangle_check": d["anyangle_check"],
+            "optimum_s_per_query": d.get("optimum_s_per_query"), "peak_rss_mb": d.get("peak_rss_mb")}
 
 
 def markdown(table):
@@ -222,6 +248,8 @@ def main(argv=None):
         d = json.loads(f.read_text()) if f.exists() else None
         if not reusable(d, json.loads(json.dumps(config_key(args, cfg)))):
             d = run_map(name, args, cfg)
+        if d.get("optimum_s_per_query") is None:   # a map finished before the optimum was timed
+            d["optimum_s_per_query"] = optimum_seconds(name, args)
         table.append(map_row(d))
         print(json.dumps(table[-1]), flush=True)
     md = markdown(table)

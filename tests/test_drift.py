@@ -1,7 +1,8 @@
 """Drift of the parallel model from Jones's sequential update (experiments/drift.py).
 
-The default suite runs one figure at full scale with two seeds per engine; the full table
-(every figure, 8 seeds, about an hour on 2 cores) is slow-marked: ``pytest -m slow``.
+One figure at full scale with two seeds per engine is slow-marked (``pytest -m slow``, which
+.ci/run runs after the default suite); the full table (every figure, 8 seeds, about an hour on
+2 cores) is ``pytest -m hours``.
 Targets of the full table: population half-life within 5 %, median readout ratio within
 0.01, single-path fraction within 1/8 (docs/fidelity.md)."""
 import json
@@ -24,6 +25,7 @@ def drift(tmp_path, arenas, seeds):
     return {(r["arena"], r["variant"]): r["summary"] for r in json.loads(out.read_text())["results"]}
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not has_compiler(), reason="numba not installed")
 def test_fig1_drift_at_scale(tmp_path):
     """Fig. 1 at its full length and population (24,000 agents, 5,000 steps), 2 seeds per engine."""
@@ -34,7 +36,7 @@ def test_fig1_drift_at_scale(tmp_path):
     assert abs(par["median_readout_ratio"] - seq["median_readout_ratio"]) <= 0.01
 
 
-@pytest.mark.slow
+@pytest.mark.hours
 @pytest.mark.skipif(not has_compiler(), reason="numba not installed")
 def test_full_drift_table_meets_the_targets(tmp_path):
     res = drift(tmp_path, ",".join(f"fig{k}" for k in range(1, 9)), 8)

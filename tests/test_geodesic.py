@@ -127,7 +127,7 @@ def test_anyangle_maps_sample(name):
         assert ref - 1e-6 <= got <= ref * 1.001     # never shorter than the optimum; within 0.1 %
 
 
-@pytest.mark.slow
+@pytest.mark.hours
 def test_all_benchmark_scenarios():
     for name in ["arena", "arena2", "8room_000", "Berlin_0_512", "maze512-1-0", "maze512-32-9", "random512-10-0"]:
         free = read_map(BENCH / "movingai" / f"{name}.map")
