@@ -205,6 +205,40 @@ def markdown(table):
     return "\n".join(out)
 
 
+def compare(folders):
+    """A side-by-side table of finished benchmark folders (one per model or preset): per map,
+    each folder's row, and the exact optimum's own solve time."""
+    out = ["| map | mode | scale | found | within 5 % | median ratio | median octile ratio | single path (of found) "
+           "| median steps | wall s / query | exact optimum s / query (octile, any-angle) |", "|" + "---|" * 11]
+    for name in MAPS:
+        for folder in folders:
+            f = Path(folder) / f"{name}.json"
+            if not f.exists():
+                continue
+            d = json.loads(f.read_text())
+            t = map_row(d)
+            n, opt = t["queries"], d.get("optimum_s_per_query")
+            for other in folders:   # the same queries timed in another folder's run of this map
+                g = Path(other) / f"{name}.json"
+                if opt is None and g.exists():
+                    e = json.loads(g.read_text())
+                    if e["config"]["scenarios"] == d["config"]["scenarios"] and \
+                            e["config"]["sample_seed"] == d["config"]["sample_seed"] and \
+                            e["config"]["min_optimum"] == d["config"]["min_optimum"]:
+                        opt = e.get("optimum_s_per_query")
+            if opt is None:   # a map finished before the optimum was timed: time it on its queries
+                c = d["config"]
+                opt = optimum_seconds(name, argparse.Namespace(scenarios=c["scenarios"], sample_seed=c["sample_seed"],
+                                                               min_optimum=c["min_optimum"]))
+            ratio = "-" if t["median_ratio"] is None else f"{t['median_ratio']:.3f}"
+            octile = "-" if t["median_octile_ratio"] is None else f"{t['median_octile_ratio']:.4f}"
+            o = "-" if opt is None else f"{opt['octile']:.2f}, {opt['any_angle']:.2f}"
+            out.append(f"| `{name}` | {d['config']['mode']} | {t['scale']:g} | {t['found']}/{n} | "
+                       f"{t['within_5pct']}/{n} | {ratio} | {octile} | {t['single_path']}/{t['found']} | "
+                       f"{t['median_steps']:,.0f} | {t['wall_s_per_query']:.0f} | {o} |")
+    return "\n".join(out)
+
+
 def conditions(args):
     """When, where and from what the table was made (manifest.environment: versions, commit,
     machine, devices)."""
@@ -234,7 +268,12 @@ def main(argv=None):
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--out", default=str(ROOT / "results" / "plan_benchmark"))
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--compare", nargs="+", metavar="DIR",
+                    help="print a side-by-side table of these finished benchmark folders and stop")
     args = ap.parse_args(argv)
+    if args.compare:
+        print(compare(args.compare))
+        return None
     from physarum_jax.planner.plan import resolve
     params = {k: float(v) for k, v in (p.split("=", 1) for p in args.param)}
     cfg = resolve(args.preset, args.mode, args.scale, params=params, rule=args.rule, solver=args.solver)

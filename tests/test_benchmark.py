@@ -1,9 +1,12 @@
 """The benchmark harness on a tiny case: every field the docs' tables and JSON promise."""
 import json
 
+import pytest
+
 from physarum_jax.studies import benchmark
 
 
+@pytest.mark.slow
 def test_time_cases_reports_each_case(tmp_path, monkeypatch):
     arena = benchmark.bench_arena(40, 500)
     rows = benchmark.time_cases([(arena, 1, "scatter", 20), (arena, 2, "sort", 20)], repeats=2)
@@ -15,6 +18,7 @@ def test_time_cases_reports_each_case(tmp_path, monkeypatch):
         assert 0 < r["mean_alive"] <= r["capacity"] * 2
 
 
+@pytest.mark.slow
 def test_a_batch_in_groups_counts_the_same_agents(monkeypatch):
     """A case runs its batch in the groups run_batch makes (here, on one device, the whole
     batch); one run per group counts the same agents alive as the whole batch in one call
@@ -29,6 +33,7 @@ def test_a_batch_in_groups_counts_the_same_agents(monkeypatch):
     assert info["group"] == 2
 
 
+@pytest.mark.slow
 def test_main_writes_json(tmp_path, monkeypatch):
     # Shrink the cases so the whole command runs in seconds; the code path is the real one.
     real = benchmark.bench_arena
@@ -47,6 +52,7 @@ def test_main_writes_json(tmp_path, monkeypatch):
         assert r["speedup_vs_sequential"] == r["agent_steps_per_s"] / 1000.0
 
 
+@pytest.mark.slow
 def test_whole_run_case_reports_both_settings(monkeypatch):
     """The run case on a short Fig. 1: one row per compaction setting, live agent-steps/s from
     the populations, and the ratio of wall times (the numbers themselves go to docs/performance.md)."""

@@ -135,6 +135,7 @@ def test_version_and_host_devices_after_the_subcommand(capsys, monkeypatch):
     assert os.environ["XLA_FLAGS"] == f"--xla_force_host_platform_device_count={os.cpu_count()}"
 
 
+@pytest.mark.slow
 def test_resume_is_keyed_by_content_and_damage_is_one_line(tiny_png, tmp_path, capsys):
     """A moved wall in the same-named PNG is refused, naming what changed; a damaged
     checkpoint is one line pointing at --restart, which then starts again; a second writer
@@ -184,6 +185,7 @@ def test_resume_is_keyed_by_content_and_damage_is_one_line(tiny_png, tmp_path, c
         assert "another physarum-jax process" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_run_until_converged_stops_early(tiny_png, tmp_path):
     out = tmp_path / "c"
     assert main(["run", str(tiny_png), "--steps", "4000", "--every", "100", "--chunk", "500", "--seeds", "2",

@@ -73,6 +73,7 @@ def test_model_doc_parameter_tables_match_the_code():
         "docs/model.md's parameter tables differ from physarum_jax.model.params: run experiments/collect_docs.py"
 
 
+@pytest.mark.slow
 def test_output_doc_lists_every_column(tmp_path):
     pd = pytest.importorskip("pandas")
     from physarum_jax.cli.main import main

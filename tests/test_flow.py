@@ -96,7 +96,7 @@ def test_a_ring_keeps_its_shorter_route_as_a_single_path(rule):
 @pytest.fixture(scope="module")
 def maze_runs():
     """Two queries on a generated maze with loops (planner.generate), as one batch."""
-    kind = generate("loops", 3)
+    kind = generate("loops", 3, (128, 192))
     free = kind != WALL
     pts = np.argwhere(free)
     a, b = pts[0], pts[-1]

@@ -107,6 +107,7 @@ def test_inoculum_fills_the_start_disc_only(loop_queries):
         assert np.array_equal(occ, start) and int(s.population) == start.sum()
 
 
+@pytest.mark.slow
 def test_grow_two_queries_in_one_batch_equal_single_query_runs(loop_queries):
     _, queries, arenas = loop_queries
     both, res, _ = run_plans(arenas, queries, [0], 400, 100, until_converged=False, progress=False)
@@ -120,6 +121,7 @@ def test_grow_two_queries_in_one_batch_equal_single_query_runs(loop_queries):
     assert not np.array_equal(res.occ[0, -1], res.occ[1, -1])
 
 
+@pytest.mark.slow
 def test_grow_chunks_and_resume_are_bit_identical(loop_queries, tmp_path, monkeypatch):
     _, _, arenas = loop_queries
     m = Model.build(arenas[0])
@@ -165,6 +167,7 @@ def _two_source_png(tmp_path):
     return path
 
 
+@pytest.mark.slow
 def test_plan_cli_grow_mode_with_picks_and_png_islands(tmp_path):
     png = _two_source_png(tmp_path)
     out = tmp_path / "plan"

@@ -17,6 +17,7 @@ def test_pair_in_sync(name):
     assert [c.source for c in py.cells] == [c.source for c in ipynb.cells]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_notebook_executes(name, monkeypatch):
     monkeypatch.setenv("PHYSARUM_SMOKE", "1")

@@ -34,6 +34,7 @@ def test_bad_queries(start, goal, msg):
         map_arena(MAP, start, goal)
 
 
+@pytest.mark.slow
 def test_two_queries_in_one_batch_equal_single_query_runs():
     arenas = query_arenas(MAP, Q, 3)
     both, res, _ = run_plans(arenas, Q, [0], 300, 50, until_converged=False, progress=False)
@@ -197,6 +198,7 @@ def test_thin_islands_stay_wall_under_exposure_min_width():
     assert np.array_equal(some.free_space, every.free_space)
 
 
+@pytest.mark.slow
 def test_planner_preset_draws_the_map_at_its_auto_scale(tmp_path):
     """--preset planner: walls as field sinks and the automatic lattice scale (arena.map's
     corridors are about 12 cells wide: scale 2); lengths stay in map cells, so the optimum
@@ -302,6 +304,7 @@ def test_convergence_waits_for_a_network_to_stop_withdrawing():
     assert first_settled(drifting) is None
 
 
+@pytest.mark.slow
 def test_an_agent_cap_stops_a_flooding_run_at_the_first_snapshot_past_it():
     """``max_agents``: a growing blob is stopped at the first snapshot whose population passes
     the cap, read no later than there, and is bit for bit the uncapped run up to it."""

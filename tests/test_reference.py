@@ -48,6 +48,7 @@ def test_sequential_follows_events():
     assert m.trail[a.sources == 2].mean() < before * 0.9
 
 
+@pytest.mark.slow
 @needs_numba
 def test_parallel_tracks_sequential_at_scale():
     """An unseen generated arena of 12k agents, 1,200 steps, 2 seeds each: the parallel

@@ -7,7 +7,9 @@ import pytest
 from physarum_jax.studies.reproduce import FIGURES, run_figure
 
 
-@pytest.mark.parametrize("name", sorted(FIGURES))
+# Figs. 2, 5 and 8 take longest (more sources, wall repellent, the obstacle field): checks of minutes.
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in ("fig2", "fig5", "fig8") else n
+                                  for n in sorted(FIGURES)])
 def test_figure_smoke(name, tmp_path):
     s = run_figure(name, seeds=1, out=tmp_path, progress=False, smoke=True)
     d = tmp_path / name

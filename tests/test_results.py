@@ -15,6 +15,7 @@ pd = pytest.importorskip("pandas")
 MAP = Path(__file__).parent / "data" / "arena.map"
 
 
+@pytest.mark.slow
 def test_run_and_plan_folders_load(tmp_path):
     png = tiny_room(tmp_path, population=500)
     out = tmp_path / "run"

@@ -133,6 +133,7 @@ def test_chunking_and_batch_size_do_not_change_results(small_model, small_run):
     assert np.array_equal(one.population[0], small_run.population[2])
 
 
+@pytest.mark.slow
 def test_groups_do_not_change_results(small_model, tmp_path):
     """Runs made in consecutive groups (as on several CPU devices) equal one batch, with or
     without checkpoints, whether a group's parameters differ per run (batched) or not."""
@@ -175,6 +176,7 @@ def _corridor_kind(pad):
     return k
 
 
+@pytest.mark.slow
 def test_dead_end_at_lattice_edge_retracts_like_one_at_a_wall():
     """With the lattice edge as wall, a corridor dead-ending at the edge empties like the same
     corridor ending at a wall (agents in its far 30 px agree within seed noise); with the
@@ -289,6 +291,7 @@ def _capacities(fn):
         B.Batch = real
 
 
+@pytest.mark.slow
 def test_compaction_changes_no_result(small_arena, tmp_path):
     """Re-packed into smaller buckets between chunks, a batch gives bit-identical results,
     whatever the chunking, the batch composition and a resume."""
@@ -357,6 +360,7 @@ def test_groups_stopped_at_different_chunks_join_into_one_result(small_arena):
     assert np.array_equal(alone.occ[0], res.occ[1]) and alone.steps_run(0) == 300
 
 
+@pytest.mark.slow
 def test_compaction_redoes_a_chunk_that_outgrows_its_bucket():
     """A blob that grows past its bucket within a chunk: the chunk is run again at a larger
     one, so children are lost only where they would be at full capacity."""
@@ -393,6 +397,7 @@ def test_compile_cache_folder(monkeypatch, tmp_path):
     assert default_dir() == tmp_path / "physarum-jax" / "xla"
 
 
+@pytest.mark.slow
 def test_executable_store_loads_what_it_stored(small_model, monkeypatch, tmp_path):
     """A second program with the same inputs is loaded whole from the store (no tracing) and
     gives the same bits; a damaged entry is compiled afresh; another model is another key."""
@@ -430,6 +435,7 @@ def test_executable_store_loads_what_it_stored(small_model, monkeypatch, tmp_pat
             != compile_cache.executable_key(("init", small_model.fingerprint), (np.zeros((2, 2), np.uint32),)))
 
 
+@pytest.mark.slow
 def test_a_compacted_run_loads_its_next_bucket_in_the_background(small_arena, monkeypatch, tmp_path):
     """With the store warm, a bucket's program is loaded on the loader thread while the segment
     before it runs (compile_cache.prefetch, keyed by the argument shapes alone), each stored

@@ -71,6 +71,7 @@ def test_cache_info_and_clear_commands(tmp_path, monkeypatch, capsys):
     assert "PHYSARUM_JAX_CACHE_MAX" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_swapped_program_entries_are_compiled_afresh(small_model, monkeypatch, tmp_path, capsys):
     """Two stored programs with their bytes swapped: neither is loaded; both are compiled again,
     with one warning each, stored again, and the run has the same bits."""
@@ -93,6 +94,7 @@ def test_swapped_program_entries_are_compiled_afresh(small_model, monkeypatch, t
     assert store.unseal(a, a.stem) is not None and store.unseal(b, b.stem) is not None
 
 
+@pytest.mark.slow
 def test_the_store_stays_under_its_cap(small_model, monkeypatch, tmp_path):
     """Programs of three models into a store capped at about two of them: after each run the
     store holds at most its cap, the newest entry kept."""
@@ -147,7 +149,8 @@ def test_a_full_disk_is_one_line_and_the_run_resumes(tmp_path, monkeypatch, caps
 
 
 @pytest.mark.parametrize("cmd, output", [("plan", "plans.json"), ("sweep", "results.csv"),
-                                         ("reproduce", "fig1/metrics.json"), ("tune", "tune.json")])
+                                         ("reproduce", "fig1/metrics.json"),
+                                         pytest.param("tune", "tune.json", marks=pytest.mark.slow)])
 def test_a_full_disk_is_one_line_in_every_command(tmp_path, monkeypatch, capsys, cmd, output):
     """Each command whose first write fails stops with one line and exit status 1, leaves no
     temporary file, and the same command then finishes with the output of a clean run."""

@@ -97,6 +97,7 @@ def test_sweep_table_and_resume(spec_dir, tmp_path, monkeypatch):
         run_sweep(spec_dir / "spec.toml", tmp_path / "b", progress=False, chunk=4)
 
 
+@pytest.mark.slow
 def test_four_devices_identical_to_one(spec_dir, tmp_path):
     one = run_sweep(spec_dir / "spec.toml", tmp_path / "one", progress=False, chunk=4, n_devices=1)
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
@@ -120,6 +121,7 @@ def test_study_refuses_a_bad_table_in_one_line(tmp_path, capsys, content, msg):
 
 
 
+@pytest.mark.slow
 def test_two_processes_identical_to_one(spec_dir, tmp_path):
     # jax.distributed on loopback: two processes of one CPU device each run one sweep over the
     # global mesh; every process writes its own (whole) table, byte-identical to one process.

@@ -80,6 +80,7 @@ def _tuner(tmp_path, strategy="cma_es", generations=2):
     return Tuner(load_tune_spec(tmp_path / f"{strategy}.toml"))
 
 
+@pytest.mark.slow
 def test_tune_runs_real_generations_and_compares_on_heldout_seeds(tmp_path):
     tuner = _tuner(tmp_path)
     state, record = tuner.run(progress=False)
@@ -94,6 +95,7 @@ def test_tune_runs_real_generations_and_compares_on_heldout_seeds(tmp_path):
     assert np.isclose(cmp["mean"], diff.mean()) and (np.isnan(cmp["lo"]) or cmp["lo"] <= cmp["mean"] <= cmp["hi"])
 
 
+@pytest.mark.slow
 def test_a_pooled_spec_runs_every_candidate_on_every_arena(tmp_path):
     """A spec naming two arenas: each point's objectives are its objectives on each arena alone,
     side by side (the same seeds), and the held-out runs pair by arena and seed."""

@@ -21,6 +21,7 @@ The agents sense ``trail + chemo_gain * field`` while the target is uncovered
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax.numpy as jnp
@@ -128,3 +129,54 @@ def division_limit(params, target_covered):
     """() float32: the division range's upper end, ``grow_division_max`` while the target is
     uncovered (the front must outgrow the tail leaving the start) and ``division_max`` after."""
     return jnp.where(target_covered, params.division_max, params.grow_division_max)
+
+
+@dataclasses.dataclass(frozen=True)
+class Growth:
+    """Grow mode's part of the step, in one place: the blob starts in the start's disc
+    (source 1), senses the target's field while the target (``source``, 1-based) is uncovered,
+    and divides up to ``grow_division_max`` until then.  :data:`FILLED` is the paper's blob."""
+
+    source: int
+
+    def seeded_cells(self, labels, geom):
+        """(H, W) bool: the cells the initial blob is scattered over."""
+        return (labels == 1) & geom.passable
+
+    def target_covered(self, occ, params):
+        """() bool, read at the start of a step: an agent stands on the target."""
+        return covered(occ, params.source_labels, self.source)
+
+    def sensed(self, trail, params, target_covered):
+        """What the sensors read: the trail plus the weighted field (:func:`pull`)."""
+        return trail + pull(params, target_covered) * params.target_field
+
+    def adapting(self, params, target_covered):
+        """The parameters of the adaptation stage: the division range of :func:`division_limit`."""
+        return dataclasses.replace(params, division_max=division_limit(params, target_covered))
+
+
+@dataclasses.dataclass(frozen=True)
+class Filled:
+    """The paper's blob: it fills the coverable cells, senses the trail alone, adapts as Jones's."""
+
+    def seeded_cells(self, labels, geom):
+        return geom.coverable
+
+    def target_covered(self, occ, params):
+        return None
+
+    def sensed(self, trail, params, target_covered):
+        return trail
+
+    def adapting(self, params, target_covered):
+        return params
+
+
+FILLED = Filled()
+
+
+def mode_of(source: int):
+    """The step's blob for ``Static.chemotaxis_source``: :class:`Growth` from ``source``, or
+    :data:`FILLED` where it is 0."""
+    return Growth(source) if source else FILLED

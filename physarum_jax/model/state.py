@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy import ndimage
 
+from . import chemotaxis
 from .params import Params
 
 
@@ -130,8 +131,7 @@ def init_state(key, geom: Geometry, static, params: Params, population: int) -> 
     h, w = static.height, static.width
     cap = static.capacity
     k_cells, k_off, k_head = jax.random.split(key, 3)
-    grow = static.chemotaxis_source
-    flat = ((params.source_labels == 1) & geom.passable if grow else geom.coverable).reshape(-1)
+    flat = chemotaxis.mode_of(static.chemotaxis_source).seeded_cells(params.source_labels, geom).reshape(-1)
     # Random distinct cells: the `population` highest random scores among coverable cells.
     score = jnp.where(flat, jax.random.uniform(k_cells, (h * w,)), -1.0)
     top, cells = jax.lax.top_k(score, population)
@@ -141,12 +141,11 @@ def init_state(key, geom: Geometry, static, params: Params, population: int) -> 
     angle = jax.random.uniform(k_head, (population,), maxval=2 * jnp.pi)
     # Padded with dead slots heading +x: nothing about the initial blob depends on the capacity.
     heading = dead_heading(cap).at[:, :population].set(jnp.stack([jnp.cos(angle), jnp.sin(angle)]))
-    alive = jnp.arange(cap) < population
-    if grow:
-        placed = top >= 0
-        alive = alive.at[:population].set(placed)
-        cells = jnp.where(placed, cells, h * w)
-        pos = jnp.where(alive, pos, 0.0)
+    # Where fewer cells than ``population`` can be seeded (a start disc), the rest stay dead.
+    placed = top >= 0
+    alive = (jnp.arange(cap) < population).at[:population].set(placed)
+    cells = jnp.where(placed, cells, h * w)
+    pos = jnp.where(alive, pos, 0.0)
     occ = jnp.zeros(h * w, bool).at[cells].set(True, mode="drop").reshape(h, w)
     agents = Agents(pos=pos, heading=heading, ids=jnp.arange(cap, dtype=jnp.uint32), alive=alive,
                     moved=jnp.zeros(cap, bool))

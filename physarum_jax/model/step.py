@@ -45,14 +45,13 @@ def see_through(geom: Geometry, occluders: str):
 
 def make_step(static: Static, geom: Geometry):
     """Return the pure ``step(state, key) -> state`` for one arena."""
+    blob = chemotaxis.mode_of(static.chemotaxis_source)   # grow mode's hooks, or the paper's blob
 
     def step(state: State, key) -> State:
         p, s = state.params, state.t + 1   # s: the step being executed, 1-based
         d = draws(key)
         own = fusion_boundary(s, static.fusion_boundaries)
-        grow = static.chemotaxis_source
-        if grow:   # grow mode: is the emitting target covered at the start of the step?
-            reached = chemotaxis.covered(state.occ, p.source_labels, grow)
+        reached = blob.target_covered(state.occ, p)   # grow mode: read at the start of the step
 
         trail = field.project(state.trail, geom, state.occ, p, s, static.exposure_window, static.exposure_box,
                               static.exposure_unit, own)
@@ -60,14 +59,14 @@ def make_step(static: Static, geom: Geometry):
             agents=state.agents, occ=state.occ, passable=geom.passable, step_size=p.step_size, draws=d,
             claim=static.claim, rounds=static.claim_rounds, own=own)
         trail = field.deposit(trail, entered, p.deposit)
-        sensed = trail + chemotaxis.pull(p, reached) * p.target_field if grow else trail
-        agents = sensing.sensory_stage(trail=sensed, agents=agents, params=p, draws=d, edge=static.edge, own=own,
-                                       clear=see_through(geom, static.occluders), occlusion=static.occlusion_samples)
+        agents = sensing.sensory_stage(trail=blob.sensed(trail, p, reached), agents=agents, params=p, draws=d,
+                                       edge=static.edge, own=own, clear=see_through(geom, static.occluders),
+                                       occlusion=static.occlusion_samples)
         trail = field.diffuse(trail, p.damping, static.diffusion_window, static.edge, geom.absorbing,
                               p.wall_absorption, own)
         agents, next_id, occ, lost = population.adapt_stage(
             step=s, agents=agents, next_id=state.next_id, occ=occ, passable=geom.passable, room=geom.room, draws=d,
-            params=dataclasses.replace(p, division_max=chemotaxis.division_limit(p, reached)) if grow else p,
+            params=blob.adapting(p, reached),
             window=static.adapt_window, claim=static.claim, removal=static.removal, own=own)
 
         return State(agents=agents, occ=occ, trail=trail, t=s, overflow=state.overflow + lost, next_id=next_id,
