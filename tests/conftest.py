@@ -3,6 +3,7 @@ import os
 import tempfile
 
 import jax
+import numpy as np
 import pytest
 
 from physarum_jax.model.arena import arena_from_masks
@@ -12,6 +13,45 @@ from physarum_jax.testing import small_kind
 
 # The suite's compiled programs go to a cache of its own, not the user's (compile_cache.py).
 os.environ.setdefault("PHYSARUM_JAX_CACHE", tempfile.mkdtemp(prefix="physarum-jax-test-cache-"))
+
+
+def loop_map(folder):
+    """A small generated maze with loops (planner.generate) as a Moving AI map, and two queries
+    on it, end to end across and down."""
+    from physarum_jax.model.arena import HABITABLE, SOURCE
+    from physarum_jax.planner.generate import generate
+    from physarum_jax.planner.plan import Query
+    k = generate("loops", 3, (96, 112))
+    free = np.isin(k, (HABITABLE, SOURCE))
+    path = folder / "loops.map"
+    path.write_text(f"type octile\nheight {free.shape[0]}\nwidth {free.shape[1]}\nmap\n"
+                    + "\n".join("".join("." if v else "@" for v in row) for row in free) + "\n")
+    ys, xs = np.nonzero(free)
+    left, right = np.argmin(xs + 0.01 * ys), np.argmax(xs - 0.01 * ys)
+    top, bottom = np.argmin(ys - 0.01 * xs), np.argmax(ys + 0.01 * xs)
+    pts = [(int(xs[i]), int(ys[i])) for i in (left, right, top, bottom)]
+    return path, [Query(pts[0], pts[1]), Query(pts[2], pts[3])]
+
+
+@pytest.fixture(scope="session")
+def grow_queries(tmp_path_factory):
+    """(map, queries, grow-mode arenas) on the loop map."""
+    from physarum_jax.planner.plan import grow_arenas, query_arenas
+    path, queries = loop_map(tmp_path_factory.mktemp("grow"))
+    return path, queries, grow_arenas(query_arenas(path, queries, 3))
+
+
+@pytest.fixture(scope="session", params=["shrink", "grow"])
+def mode_queries(request, grow_queries):
+    """(mode, queries, arenas) of two point queries in each agent mode: the paper's filled blob
+    on Moving AI's arena.map, and grow mode on the loop map."""
+    from pathlib import Path
+
+    from physarum_jax.planner.plan import Query, query_arenas
+    if request.param == "grow":
+        return ("grow", *grow_queries[1:])
+    q = [Query((1, 11), (44, 25)), Query((1, 39), (47, 14))]
+    return "shrink", q, query_arenas(Path(__file__).parent / "data" / "arena.map", q, 3)
 
 
 @pytest.fixture(scope="session")

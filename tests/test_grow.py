@@ -1,6 +1,7 @@
 """Grow mode (``plan --mode grow``): the target's chemo-attractant field, the inoculum, the
-switch once the target is covered, and the planner's contracts (batches equal single runs,
-chunks and resumes are bit-identical, bad input is one line)."""
+switch once the target is covered, picks, PNG islands, and bad input in one line.  The
+contracts both agent modes share (a batch equals its single runs, an interrupted run resumes
+bit for bit) are tested over both modes in test_plan.py and test_step.py."""
 import json
 import math
 
@@ -16,9 +17,7 @@ from physarum_jax.model.arena import HABITABLE, SOURCE, WALL
 from physarum_jax.model.chemotaxis import FLOOR_MARGIN, division_limit, log_field, pull, steady_state
 from physarum_jax.model.params import make_params
 from physarum_jax.model.step import Model
-from physarum_jax.planner.generate import generate
-from physarum_jax.planner.plan import Query, grow_arenas, pick_shortest, query_arenas, run_plans
-from physarum_jax.runs.batch import run_batch
+from physarum_jax.planner.plan import pick_shortest
 
 
 def test_corridor_field_decays_as_the_screened_equation_says():
@@ -77,24 +76,9 @@ def test_pull_and_division_switch_once_the_target_is_covered():
     assert float(division_limit(p, jnp.bool_(False))) == 20 and float(division_limit(p, jnp.bool_(True))) == 10
 
 
-def _loop_map(tmp_path):
-    """A small generated maze with loops as a Moving AI map, and two queries on it."""
-    k = generate("loops", 3, (96, 112))
-    free = np.isin(k, (HABITABLE, SOURCE))
-    path = tmp_path / "loops.map"
-    path.write_text(f"type octile\nheight {free.shape[0]}\nwidth {free.shape[1]}\nmap\n"
-                    + "\n".join("".join("." if v else "@" for v in row) for row in free) + "\n")
-    ys, xs = np.nonzero(free)
-    left, right = np.argmin(xs + 0.01 * ys), np.argmax(xs - 0.01 * ys)
-    top, bottom = np.argmin(ys - 0.01 * xs), np.argmax(ys + 0.01 * xs)
-    pts = [(int(xs[i]), int(ys[i])) for i in (left, right, top, bottom)]
-    return path, [Query(pts[0], pts[1]), Query(pts[2], pts[3])]
-
-
 @pytest.fixture(scope="module")
-def loop_queries(tmp_path_factory):
-    path, queries = _loop_map(tmp_path_factory.mktemp("grow"))
-    return path, queries, grow_arenas(query_arenas(path, queries, 3))
+def loop_queries(grow_queries):
+    return grow_queries
 
 
 def test_inoculum_fills_the_start_disc_only(loop_queries):
@@ -105,44 +89,6 @@ def test_inoculum_fills_the_start_disc_only(loop_queries):
         occ = np.asarray(s.occ)
         start = (a.sources == 1) & a.passable
         assert np.array_equal(occ, start) and int(s.population) == start.sum()
-
-
-@pytest.mark.slow
-def test_grow_two_queries_in_one_batch_equal_single_query_runs(loop_queries):
-    _, queries, arenas = loop_queries
-    both, res, _ = run_plans(arenas, queries, [0], 400, 100, until_converged=False, progress=False)
-    assert res.population[:, -1].min() > 2 * res.population[:, 0].max()   # the fronts grew
-    for k in range(2):
-        one, r1, _ = run_plans(arenas[k:k + 1], queries[k:k + 1], [0], 400, 100, until_converged=False,
-                               progress=False)
-        assert np.array_equal(res.occ[k], r1.occ[0])
-        keys = ("path_found", "length_ratio", "readout_step", "single_path_step")
-        assert {x: both[k][x] for x in keys} == {x: one[0][x] for x in keys}
-    assert not np.array_equal(res.occ[0, -1], res.occ[1, -1])
-
-
-@pytest.mark.slow
-def test_grow_chunks_and_resume_are_bit_identical(loop_queries, tmp_path, monkeypatch):
-    _, _, arenas = loop_queries
-    m = Model.build(arenas[0])
-    p = make_params(arenas[0])
-    whole = run_batch(m, p, [3], 400, 100, chunk_steps=400)
-    import physarum_jax.runs.checkpoint as ck
-    real, calls = ck.ChunkStore.save, []
-
-    def save_then_stop(self, i, *a, **kw):
-        real(self, i, *a, **kw)
-        calls.append(i)
-        if i == 1:
-            raise KeyboardInterrupt
-    monkeypatch.setattr(ck.ChunkStore, "save", save_then_stop)
-    with pytest.raises(KeyboardInterrupt):
-        run_batch(m, p, [3], 400, 100, chunk_steps=100, checkpoint_dir=tmp_path)
-    monkeypatch.setattr(ck.ChunkStore, "save", real)
-    resumed = run_batch(m, p, [3], 400, 100, chunk_steps=100, checkpoint_dir=tmp_path)
-    assert calls == [0, 1]
-    assert np.array_equal(whole.occ, resumed.occ) and np.array_equal(whole.population, resumed.population)
-    assert np.array_equal(whole.state.agents.pos, resumed.state.agents.pos)
 
 
 def test_pick_shortest_takes_the_shortest_found_path_per_query():

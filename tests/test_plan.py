@@ -35,14 +35,17 @@ def test_bad_queries(start, goal, msg):
 
 
 @pytest.mark.slow
-def test_two_queries_in_one_batch_equal_single_query_runs():
-    arenas = query_arenas(MAP, Q, 3)
-    both, res, _ = run_plans(arenas, Q, [0], 300, 50, until_converged=False, progress=False)
+def test_two_queries_in_one_batch_equal_single_query_runs(mode_queries):
+    mode, queries, arenas = mode_queries
+    both, res, _ = run_plans(arenas, queries, [0], 400, 100, until_converged=False, progress=False)
+    if mode == "grow":
+        assert res.population[:, -1].min() > 2 * res.population[:, 0].max()   # the fronts grew
     for k in range(2):
-        one, r1, _ = run_plans(arenas[k:k + 1], Q[k:k + 1], [0], 300, 50, until_converged=False, progress=False)
+        one, r1, _ = run_plans(arenas[k:k + 1], queries[k:k + 1], [0], 400, 100, until_converged=False,
+                               progress=False)
         assert np.array_equal(res.occ[k], r1.occ[0])
-        assert {x: both[k][x] for x in ("path_found", "length_ratio", "readout_step", "single_path_step")} == \
-               {x: one[0][x] for x in ("path_found", "length_ratio", "readout_step", "single_path_step")}
+        keys = ("path_found", "length_ratio", "readout_step", "single_path_step")
+        assert {x: both[k][x] for x in keys} == {x: one[0][x] for x in keys}
     assert not np.array_equal(res.occ[0, -1], res.occ[1, -1])   # the queries differ
 
 

@@ -5,6 +5,7 @@ import jax
 import numpy as np
 import pytest
 
+from physarum_jax.model.params import make_params
 from physarum_jax.model.step import Model
 from physarum_jax.runs.batch import group_size_for, run_batch
 from physarum_jax.runs.checkpoint import load_checkpoint, save_checkpoint
@@ -106,10 +107,20 @@ def test_checkpoint_resume_bit_identical(small_model, tmp_path, jstep):
         assert np.array_equal(np.asarray(u), np.asarray(v))
 
 
-def test_interrupted_chunked_run_resumes_identically(small_model, tmp_path, monkeypatch):
+@pytest.fixture(scope="module", params=["shrink", "grow"])
+def mode_model(request, small_model, grow_queries):
+    """(model, params) of each agent mode: the small arena's filled blob, and grow mode's first
+    query on the loop map (conftest.grow_queries)."""
+    if request.param == "shrink":
+        return small_model, small_model.params()
+    arena = grow_queries[2][0]
+    return Model.build(arena), make_params(arena)
+
+
+def test_interrupted_chunked_run_resumes_identically(mode_model, tmp_path, monkeypatch):
     import physarum_jax.runs.checkpoint as ck
-    p = small_model.params()
-    full = run_batch(small_model, p, [4, 5], 300, 50, chunk_steps=100)
+    model, p = mode_model
+    full = run_batch(model, p, [4, 5], 300, 50, chunk_steps=100)
     calls = {"n": 0}
     orig = ck.ChunkStore.save
 
@@ -120,9 +131,10 @@ def test_interrupted_chunked_run_resumes_identically(small_model, tmp_path, monk
             raise KeyboardInterrupt
     monkeypatch.setattr(ck.ChunkStore, "save", flaky)
     with pytest.raises(KeyboardInterrupt):
-        run_batch(small_model, p, [4, 5], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path)
+        run_batch(model, p, [4, 5], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path)
     monkeypatch.setattr(ck.ChunkStore, "save", orig)
-    resumed = run_batch(small_model, p, [4, 5], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path)
+    resumed = run_batch(model, p, [4, 5], 300, 50, chunk_steps=100, checkpoint_dir=tmp_path)
+    assert calls["n"] == 2
     assert np.array_equal(full.occ, resumed.occ) and np.array_equal(full.population, resumed.population)
     assert np.array_equal(np.asarray(full.state.agents.pos), np.asarray(resumed.state.agents.pos))
 
