@@ -49,6 +49,7 @@ def test_two_queries_in_one_batch_equal_single_query_runs(mode_queries):
     assert not np.array_equal(res.occ[0, -1], res.occ[1, -1])   # the queries differ
 
 
+@pytest.mark.slow
 def test_plan_cli_writes_outputs(tmp_path, capsys):
     scen = tmp_path / "two.scen"
     scen.write_text("version 1\n" + "".join(f"0\tarena.map\t49\t49\t{q.start[0]}\t{q.start[1]}\t{q.goal[0]}\t"

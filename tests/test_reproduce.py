@@ -7,8 +7,9 @@ import pytest
 from physarum_jax.studies.reproduce import FIGURES, run_figure
 
 
-# Figs. 2, 5 and 8 take longest (more sources, wall repellent, the obstacle field): checks of minutes.
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in ("fig2", "fig5", "fig8") else n
+# Figs. 4 and 7 stay in the default suite (sources removed by events; exposure obstacles); the
+# rest are checks of minutes.
+@pytest.mark.parametrize("name", [n if n in ("fig4", "fig7") else pytest.param(n, marks=pytest.mark.slow)
                                   for n in sorted(FIGURES)])
 def test_figure_smoke(name, tmp_path):
     s = run_figure(name, seeds=1, out=tmp_path, progress=False, smoke=True)

@@ -155,6 +155,7 @@ def test_every_arena_rule_keeps_the_best_and_the_search_no_worse_than_the_defaul
     assert (abs(mean - 8.0) < 0.3) if rule == "every_arena" else (abs(mean - 8.75) < 0.3), (rule, mean)
 
 
+@pytest.mark.slow
 def test_tuning_resumes_bit_identically(tmp_path):
     """Interrupted after its first generation, the same run resumes from its checkpoint and ends
     where an uninterrupted run ends, bit for bit."""
