@@ -36,14 +36,16 @@ class PeakRSS:
     """The largest resident memory sampled while the block runs."""
 
     def __enter__(self):
-        self.peak, self._stop = rss_mb(), threading.Event()
+        self.peak, self.peak_at, self._stop = rss_mb(), time.perf_counter(), threading.Event()
         self._t = threading.Thread(target=self._sample, daemon=True)
         self._t.start()
         return self
 
     def _sample(self):
         while not self._stop.wait(0.005):
-            self.peak = max(self.peak, rss_mb())
+            r = rss_mb()
+            if r > self.peak:
+                self.peak, self.peak_at = r, time.perf_counter()
 
     def __exit__(self, *exc):
         self._stop.set()
@@ -76,6 +78,7 @@ def instrument(rows):
                 t = time.perf_counter()
                 exe = real_compile(*a, **kw)
                 row["compile_s"] = time.perf_counter() - t
+                row["compile_window"] = (t, t + row["compile_s"])
             row["peak_rss_mb"] = m.peak
             try:
                 row["hlo_kb"] = len(lowered.as_text()) / 1024
@@ -112,12 +115,20 @@ def main(argv=None):
                      f"{r.get('compile_s', float('nan')):.2f} | {r.get('hlo_kb') or float('nan'):.0f} | "
                      f"{r.get('peak_rss_mb', float('nan')):,.0f} |")
     total = {k: sum(r.get(k, 0.0) for r in rows) for k in ("trace_s", "lower_s", "compile_s")}
+    # When the whole run's peak came: inside which program's compile, or outside every one.
+    during = [r["program"] for r in rows if "compile_window" in r and
+              r["compile_window"][0] <= whole.peak_at <= r["compile_window"][1]]
+    peak_when = {"seconds_after_start": whole.peak_at - t0, "during_compile_of": during[0] if during else None}
+    for r in rows:
+        r.pop("compile_window", None)
     print("\n".join(lines))
-    print(json.dumps({"exit": rc, "wall_s": round(wall, 2), "peak_rss_mb": round(whole.peak), "programs": len(rows),
+    print(json.dumps({"exit": rc, "wall_s": round(wall, 2), "peak_rss_mb": round(whole.peak), "peak": peak_when,
+                      "programs": len(rows),
                       **{k: round(v, 2) for k, v in total.items()}}))
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps({"command": " ".join(["physarum-jax", *run]), "exit": rc, "wall_s": wall,
-                                          "peak_rss_mb": whole.peak, "totals": total, "programs": rows,
+                                          "peak_rss_mb": whole.peak, "peak": peak_when, "totals": total,
+                                          "programs": rows,
                                           "environment": environment()}, indent=1, default=float))
     return rc
 
