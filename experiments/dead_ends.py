@@ -68,7 +68,7 @@ def speed(t, depth, length):
 
 def reach_table(spec, scale, speed_px):
     from physarum_jax.planner.movingai import read_map
-    from physarum_jax.stats.geodesic import route_reach
+    from physarum_jax.stats.octile import route_reach
     from planner import sample_queries  # the sibling script (run as python experiments/...)
     name, k, seed = spec.split(":")
     path, queries = sample_queries(name, int(k), int(seed))

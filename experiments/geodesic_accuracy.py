@@ -13,7 +13,8 @@ import time
 import numpy as np
 
 from physarum_jax.planner.movingai import read_map, read_scen
-from physarum_jax.stats.geodesic import FreeSpace, octile_distances
+from physarum_jax.stats.geodesic import FreeSpace
+from physarum_jax.stats.octile import octile_distances
 
 
 def main():

@@ -81,7 +81,8 @@ def optimum_seconds(name, args):
     and the any-angle visibility-graph solve (its graph built once per map, included)."""
     from physarum_jax.planner.movingai import read_map
     from physarum_jax.planner.plan import sample_scenarios
-    from physarum_jax.stats.geodesic import Geodesic, octile_length
+    from physarum_jax.stats.geodesic import Geodesic
+    from physarum_jax.stats.octile import octile_length
     path, scen = map_files(name)
     free = read_map(path)
     queries = sample_scenarios(scen, args.scenarios, args.sample_seed, args.min_optimum)

@@ -93,7 +93,7 @@ def sample_map_queries(free, k, seed, min_optimal=100, tol=2.0):
     >= 100 as for the benchmark's own).  numpy's default_rng(seed); starts whose furthest
     cell is nearer than ``min_optimal`` are drawn again."""
     from physarum_jax.planner.plan import Query
-    from physarum_jax.stats.geodesic import octile_distances
+    from physarum_jax.stats.octile import octile_distances
     rng = np.random.default_rng(seed)
     ys, xs = np.nonzero(free)
     out = []

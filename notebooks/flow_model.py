@@ -30,7 +30,7 @@ import numpy as np
 from physarum_jax.flow import FlowModel, build_graph, make_flow_params, reading
 from physarum_jax.model.arena import WALL
 from physarum_jax.planner.generate import generate
-from physarum_jax.stats.geodesic import octile_length
+from physarum_jax.stats.octile import octile_length
 
 free = generate("loops", 3, (96, 144) if SMOKE else (160, 240)) != WALL
 g = build_graph(free)

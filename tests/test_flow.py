@@ -19,7 +19,7 @@ from physarum_jax.model.arena import WALL
 from physarum_jax.planner.generate import generate
 from physarum_jax.planner.movingai import map_arena, read_map
 from physarum_jax.planner.plan import Query
-from physarum_jax.stats.geodesic import octile_length
+from physarum_jax.stats.octile import octile_length
 
 MAP = Path(__file__).parent / "data" / "arena.map"   # Moving AI arena.map (49x49), see data/PROVENANCE.md
 

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from physarum_jax.planner.movingai import read_map, read_scen
-from physarum_jax.stats.geodesic import FreeSpace, Geodesic, octile_length, octile_path, route_reach
+from physarum_jax.stats.geodesic import FreeSpace, Geodesic
+from physarum_jax.stats.octile import octile_length, octile_path, route_reach
 
 DATA = Path(__file__).parent / "data"
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"   # the repository's benchmark maps

@@ -10,7 +10,7 @@ from physarum_jax.cli.main import main
 from physarum_jax.errors import InputError
 from physarum_jax.planner.movingai import map_arena, read_map
 from physarum_jax.planner.plan import Query, query_arenas, run_plans
-from physarum_jax.stats.geodesic import octile_length
+from physarum_jax.stats.octile import octile_length
 
 MAP = Path(__file__).parent / "data" / "arena.map"   # Moving AI arena.map (49x49), see data/PROVENANCE.md
 Q = [Query((1, 11), (44, 25)), Query((1, 39), (47, 14))]

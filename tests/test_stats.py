@@ -7,8 +7,8 @@ import pytest
 
 from physarum_jax.model.arena import HABITABLE, SOURCE, arena_from_masks
 from physarum_jax.stats import blob, native
-from physarum_jax.stats.geodesic import octile_distances
 from physarum_jax.stats.metrics import ArenaOptimum, frame_summary, network_metrics, path_metrics, series_metrics
+from physarum_jax.stats.octile import octile_distances
 from physarum_jax.testing import two_source_arena
 
 

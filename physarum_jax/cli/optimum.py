@@ -19,7 +19,8 @@ def add_parser(sub):
 
 
 def cmd_optimum(args):
-    from ..stats.geodesic import Geodesic, octile_length
+    from ..stats.geodesic import Geodesic
+    from ..stats.octile import octile_length
 
     path = Path(args.arena)
     if str(path).endswith(".map"):

@@ -2,7 +2,7 @@
 
 Edges have length 1 (orthogonal) or sqrt(2) (diagonal), and a diagonal edge exists only where
 both cells it passes between are free (no corner cutting): the graph the octile optimum
-(stats.geodesic.octile_length) is computed on, so that the model's shortest path and the
+(stats.octile.octile_length) is computed on, so that the model's shortest path and the
 optimum are measured on the same graph.
 """
 from __future__ import annotations

@@ -23,8 +23,9 @@ from ..model.params import Static, check_param_overrides, make_params
 from ..model.step import Model
 from ..runs.batch import run_batch
 from ..runs.viz import label, montage
-from ..stats.geodesic import Geodesic, octile_length
+from ..stats.geodesic import Geodesic
 from ..stats.metrics import CONVERGED_TOL, ArenaOptimum, frame_summary, path_metrics
+from ..stats.octile import octile_length
 from .movingai import map_arena, parse_scale, parse_xy, read_map, read_scen
 
 WINDOW = 5   # ours: snapshots a single path must hold, ratio within CONVERGED_TOL, to count as converged

@@ -10,7 +10,7 @@ _NAMES = {
     "network_metrics": "metrics",
     "series_metrics": "metrics",
     "Geodesic": "geodesic",
-    "octile_length": "geodesic",
+    "octile_length": "octile",
     "make_headline": "native",
     "seed_metrics": "report",
 }

@@ -16,7 +16,8 @@ from scipy.spatial.distance import directed_hausdorff
 
 from . import optimum_store
 from .blob import band_width, blob_mask, components, loops, skeleton_length, source_components
-from .geodesic import Geodesic, octile_length, octile_path, reference_octile
+from .geodesic import Geodesic
+from .octile import octile_length, octile_path, reference_octile
 from .thresholds import BRANCH_MIN_AREA, CONVERGED_TOL, MAX_COVER, MAX_SPREAD, SINGLE_PATH_RADIUS, THIN_WIDTH
 
 

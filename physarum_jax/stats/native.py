@@ -14,7 +14,7 @@ from jax import lax
 import jax.numpy as jnp
 import numpy as np
 
-from .geodesic import reference_octile
+from .octile import reference_octile
 from .thresholds import MAX_COVER, MAX_SPREAD, THIN_WIDTH
 
 INF = jnp.float32(jnp.inf)
