@@ -93,19 +93,73 @@ def add_parser(sub):
     q.set_defaults(func=cmd_plan)
 
 
+def _agent_flags_refused(args):
+    """Flow mode has no agents: each agent option given is one InputError."""
+    for flag, value in (("--population", args.population), ("--density", args.density),
+                        ("--max-agents", args.max_agents), ("--occlusion", args.occlusion),
+                        ("--occluders", args.occluders)):
+        if value is not None:
+            raise InputError(flag, "is an option of the agent modes (grow, shrink), not of --mode flow")
+
+
+def _queries_and_arenas(args, path, scale, islands, kw):
+    """(queries, one arena per query) of a .map's --start/--goal or --scen rows, or of a PNG's
+    own two sources; ``kw``: population or density (shrink mode)."""
+    r = args.source_radius
+    if scale != 1 and not str(path).endswith(".map"):
+        if args.scale is not None:
+            raise InputError("--scale", "is for .map arenas; draw a PNG arena at the size you want")
+        scale = 1
+    if str(path).endswith(".map"):
+        from ..planner.movingai import auto_scale, read_map
+        from ..planner.plan import query_arenas, read_queries
+        free = read_map(path)
+        kw["scale"] = auto_scale(free) if scale == "auto" else scale
+        queries = read_queries(args)
+        return queries, query_arenas(path, queries, r, free=free, islands=islands, **kw)
+    if args.start or args.goal or args.scen:
+        raise InputError(path, "a PNG arena's own sources are its query; --start/--goal/--scen are for .map files")
+    from ..model.arena import load_arena, wall_islands_as_obstacles
+    from ..planner.plan import Query
+    a = load_arena(path, **kw)
+    if islands == "exposure":   # "auto" on a PNG (drawn at scale 1) keeps walls, as on a .map
+        a = wall_islands_as_obstacles(a)
+    if a.n_sources < 2:
+        raise InputError(path, f"plan needs two sources, the arena has {a.n_sources}")
+    pts = np.floor(a.source_points()).astype(int)
+    return [Query(tuple(pts[0].tolist()), tuple(pts[1].tolist()))], [a]
+
+
+def _checked_params(flow, arenas, overrides, static, path):
+    """The parameters recorded in the manifest, every query's checked before anything is
+    written: the flow model's (and each query's cells on its graph), or the agents' (and grow
+    mode's field), with the no-removal warning."""
+    if flow:
+        from ..flow.graph import build_graph
+        from ..flow.network import FLOW_DEFAULTS
+        from ..flow.run import query_nodes
+        g = build_graph(arenas[0].free_space | (arenas[0].sources > 0))
+        for a in arenas:
+            query_nodes(g, a)
+        return {k: float(overrides.get(k, d[0])) for k, d in FLOW_DEFAULTS.items()}
+    from ..model.params import Static, make_params, params_to_dict
+    params = [make_params(a, overrides, "--param") for a in arenas]
+    warn_no_removal(arenas[0], params[0], static.get("adapt_window", Static.adapt_window),
+                    "try a larger --scale" if str(path).endswith(".map") else "draw the arena larger")
+    return params_to_dict(params[0])
+
+
 def cmd_plan(args):
     from ..io import write_json
-    from ..model.params import params_to_dict
     check_out(args.out)
-    from ..planner.plan import Query, draw_plans, query_arenas, read_queries, run_plans, summarise
+    from ..planner.plan import draw_plans, grow_arenas, pick_shortest, resolve, run_plans, summarise, summarise_picks
     from ..stats.report import json_safe
 
     path = Path(args.arena)
-    from ..planner.plan import grow_arenas, pick_shortest, resolve, summarise_picks
     check_occlusion(args.occlusion)
     cfg = resolve(args.preset, args.mode, args.scale, args.islands, param_pairs(args.param),
                   rule=args.rule, solver=args.solver, occlusion_samples=args.occlusion, occluders=args.occluders)
-    mode, islands, scale, static = cfg.mode, cfg.islands, cfg.scale, cfg.static
+    mode, islands, static = cfg.mode, cfg.islands, cfg.static
     flow = mode == "flow"
     max_steps = args.max_steps or (400 if flow else 12000)
     every = args.every or (5 if flow else 100)
@@ -114,67 +168,28 @@ def cmd_plan(args):
     check_seeds(args.seeds)
     if max_steps % every:
         raise InputError("--every", f"{every} does not divide --max-steps {max_steps}")
-    r = args.source_radius
-    check_source_radius(r)
+    check_source_radius(args.source_radius)
     kw = {k: v for k, v in (("population", args.population), ("density", args.density)) if v is not None}
     if flow:
-        for flag, value in (("--population", args.population), ("--density", args.density),
-                            ("--max-agents", args.max_agents), ("--occlusion", args.occlusion),
-                            ("--occluders", args.occluders)):
-            if value is not None:
-                raise InputError(flag, "is an option of the agent modes (grow, shrink), not of --mode flow")
+        _agent_flags_refused(args)
     if mode == "grow" and kw:
         raise InputError("--population" if "population" in kw else "--density",
                          "grow mode's initial blob fills the start disc; --population/--density are for shrink mode")
-    if scale != 1 and not str(path).endswith(".map"):
-        if args.scale is not None:
-            raise InputError("--scale", "is for .map arenas; draw a PNG arena at the size you want")
-        scale = 1
-    if str(path).endswith(".map"):
-        from ..planner.movingai import auto_scale, read_map
-        free = read_map(path)
-        kw["scale"] = auto_scale(free) if scale == "auto" else scale
-        queries = read_queries(args)
-        arenas = query_arenas(path, queries, r, free=free, islands=islands, **kw)
-    else:
-        if args.start or args.goal or args.scen:
-            raise InputError(path, "a PNG arena's own sources are its query; --start/--goal/--scen are for .map files")
-        from ..model.arena import load_arena, wall_islands_as_obstacles
-        a = load_arena(path, **kw)
-        if islands == "exposure":   # "auto" on a PNG (drawn at scale 1) keeps walls, as on a .map
-            a = wall_islands_as_obstacles(a)
-        if a.n_sources < 2:
-            raise InputError(path, f"plan needs two sources, the arena has {a.n_sources}")
-        pts = np.floor(a.source_points()).astype(int)
-        queries, arenas = [Query(tuple(pts[0].tolist()), tuple(pts[1].tolist()))], [a]
+    queries, arenas = _queries_and_arenas(args, path, cfg.scale, islands, kw)
     if mode == "grow":
         arenas = grow_arenas(arenas)
-    overrides = cfg.params
+    params_record = _checked_params(flow, arenas, cfg.params, static, path)
     out = Path(args.out)
     seeds = list(range(args.seed0, args.seed0 + args.seeds))
-    if flow:
-        from ..flow.graph import build_graph
-        from ..flow.run import query_nodes
-        g = build_graph(arenas[0].free_space | (arenas[0].sources > 0))
-        for a in arenas:   # every query's cells checked before anything is written
-            query_nodes(g, a)
-        params_record = overrides
-    else:
-        from ..model.params import Static, make_params
-        # Every query's parameters (and grow mode's field) checked before anything is written.
-        params = [make_params(a, overrides, "--param") for a in arenas]
-        warn_no_removal(arenas[0], params[0], static.get("adapt_window", Static.adapt_window),
-                        "try a larger --scale" if str(path).endswith(".map") else "draw the arena larger")
-        params_record = params_to_dict(params[0])
     with OutputLock(out):
         restart(out, args)
         if flow:
             from ..flow.run import draw_flow, run_flow
-            rows, res = run_flow(arenas, queries, seeds, max_steps, every, args.until == "converged", overrides,
+            rows, res = run_flow(arenas, queries, seeds, max_steps, every, args.until == "converged", cfg.params,
                                  progress=not args.quiet, checkpoint_dir=out / "checkpoint", static=static)
         else:
             rows, res, _ = run_plans(arenas, queries, seeds, max_steps, every, args.until == "converged",
-                                     overrides, progress=not args.quiet, checkpoint_dir=out / "checkpoint",
+                                     cfg.params, progress=not args.quiet, checkpoint_dir=out / "checkpoint",
                                      static=static, max_agents=args.max_agents)
         summary = summarise(rows)
         if args.pick == "shortest":
@@ -183,15 +198,11 @@ def cmd_plan(args):
             write_json(out / "picks.json", json_safe(picks))
         write_json(out / "plans.json", json_safe(rows))
         write_json(out / "summary.json", json_safe(summary))
-        if flow:
-            from ..flow.network import FLOW_DEFAULTS
-            params_record = {k: float(overrides.get(k, d[0])) for k, d in FLOW_DEFAULTS.items()}
-            draw_flow(out / "plans.png", arenas, rows, res)
-        else:
-            draw_plans(out / "plans.png", arenas, rows, res)
+        (draw_flow if flow else draw_plans)(out / "plans.png", arenas, rows, res)
         write_manifest(out, [path, args.scen], params_record, seeds,
                        max_steps, queries=[[list(q.start), list(q.goal)] for q in queries],
-                       until=args.until, source_radius=r, preset=args.preset, mode=mode, pick=args.pick,
-                       scale=kw.get("scale", 1), islands=islands, max_agents=args.max_agents, every=every, **static)
+                       until=args.until, source_radius=args.source_radius, preset=args.preset, mode=mode,
+                       pick=args.pick, scale=kw.get("scale", 1), islands=islands, max_agents=args.max_agents,
+                       every=every, **static)
     print(json.dumps({k: v for k, v in json_safe(summary).items() if k != "buckets"}))
     print(f"wrote {out}/plans.json, {'picks.json, ' if args.pick else ''}summary.json, plans.png")
