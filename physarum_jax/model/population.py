@@ -227,8 +227,7 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None, roo
     no more agents wait than the largest, the rounds run among those agents alone, in the
     smallest buffer that holds them; otherwise on every slot.  The result is the same.
     ``own``: see :func:`counts_at`."""
-    h, w = occ.shape
-    cells = cell_of(pos, w)
+    cells = cell_of(pos, occ.shape[1])
 
     def out(c, f):
         return (c < params.removal_min * f) | (c > params.removal_max * f)
@@ -238,20 +237,25 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None, roo
         keep = ~out(n, 1.0 if room is None else (1.0 - params.adapt_free_share) + params.adapt_free_share * room)
         return alive & keep.reshape(-1)[cells], occ & keep
     scale = jnp.ones(cells.shape, jnp.float32) if room is None else range_scale(params, room, cells)
-    top = NO_PRIORITY
     cap = alive.shape[0]
     tiers = waiting_slots(cap) if slots is None else tuple(sorted({min(k, cap) for k in np.atleast_1d(slots)}))
     count = counts_at(occ, cells, window, own)
     waiting = alive & out(count, scale)
-    n_wait = jnp.sum(waiting, dtype=jnp.int32)
-    fits = n_wait <= tiers[-1]
+    fits = jnp.sum(waiting, dtype=jnp.int32) <= tiers[-1]
+    alive, occ = _remove_buffered(alive, occ, cells, prio, count, scale, waiting, fits, tiers, window, out)
+    return _remove_everywhere(alive, occ, cells, prio, scale, waiting & ~fits, window, own, out)
 
-    # The few waiting agents among themselves (slots ``sel``; ``cap``: none).  Only waiting
-    # agents are removed, so a waiting agent's count falls by the removed agents in its window,
-    # and the rival it must outrank is a waiting agent in its window: (K, K) reductions over
-    # the K buffered agents, exact in integers, with no lattice pass.  Each buffer's first
-    # entries are the smaller buffers'.  Every loop is a while loop, so under vmap a batch
-    # runs a larger buffer, or every slot, only if one of its runs needs it.
+
+def _remove_buffered(alive, occ, cells, prio, count, scale, waiting, fits, tiers, window, out):
+    """:func:`remove`'s rounds among the few waiting agents themselves, where they fit the
+    largest buffer (``fits``).  Only waiting agents are removed, so a waiting agent's count
+    falls by the removed agents in its window, and the rival it must outrank is a waiting agent
+    in its window: (K, K) reductions over the K buffered agents, exact in integers, with no
+    lattice pass.  Each buffer's first entries are the smaller buffers'.  Every loop is a while
+    loop, so under vmap a batch runs a larger buffer only if one of its runs needs it."""
+    w = occ.shape[1]
+    top, cap = NO_PRIORITY, alive.shape[0]
+    n_wait = jnp.sum(waiting, dtype=jnp.int32)
     buffered = first_true(waiting & fits, tiers[-1], cap)
     at = jnp.minimum(buffered, cap - 1)
     buf_cells, buf_prio, buf_count, buf_scale = cells[at], prio[at], count[at], scale[at]
@@ -281,7 +285,14 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None, roo
         gone = gone | jnp.pad(judge(k, (n_wait > below) & (n_wait <= k)), (0, tiers[-1] - k))
         below = k
     alive = alive.at[jnp.where(gone, buffered, cap)].set(False, mode="drop")
-    occ = set_cells(occ, buf_cells, gone, False)
+    return alive, set_cells(occ, buf_cells, gone, False)
+
+
+def _remove_everywhere(alive, occ, cells, prio, scale, wait, window, own, out):
+    """:func:`remove`'s rounds on every slot, where more agents wait than the largest buffer
+    holds (``wait``: those agents; none otherwise, and the loop does not run)."""
+    h, w = occ.shape
+    top = NO_PRIORITY
 
     def every(c):
         alive, occ, wait = c
@@ -293,5 +304,5 @@ def remove(pos, alive, occ, params, window, prio=None, slots=None, own=None, roo
         occ = set_cells(occ, cells, first, False)
         return alive, occ, wait & ~first & out(counts_at(occ, cells, window, own), scale)
 
-    alive, occ, _ = lax.while_loop(lambda c: jnp.any(c[2]), every, (alive, occ, waiting & ~fits))
+    alive, occ, _ = lax.while_loop(lambda c: jnp.any(c[2]), every, (alive, occ, wait))
     return alive, occ
