@@ -135,7 +135,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     from physarum_jax.io import write_json
     from physarum_jax.stats.report import json_safe
-    from physarum_jax.studies.tune import compare
+    from physarum_jax.studies.tune_record import compare
     from physarum_jax.studies.variability import t_interval
     out = Path(a.out)
     work = out.parent / (out.stem + "_arenas")

@@ -10,7 +10,8 @@ import pytest
 
 from physarum_jax.model.gradients import record_agents, replay_field
 from physarum_jax.runs.rollout import seed_keys
-from physarum_jax.studies.tune import STRATEGIES, Tuner, compare, load_tune_spec
+from physarum_jax.studies.tune import STRATEGIES, Tuner, load_tune_spec
+from physarum_jax.studies.tune_record import compare
 from physarum_jax.studies.variability import bootstrap_ci, seed_study, seeds_needed
 from physarum_jax.testing import tiny_room
 

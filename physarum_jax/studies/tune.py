@@ -42,9 +42,6 @@ bit-identical results.
 """
 from __future__ import annotations
 
-import csv
-import hashlib
-import io
 import json
 from pathlib import Path
 import sys
@@ -55,20 +52,19 @@ import numpy as np
 import optax
 from tqdm import tqdm
 
-from ..digest import file_sha256
 from ..errors import InputError
-from ..io import OutputLock, check_out, make_folder, read_toml, write_json, write_text
+from ..io import OutputLock, check_out, read_toml, write_json
 from ..model.arena import load_arena
 from ..model.params import INT_PARAMS, PAPER_DEFAULTS, check_param_overrides
 from ..model.step import Model
 from ..runs.batch import divisor_at_most, run_batch
 from ..runs.capacity import COMPACT_STEPS
-from ..runs.checkpoint import discard, load_checkpoint, save_checkpoint
+from ..runs.checkpoint import discard
 from ..spec import OPTIONAL, REQUIRED, resolve_file, validate
 from ..stats.metrics import ArenaOptimum
 from ..stats.report import seed_metrics
 from .objective import make_objective
-from .variability import t_interval
+from .tune_record import Checkpoint, compare, write_generations
 
 STRATEGIES = ("cma_es", "open_es", "snes", "pgpe", "random_search")
 BEST_RULES = ("pooled", "every_arena")
@@ -282,7 +278,7 @@ class Tuner:
     def run(self, progress=True, checkpoint=None, log=None):
         """Every generation (resuming from ``checkpoint``, a folder, where it holds some);
         returns (state, record)."""
-        store = _Checkpoint(checkpoint, self) if checkpoint else None
+        store = Checkpoint(checkpoint, self) if checkpoint else None
         state, record = store.resume() if store else (None, None)
         if state is None:
             state, record = self.fresh()
@@ -323,61 +319,6 @@ class Tuner:
             if finals is not None:
                 finals[label] = [np.asarray(res.state.occ).astype(bool) for res in results]
         return out
-
-
-def compare(held, level=0.95):
-    """Paired differences of each point against ``defaults`` on the same held-out seeds."""
-    base = np.asarray(held["defaults"]["objective"])
-    out = {}
-    for label in held:
-        if label != "defaults":
-            m, lo, hi = t_interval(np.asarray(held[label]["objective"]) - base, level)
-            out[f"{label}_minus_defaults"] = {"mean": m, "lo": lo, "hi": hi, "level": level}
-    return out
-
-
-class _Checkpoint:
-    """The tuning run's state after each generation, keyed by the spec's content."""
-
-    def __init__(self, folder, tuner):
-        self.dir = Path(folder)
-        # (best_rule at its default is left out, so runs from before it keep their key)
-        spec = {k: v for k, v in tuner.spec.items() if k != "arena" and (k, v) != ("best_rule", "pooled")}
-        if spec.get("best_rule") == "every_arena":   # the strategy's ranking under it, so older runs do not resume
-            spec["ranking"] = "feasibility"
-        one = len(tuner.files) == 1   # (a one-arena run keeps the key it had before lists)
-        digests = [file_sha256(f) for f in tuner.files]
-        statics = [repr(m.static) for m in tuner.models]
-        self.key = hashlib.sha256(json.dumps({"spec": spec, "arena": digests[0] if one else digests,
-                                              "static": statics[0] if one else statics},
-                                             sort_keys=True, default=str).encode()).hexdigest()
-        self.tuner = tuner
-
-    def resume(self):
-        path = self.dir / "generation.npz"
-        if not path.exists():
-            return None, None
-        like = self.tuner.es.init(jax.random.key(0), jnp.asarray(self.tuner.z0), self.tuner.es_params)
-        state, meta = load_checkpoint(path, like)
-        if meta.get("key") != self.key:
-            raise InputError(self.dir, "holds a different tuning run (the spec or the arena changed); use a new "
-                             "folder, or --restart to discard it")
-        return state, meta["record"]
-
-    def save(self, state, record):
-        make_folder(self.dir)
-        save_checkpoint(self.dir / "generation.npz", state, {"key": self.key, "record": record})
-
-
-def write_generations(path, history):
-    """generations.csv: one row per generation (physarum_jax.studies.results.load reads it)."""
-    if not history:
-        return
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(history[0]))
-    w.writeheader()
-    w.writerows(history)
-    write_text(path, buf.getvalue())
 
 
 def _cmd(args):
