@@ -12,7 +12,7 @@ _NAMES = {
     "seeds_needed": "variability",
     "Tuner": "tune",
     "load_tune_spec": "tune",
-    "compare": "tune",
+    "compare": "tune_record",
     "make_objective": "objective",
     "run_figure": "reproduce",
     "load": "results",
