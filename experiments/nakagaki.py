@@ -92,6 +92,16 @@ def route_of(path, masks):
     return "+".join(out)
 
 
+def runs_of(label, rows, masks):
+    """One record per plan row: the model and parameter set, the seed, the route kept, its ratio,
+    single path and convergence, and the path; printed as the set's routes."""
+    out = [{"model": label, "seed": r["seed"], "route": route_of(np.asarray(r["path"]), masks)
+            if r["path_found"] else None, "length_ratio": r["length_ratio"], "single_path": r["single_path"],
+            "converged_step": r["converged_step"], "path": r["path"]} for r in rows]
+    print(label, [o["route"] for o in out], flush=True)
+    return out
+
+
 def run_flow_sets(seeds, masks):
     from physarum_jax.flow.run import run_flow
     from physarum_jax.model.arena import load_arena
@@ -104,11 +114,7 @@ def run_flow_sets(seeds, masks):
                                   ("flow, Tero mu = 3", {"mu": 3.0}, {}),
                                   ("flow, Bonifaci", {}, {"rule": "bonifaci"})):
         rows, res = run_flow([a], q, seeds, 400, 5, params=params, static=static, progress=False)
-        for r in rows:
-            out.append({"model": label, "seed": r["seed"], "route": route_of(np.asarray(r["path"]), masks)
-                        if r["path_found"] else None, "length_ratio": r["length_ratio"],
-                        "single_path": r["single_path"], "converged_step": r["converged_step"], "path": r["path"]})
-        print(label, [o["route"] for o in out if o["model"] == label], flush=True)
+        out += runs_of(label, rows, masks)
     return out
 
 
@@ -122,11 +128,7 @@ def run_grow_sets(seeds, masks):
         pts = np.floor(a[0].source_points()).astype(int)
         q = [Query(tuple(pts[0].tolist()), tuple(pts[1].tolist()))]
         rows, res, _ = run_plans(a, q, seeds, 12000, 100, True, cfg.params, progress=False, static=cfg.static)
-        for r in rows:
-            out.append({"model": label, "seed": r["seed"], "route": route_of(np.asarray(r["path"]), masks)
-                        if r["path_found"] else None, "length_ratio": r["length_ratio"],
-                        "single_path": r["single_path"], "converged_step": r["converged_step"], "path": r["path"]})
-        print(label, [o["route"] for o in out if o["model"] == label], flush=True)
+        out += runs_of(label, rows, masks)
     return out
 
 

@@ -8,6 +8,7 @@ optimum are measured on the same graph.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 from scipy import ndimage
@@ -38,8 +39,9 @@ class Graph:
         """The node of lattice cell (x, y); -1 where the cell is not free."""
         return int(self._index[int(y), int(x)])
 
-    @property
+    @functools.cached_property
     def _index(self):
+        """(H, W) int64 node of each cell, -1 off the graph (made once, on the first lookup)."""
         idx = np.full(self.shape, -1, np.int64)
         idx[self.cells[:, 0], self.cells[:, 1]] = np.arange(self.n_nodes)
         return idx

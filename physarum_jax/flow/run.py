@@ -10,7 +10,6 @@ graph, parameters, query and seed, not on the batch it ran in.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 import time
@@ -22,8 +21,8 @@ from scipy import ndimage
 
 from ..digest import array_sha256
 from ..errors import InputError
-from ..io import make_folder, write_text
-from ..runs.checkpoint import load_checkpoint, save_checkpoint
+from ..io import make_folder
+from ..runs.checkpoint import check_plan, load_checkpoint, save_checkpoint
 from ..runs.rollout import seed_keys
 from ..stats.geodesic import Geodesic
 from ..stats.metrics import ArenaOptimum, cropped_shortest
@@ -170,17 +169,8 @@ class _Store:
         if self.dir is None:
             return states, readings
         make_folder(self.dir)
-        plan_file = self.dir / "plan.json"
-        if not plan_file.exists():
-            write_text(plan_file, json.dumps(self.plan, indent=1))
+        if check_plan(self.dir, self.plan):
             return states, readings
-        try:
-            old = json.loads(plan_file.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise InputError(plan_file, f"damaged checkpoint plan ({e.__class__.__name__}); "
-                             "rerun with --restart to discard it") from None
-        if old != json.loads(json.dumps(self.plan)):
-            raise InputError(self.dir, "holds a different run; use a new folder, or --restart to discard it")
         ck = self.dir / "state.npz"
         if not ck.exists():
             return states, readings
@@ -201,32 +191,20 @@ def draw_flow(path, arenas, rows, result, max_panels=16):
     """plans.png for flow runs: for the first seed of each query, log10 of each cell's largest
     tube conductivity (dark: withered at the floor, bright: D near 1) over the map, the
     optimal path (blue) and the path read from the flux (red)."""
-    from PIL import Image, ImageDraw
-
     from ..io import save_image
-    from ..runs.viz import label, montage
+    from ..runs.viz import first_of_each_query, label, montage, with_paths
 
     g = result.graph
-    panels, seen = [], set()
-    for b, r in enumerate(rows):
-        if r["query"] in seen or len(panels) >= max_panels:
-            continue
-        seen.add(r["query"])
+    on = g.to_grid(np.ones(g.n_nodes, bool), False)
+    panels = []
+    for b, r in first_of_each_query(rows, max_panels):
         a = arenas[r["query"]]
-        scale = max(1, 256 // max(a.shape))
         d = g.edge_grid(np.asarray(result.states.conductivity[b]))
-        on = g.to_grid(np.ones(g.n_nodes, bool), False)
         logd = np.clip((np.log10(np.maximum(d, 1e-12)) + 12) / 12, 0, 1)   # 1e-12 .. 1 -> 0 .. 1
         rgb = np.zeros(a.shape + (3,), np.uint8)
         rgb[~on] = 90
         rgb[on] = (np.stack([logd * 230, logd * 190, 40 + logd * 40], -1)[on]).astype(np.uint8)
-        im = Image.fromarray(rgb).resize((a.shape[1] * scale, a.shape[0] * scale), Image.NEAREST)
-        dr = ImageDraw.Draw(im)
-        for key, colour in (("optimal_path", (80, 140, 255)), ("path", (255, 60, 60))):
-            if r[key] is not None and len(r[key]) > 1:
-                poly = np.asarray(r[key], float) * a.scale
-                dr.line([(float(x) * scale, float(y) * scale) for x, y in poly], fill=colour, width=max(1, scale))
         read = (f"{r['octile_ratio']:.4f} {'single' if r['single_path'] else 'net'}" if r["path_found"]
                 else "no path")
-        panels.append(label(np.asarray(im), f"q{r['query']} t={r['steps_run']} {read}"))
+        panels.append(label(with_paths(rgb, r, a.scale), f"q{r['query']} t={r['steps_run']} {read}"))
     save_image(path, montage(panels, min(4, len(panels))))

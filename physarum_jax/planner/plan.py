@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from PIL import Image, ImageDraw
 import numpy as np
 
 from ..digest import array_sha256
@@ -22,7 +21,7 @@ from ..io import save_image
 from ..model.params import Static, check_param_overrides, make_params
 from ..model.step import Model
 from ..runs.batch import run_batch
-from ..runs.viz import label, montage
+from ..runs.viz import first_of_each_query, label, montage, with_paths
 from ..stats.geodesic import Geodesic
 from ..stats.metrics import CONVERGED_TOL, ArenaOptimum, frame_summary, path_metrics
 from ..stats.octile import octile_length
@@ -366,29 +365,20 @@ def draw_plans(path, arenas, rows, result, max_panels=16):
     readout, or at the run's last snapshot where no path was found, the optimal path (blue)
     and the blob's path (red); each panel's title says which snapshot it shows, how many
     agents it holds, and whether the reading is a single path or a network."""
-    panels, seen = [], set()
-    for b, r in enumerate(rows):
-        if r["query"] in seen or len(panels) >= max_panels:
-            continue
-        seen.add(r["query"])
+    panels = []
+    for b, r in first_of_each_query(rows, max_panels):
         a = arenas[r["query"]]
-        scale = max(1, 256 // max(a.shape))
         g = np.where(a.free_space, 0, 90).astype(np.uint8)
         rgb = np.stack([g, g, g], -1)
         shown = r["readout_step"] if r["readout_step"] is not None else r["steps_run"]
         occ = result.occ[b, int(np.flatnonzero(result.t == shown)[0])]
         rgb[occ] = (150, 120, 20)
         rgb[a.sources > 0] = 255
-        im = Image.fromarray(rgb).resize((a.shape[1] * scale, a.shape[0] * scale), Image.NEAREST)
-        d = ImageDraw.Draw(im)
-        polys = [None if r[k] is None else np.asarray(r[k], float) * a.scale for k in ("optimal_path", "path")]
-        for poly, colour in zip(polys, ((80, 140, 255), (255, 60, 60))):   # map cells -> px
-            if poly is not None and len(poly) > 1:
-                d.line([(float(x) * scale, float(y) * scale) for x, y in poly], fill=colour, width=max(1, scale))
+        im = with_paths(rgb, r, a.scale)
         if r["path_found"]:
             kind = "single" if r["single_path"] else f"net {r['n_loops']}L {r['n_branches']}B"
             read = f"{r['length_ratio']:.3f} {kind}"
         else:
             read = "no path"
-        panels.append(label(np.asarray(im), f"q{r['query']} t={shown} n={int(occ.sum())} {read}"))
+        panels.append(label(im, f"q{r['query']} t={shown} n={int(occ.sum())} {read}"))
     save_image(path, montage(panels, min(4, len(panels))))

@@ -69,6 +69,27 @@ def load_checkpoint(path, like_state):
     return state, meta
 
 
+def check_plan(directory, plan) -> bool:
+    """Whether the checkpoint folder ``directory`` starts afresh: its ``plan.json`` (what is
+    being run) is written where there is none, and True returned; where one is there it must
+    equal ``plan`` (False: resume), else a damaged or different plan is one InputError."""
+    plan_file = Path(directory) / "plan.json"
+    if not plan_file.exists():
+        write_text(plan_file, json.dumps(plan, indent=1))
+        return True
+    try:
+        old = json.loads(plan_file.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise InputError(plan_file, f"damaged checkpoint plan ({e.__class__.__name__}); "
+                         "rerun with --restart to discard it") from None
+    want = json.loads(json.dumps(plan))
+    if old != want:
+        diff = sorted(k for k in want if old.get(k) != want[k])
+        raise InputError(directory, f"holds a different run (changed: {', '.join(diff)}); "
+                         "use a new folder, or --restart to discard it")
+    return False
+
+
 class ChunkStore:
     def __init__(self, directory, model, seeds, plist, steps, every, n_chunk):
         self.dir = Path(directory)
@@ -85,19 +106,8 @@ class ChunkStore:
     def resume(self, fresh_state):
         """(state, chunks done, snapshots) of the saved run, or (None, 0, []).  ``fresh_state(cap)``
         gives a state of ``cap`` agent slots, whose structure the saved one must have."""
-        plan_file = self.dir / "plan.json"
-        if not plan_file.exists():
-            write_text(plan_file, json.dumps(self.plan, indent=1))
+        if check_plan(self.dir, self.plan):
             return None, 0, []
-        try:
-            old = json.loads(plan_file.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise InputError(plan_file, f"damaged checkpoint plan ({e.__class__.__name__}); "
-                             "rerun with --restart to discard it") from None
-        if old != json.loads(json.dumps(self.plan)):
-            diff = sorted(k for k in self.plan if old.get(k) != json.loads(json.dumps(self.plan))[k])
-            raise InputError(self.dir, f"holds a different run (changed: {', '.join(diff)}); "
-                             "use a new folder, or --restart to discard it")
         ck = self.dir / "state.npz"
         if not ck.exists():
             return None, 0, []

@@ -60,3 +60,27 @@ def montage(panels, cols) -> Image.Image:
 def save_gif(frames, path, ms=80):
     ims = [Image.fromarray(f) if isinstance(f, np.ndarray) else f for f in frames]
     save_image(path, ims[0], save_all=True, append_images=ims[1:], duration=ms, loop=0)
+
+
+def first_of_each_query(rows, max_panels=16):
+    """(index, row) of the first row (seed) of each query in ``rows``, at most ``max_panels``."""
+    seen = []
+    for b, r in enumerate(rows):
+        if r["query"] not in seen and len(seen) < max_panels:
+            seen.append(r["query"])
+            yield b, r
+
+
+def with_paths(rgb, row, unit):
+    """A plan panel: ``rgb`` ((H, W, 3) uint8 lattice) enlarged to about 256 px, the row's
+    optimal path in blue and its read path in red (polylines in map cells, ``unit`` lattice px
+    per cell); the np.ndarray image."""
+    h, w = rgb.shape[:2]
+    scale = max(1, 256 // max(h, w))
+    im = Image.fromarray(rgb).resize((w * scale, h * scale), Image.NEAREST)
+    d = ImageDraw.Draw(im)
+    for key, colour in (("optimal_path", (80, 140, 255)), ("path", (255, 60, 60))):
+        if row[key] is not None and len(row[key]) > 1:
+            poly = np.asarray(row[key], float) * unit   # map cells -> px
+            d.line([(float(x) * scale, float(y) * scale) for x, y in poly], fill=colour, width=max(1, scale))
+    return np.asarray(im)
