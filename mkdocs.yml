@@ -14,6 +14,8 @@ nav:
   - Guide:
       - Command line: cli.md
       - The model: model.md
+      - Grow mode: grow.md
+      - The flow model: flow.md
       - Outputs: outputs.md
       - The planner: planner.md
       - "Design notes": design-notes.md
