@@ -66,6 +66,31 @@ def test_the_two_solvers_agree():
     assert np.allclose(pd, pc, rtol=1e-4, atol=1e-4 * float(jnp.abs(pd).max()))
 
 
+def test_cut_tubes_leave_the_solve_as_if_they_were_not_there():
+    """Tubes of conductance 0 (cut by the step) carry nothing; the rest solve as the graph
+    without them, a node they cut off holds p = 0, and both solvers agree."""
+    free = ring()
+    g = build_graph(free)
+    rng = np.random.default_rng(2)
+    w = rng.uniform(0.1, 2.0, g.n_edges)
+    src, snk = g.node_at(0, 4), g.node_at(14, 4)
+    cut = (g.cells[g.edges, 0] <= 1).any(1)   # every tube of the top two rows: the upper route
+    w[cut] = 0.0
+    p = np.asarray(solver("direct", g)(jnp.asarray(w, jnp.float32), 1.0, src, snk, None), np.float64)
+    bottom = free.copy()
+    bottom[:2] = False   # the same graph with the cut tubes removed
+    gb = build_graph(bottom)
+    keep = ~cut
+    wb = dict(zip(map(tuple, g.cells[g.edges[keep]].reshape(-1, 4)), w[keep]))
+    wb = np.asarray([wb[tuple(c)] for c in gb.cells[gb.edges].reshape(-1, 4)], np.float32)
+    pb = np.asarray(solver("direct", gb)(jnp.asarray(wb), 1.0, gb.node_at(0, 4), gb.node_at(14, 4), None))
+    on = np.asarray([gb.node_at(x, y) for y, x in g.cells])
+    assert np.allclose(p[on >= 0], pb[on[on >= 0]], rtol=1e-5)
+    assert np.all(p[on < 0] == 0.0)   # the nodes cut off
+    pc = solver("cg", g, tol=1e-7)(jnp.asarray(w, jnp.float32), 1.0, src, snk, None)
+    assert np.allclose(p[on >= 0], np.asarray(pc)[on >= 0], rtol=1e-4, atol=1e-4 * p.max())
+
+
 def test_flux_readout_follows_the_current_and_never_loops():
     g = build_graph(ring())
     model = FlowModel(g)

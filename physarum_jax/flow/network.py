@@ -34,11 +34,14 @@ FLOW_DEFAULTS = {
     "dt": (0.5, "ours: the Euler step; 1.0 froze kinked lines in corridors 20 cells wide", (1e-4, 1.0)),
     "floor": (1e-12, "ours: the least D, so that no tube's conductance is 0 and L stays invertible",
               (0.0, 1e-3)),
+    "cut": (1e-6, "ours: a tube whose conductance D / L is below this share of the widest carries no flux "
+            "and leaves the Kirchhoff solve (it could not grow back: its f is below 1e-6), so the "
+            "factorisation shrinks as the network withers", (0.0, 1e-3)),
     "noise": (0.01, "ours: the initial D is 1 times (1 + noise U(-1, 1)), drawn from the seed, so "
               "that equal-length routes (an octile grid is full of them) do not stay tied", (0.0, 0.5)),
 }
 UNITS = {"mu": "-", "a": "-", "gamma": "1/time", "current": "flux", "dt": "time", "floor": "conductivity",
-         "noise": "fraction"}
+         "cut": "fraction", "noise": "fraction"}
 RULES = ("tero", "bonifaci")
 
 
@@ -53,6 +56,7 @@ class FlowParams:
     current: jax.Array
     dt: jax.Array
     floor: jax.Array
+    cut: jax.Array
     noise: jax.Array
     cost: jax.Array   # (N,) float32, each node's length factor (1: the map's own lengths)
 
@@ -133,6 +137,7 @@ class FlowModel:
 
     def step(self, state: FlowState, params: FlowParams) -> FlowState:
         w = state.conductivity / self.lengths(params)
+        w = jnp.where(w >= params.cut * jnp.max(w), w, 0.0)   # withered tubes: out of the solve
         p = self.potentials(w, params.current, state.source, state.sink, state.potential)
         flux = w * (p[self._i] - p[self._j])
         f = self.adaptation(jnp.abs(flux) / params.current, params)

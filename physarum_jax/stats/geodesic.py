@@ -24,6 +24,7 @@ from scipy.sparse import csgraph
 
 # Moves of Chebyshev length <= 8: max error 0.03 % against Polyanya on the benchmark maps.
 DEFAULT_RADIUS = 8
+ANCHOR_SLOTS = 8   # a point's anchors: at most its cell's 4 corners, each with its pinch twin
 
 
 @lru_cache(maxsize=None)
@@ -108,9 +109,6 @@ class FreeSpace:
     def cell_free(self, i, j):
         return bool(self._pad[j + self._r, i + self._r])
 
-    def _cells(self, xs, ys, i, j):
-        return self._pad[ys + j + self._r, xs + i + self._r]
-
     def is_pinch(self, x, y):
         a, b = self.cell_free(x - 1, y - 1), self.cell_free(x, y)
         c, d = self.cell_free(x, y - 1), self.cell_free(x - 1, y)
@@ -126,46 +124,69 @@ class FreeSpace:
                 return False
         return not any(self.is_pinch(x, y) for x, y in _interior_lattice_points(p[0], p[1], q[0], q[1]))
 
+    def _grid(self, i, j):
+        """(H+1, W+1) bool view: for every lattice point (x, y), whether cell (x+i, y+j) is free."""
+        r = self._r
+        return self._pad[r + j:r + j + self.h + 1, r + i:r + i + self.w + 1]
+
     def _build(self):
-        """Sparse graph over lattice points (index y*(W+1)+x) plus one extra node per pinch point."""
+        """Sparse graph over lattice points (index y*(W+1)+x) plus one extra node per pinch point
+        and a last, virtual node whose row each query fills with its start's anchors.
+
+        Built straight into CSR (a count pass, then a fill pass over the moves) with int32
+        indices and float64 lengths, so that no COO copy of the ~10^7-10^8 edges is ever held;
+        within a row the edges keep the move order, as a COO build would give them."""
         h, w, n = self.h, self.w, (self.h + 1) * (self.w + 1)
-        ys, xs = np.mgrid[0:h + 1, 0:w + 1]
-        ys, xs = ys.ravel(), xs.ravel()
-        # Quadrant cells of each point: NW (x-1, y-1), NE (x, y-1), SW (x-1, y), SE (x, y).
-        q = {k: self._cells(xs, ys, i, j) for k, (i, j) in
-             {"nw": (-1, -1), "ne": (0, -1), "sw": (-1, 0), "se": (0, 0)}.items()}
-        keep = q["nw"] | q["ne"] | q["sw"] | q["se"]
-        xs, ys = xs[keep], ys[keep]
-        q = {k: v[keep] for k, v in q.items()}
-        node = ys * (w + 1) + xs
-        pinch_a = q["nw"] & q["se"] & ~q["ne"] & ~q["sw"]  # free NW+SE: SE side gets the alt node
-        pinch_b = q["ne"] & q["sw"] & ~q["nw"] & ~q["se"]  # free NE+SW: SW side gets the alt node
+        quad = {k: self._grid(i, j) for k, (i, j) in
+                {"nw": (-1, -1), "ne": (0, -1), "sw": (-1, 0), "se": (0, 0)}.items()}
+        keep = (quad["nw"] | quad["ne"] | quad["sw"] | quad["se"]).ravel()
+        pinch_a = (quad["nw"] & quad["se"] & ~quad["ne"] & ~quad["sw"]).ravel()   # SE side: the alt node
+        pinch_b = (quad["ne"] & quad["sw"] & ~quad["nw"] & ~quad["se"]).ravel()   # SW side: the alt node
+        pin = np.flatnonzero(pinch_a | pinch_b)
         alt = np.full(n, -1, np.int64)
-        pin = pinch_a | pinch_b
-        alt[node[pin]] = n + np.arange(pin.sum())
-        self._alt = alt
-        self._n = n + int(pin.sum())
-        self._pinch_a = np.zeros(n, bool)
-        self._pinch_a[node[pinch_a]] = True
-        self._pinch_b = np.zeros(n, bool)
-        self._pinch_b[node[pinch_b]] = True
-        rows, cols, vals = [], [], []
-        for dx, dy, crossed in primitive_moves(self.radius):
-            ok = np.ones(xs.size, bool)
+        alt[pin] = n + np.arange(pin.size)
+        self._alt, self._pinch_a, self._pinch_b = alt, pinch_a, pinch_b
+        self._n = n + int(pin.size)
+        moves = primitive_moves(self.radius)
+
+        def edges(dx, dy, crossed):
+            ok = np.ones((h + 1, w + 1), bool)
             for entry in crossed:
-                if len(entry) == 1:
-                    ok &= self._cells(xs, ys, *entry[0])
-                else:
-                    ok &= self._cells(xs, ys, *entry[0]) | self._cells(xs, ys, *entry[1])
-            tx, ty = xs + dx, ys + dy
-            ok &= (tx >= 0) & (tx <= w) & (ty >= 0) & (ty <= h)
-            a = node[ok]
-            b = ty[ok] * (w + 1) + tx[ok]
-            rows.append(self._endpoint(a, dx, dy))
-            cols.append(self._endpoint(b, -dx, -dy))
-            vals.append(np.full(a.size, math.hypot(dx, dy)))
-        self._graph = sparse.csr_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(self._n, self._n))
+                ok &= self._grid(*entry[0]) if len(entry) == 1 else self._grid(*entry[0]) | self._grid(*entry[1])
+            # the far end inside the lattice: x + dx in [0, W], y + dy in [0, H]
+            ok[:, :max(0, -dx)] = False
+            ok[:, w + 1 - max(0, dx):] = False
+            ok[:max(0, -dy), :] = False
+            ok[h + 1 - max(0, dy):, :] = False
+            a = np.flatnonzero(ok.ravel() & keep)
+            return self._endpoint(a, dx, dy), self._endpoint(a + dy * (w + 1) + dx, -dx, -dy)
+
+        rows = self._n + 1   # the virtual start node is the last
+        count = np.zeros(rows + 1, np.int64)
+        for dx, dy, crossed in moves:
+            count[1:] += np.bincount(edges(dx, dy, crossed)[0], minlength=rows)
+        count[rows] += ANCHOR_SLOTS
+        indptr = np.cumsum(count)
+        indices = np.empty(indptr[-1], np.int32)
+        data = np.empty(indptr[-1], np.float64)
+        cursor = indptr[:-1].copy()
+        for dx, dy, crossed in moves:
+            a, b = edges(dx, dy, crossed)
+            at = cursor[a]
+            indices[at], data[at] = b, math.hypot(dx, dy)
+            cursor[a] += 1
+        self._graph = sparse.csr_matrix((data, indices, indptr.astype(np.int32)), shape=(rows, rows))
+        self._set_anchors([], [])
+
+    def _set_anchors(self, ids, costs):
+        """Point the virtual node's ANCHOR_SLOTS edges at ``ids`` with lengths ``costs``; the
+        unused slots are loops on itself (never relaxed)."""
+        g, v = self._graph, self._n
+        lo = g.indptr[v]
+        g.indices[lo:lo + ANCHOR_SLOTS] = v
+        g.data[lo:lo + ANCHOR_SLOTS] = 1.0
+        g.indices[lo:lo + len(ids)] = ids
+        g.data[lo:lo + len(ids)] = costs
 
     def _endpoint(self, nodes, dx, dy):
         """Node id at lattice points ``nodes`` for a segment leaving in direction (dx, dy):
@@ -238,12 +259,10 @@ class FreeSpace:
         g_ids, g_cost = self._anchor(goal)
         if not s_ids or not g_ids:
             return math.inf, None
-        # A virtual source node joined to the start anchors.
+        # The virtual source node, joined to the start anchors.
         n = self._n
-        extra = sparse.csr_matrix((np.asarray(s_cost) + 1e-12, ([0] * len(s_ids), s_ids)), shape=(1, n))
-        g = sparse.vstack([sparse.hstack([self._graph, sparse.csr_matrix((n, 1))]),
-                           sparse.hstack([extra, sparse.csr_matrix((1, 1))])]).tocsr()
-        d, pred = csgraph.dijkstra(g, indices=n, return_predecessors=True)
+        self._set_anchors(s_ids, np.asarray(s_cost) + 1e-12)
+        d, pred = csgraph.dijkstra(self._graph, indices=n, return_predecessors=True)
         tot = d[g_ids] + np.asarray(g_cost)
         k = int(np.argmin(tot))
         if not np.isfinite(tot[k]):
