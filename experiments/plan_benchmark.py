@@ -16,7 +16,8 @@ docs/planner.md's table, at most 41,357 agents).  Each map's rows go to ``OUT/NA
 interrupted benchmark resumes with the map it was on.  ``OUT/table.md`` and
 ``OUT/table.json`` hold the table this prints: found, within 5 %, median Euclidean and octile
 ratios, single path (of those found), converged, found among the longest half of the queries,
-median steps, peak agents (none in flow mode, which has no agents) and wall time per query;
+median steps, peak agents (none in flow mode, which has no agents), wall time per query and
+the peak resident memory of the map's run (Linux: counted afresh for each map);
 where ``benchmarks/anyangle`` holds Anya's any-angle optima for a map, the largest relative
 difference between them and this project's optimum on the same queries.
 """
@@ -97,12 +98,33 @@ def optimum_seconds(name, args):
     return {"octile": (t1 - t0) / len(queries), "any_angle": (t2 - t1) / len(queries)}
 
 
+def reset_peak_rss():
+    """Start this map's peak resident memory afresh (Linux: /proc/self/clear_refs, 5 resets
+    VmHWM); where that is not possible the peak stays the process's."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        pass
+
+
+def peak_rss_mb():
+    """The peak resident memory (MB) since reset_peak_rss: VmHWM, else the process's ru_maxrss."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def run_map(name, args, cfg):
     from physarum_jax.io import write_json
     from physarum_jax.planner.movingai import auto_scale, read_map
     from physarum_jax.planner.plan import draw_plans, grow_arenas, query_arenas, run_plans, sample_scenarios
     from physarum_jax.stats.report import json_safe
     path, scen = map_files(name)
+    reset_peak_rss()
     free = read_map(path)
     queries = sample_scenarios(scen, args.scenarios, args.sample_seed, args.min_optimum)
     scale = auto_scale(free) if cfg.scale == "auto" else cfg.scale
@@ -124,14 +146,13 @@ def run_map(name, args, cfg):
                                  max_agents=args.max_agents or None)
         wall = time.perf_counter() - t0
         draw_plans(Path(args.out) / f"{name}.png", arenas, rows, res)
+    peak = peak_rss_mb()   # the plan's own, before the optimum is timed apart
     for r in rows:
         r.pop("path", None)
         r.pop("optimal_path", None)
     out = {"map": name, "scale": scale, "lattice": list(arenas[0].shape), "wall_s": wall,
            "optimum_s_per_query": optimum_seconds(name, args),
-           # The process's peak resident memory by the end of this map (it includes the maps
-           # run before it in the same process: run one map per process for its own).
-           "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+           "peak_rss_mb": peak,
            "anyangle_check": anyangle_check(name, free, queries), "rows": rows}
     write_json(Path(args.out) / f"{name}.json", json_safe({"config": config_key(args, cfg), **out}))
     return out
@@ -189,20 +210,21 @@ def map_row(d):
 def markdown(table):
     head = ("| map | scale | found | within 5 % | median ratio | median octile ratio | single path (of found) | "
             "converged | longest half found | capped | median steps | peak agents, median (max) | wall s / query | "
-            "any-angle optimum vs Anya |")
-    out = [head, "|" + "---|" * 14]
+            "peak memory, GB | any-angle optimum vs Anya |")
+    out = [head, "|" + "---|" * 15]
     for t in table:
         n = t["queries"]
         ratio = "-" if t["median_ratio"] is None else f"{t['median_ratio']:.3f}"
         octile = "-" if t.get("median_octile_ratio") is None else f"{t['median_octile_ratio']:.4f}"
         peaks = "-" if t["peak_agents_median"] is None else f"{t['peak_agents_median']:,.0f} ({t['peak_agents_max']:,})"
+        mem = "-" if t.get("peak_rss_mb") is None else f"{t['peak_rss_mb'] / 1024:.1f}"
         aa = "-" if t["anyangle_check"] is None else \
             f"{t['anyangle_check']['max_rel_diff']:.1e} ({t['anyangle_check']['queries']} queries)"
         out.append(f"| `{t['map']}` | {t['scale']:g} | {t['found']}/{n} | {t['within_5pct']}/{n} | {ratio} | "
                    f"{octile} | "
                    f"{t['single_path']}/{t['found']} | {t['converged']}/{n} | {t['long_found']}/{t['long_queries']} | "
                    f"{t['capped']}/{n} | {t.get('median_steps', float('nan')):.0f} | "
-                   f"{peaks} | {t['wall_s_per_query']:.0f} | {aa} |")
+                   f"{peaks} | {t['wall_s_per_query']:.0f} | {mem} | {aa} |")
     return "\n".join(out)
 
 
@@ -210,7 +232,8 @@ def compare(folders):
     """A side-by-side table of finished benchmark folders (one per model or preset): per map,
     each folder's row, and the exact optimum's own solve time."""
     out = ["| map | mode | scale | found | within 5 % | median ratio | median octile ratio | single path (of found) "
-           "| median steps | wall s / query | exact optimum s / query (octile, any-angle) |", "|" + "---|" * 11]
+           "| median steps | wall s / query | peak memory, GB | exact optimum s / query (octile, any-angle) |",
+           "|" + "---|" * 12]
     for name in MAPS:
         for folder in folders:
             f = Path(folder) / f"{name}.json"
@@ -234,9 +257,10 @@ def compare(folders):
             ratio = "-" if t["median_ratio"] is None else f"{t['median_ratio']:.3f}"
             octile = "-" if t["median_octile_ratio"] is None else f"{t['median_octile_ratio']:.4f}"
             o = "-" if opt is None else f"{opt['octile']:.2f}, {opt['any_angle']:.2f}"
+            mem = "-" if d.get("peak_rss_mb") is None else f"{d['peak_rss_mb'] / 1024:.1f}"
             out.append(f"| `{name}` | {d['config']['mode']} | {t['scale']:g} | {t['found']}/{n} | "
                        f"{t['within_5pct']}/{n} | {ratio} | {octile} | {t['single_path']}/{t['found']} | "
-                       f"{t['median_steps']:,.0f} | {t['wall_s_per_query']:.0f} | {o} |")
+                       f"{t['median_steps']:,.0f} | {t['wall_s_per_query']:.0f} | {mem} | {o} |")
     return "\n".join(out)
 
 

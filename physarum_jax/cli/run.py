@@ -138,7 +138,7 @@ def cmd_run(args):
             raise InputError("--engine", "the sequential engine needs numba: pip install -e '.[reference]'")
     out = Path(args.out)
     from ..stats.metrics import ArenaOptimum
-    opt = ArenaOptimum(arena)
+    opt = ArenaOptimum(arena).prepare()   # before the compiler runs: the two never share memory
     with OutputLock(out):
         restart(out, args)
         if args.engine == "sequential":

@@ -345,6 +345,10 @@ class Geodesic:
             self._spaces[scale] = FreeSpace(m, self.radius)
         return self._spaces[scale]
 
+    def release(self):
+        """Let go of the visibility graphs built so far (a later query builds its own again)."""
+        self._spaces.clear()
+
     def shortest(self, start, goal):
         """(length, polyline (n, 2) float (x, y)) or (inf, None)."""
         s = _scale_for([start, goal])

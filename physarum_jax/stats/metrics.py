@@ -51,6 +51,18 @@ class ArenaOptimum:
                 self._pairs[(i, j)] = (length * s, None if poly is None else np.asarray(poly) * s)
         return self._pairs[(i, j)]
 
+    def prepare(self):
+        """Every pair of sources measured now, then the visibility graphs let go: a run reads
+        these optima only at its end, and the graph (12 bytes per edge, about 400 MB for Fig.
+        1's arena) would otherwise sit in memory beside the compiler's.  A pair asked for
+        later is still answered (its graph is built again)."""
+        n = len(self.points)
+        for i in range(n):
+            for j in range(i + 1, n):
+                self.pair(i, j)
+        self.geo.release()
+        return self
+
     def octile(self, i=0, j=1):
         """Octile optimum between the cells holding sources i and j, in lattice px; a map drawn
         at a lattice scale k (or 1/n) is measured on the map itself (its cells), times k."""

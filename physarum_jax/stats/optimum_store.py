@@ -1,6 +1,6 @@
 """The arenas' geodesic optima kept per machine: the any-angle optimum of a 200x260 arena
-takes about 9 s to build (geodesic.py's visibility graph), longer than the 4 x 5,000-step
-run it measures, and it depends only on the free space and the two points.
+takes about 3 s to build (geodesic.py's visibility graph; a 512 x 512 map's, 12 s), and it
+depends only on the free space and the two points.
 
 Entries live in ``optima/`` in the compilation cache's folder (compile_cache.py; ``off``
 turns them off with it), keyed by the package source, the free-space mask, the move radius
