@@ -4,7 +4,8 @@
 Each edge e of the graph (graph.py) is a tube of length L_e and conductivity D_e.  A step:
 
 1. **Kirchhoff**: the potentials p that carry the current I0 from the source node to the
-   sink node through the conductances D / L (kirchhoff.py); the flux Q_e = D_e / L_e (p_i - p_j).
+   sink node through the conductances D / L (kirchhoff.py), a tube below ``cut`` of the widest
+   counting as 0; the flux Q_e = D_e / L_e (p_i - p_j).
 2. **Adapt**: dD/dt = f(|Q| / I0) - gamma D, one explicit Euler step of ``dt``, with
    Tero's sigmoid f(q) = (1 + a) q^mu / (1 + a q^mu) (so f(1) = 1: a tube carrying the whole
    current holds D = 1 / gamma) or Bonifaci's linear f(q) = q (Bonifaci, Mehlhorn & Varma,
