@@ -63,9 +63,17 @@ class Graph:
 
 def build_graph(free: np.ndarray) -> Graph:
     """The graph of ``free`` ((H, W) bool): one node per free cell, an edge to each free
-    8-neighbour, diagonals only where both orthogonal cells are free."""
+    8-neighbour, diagonals only where both orthogonal cells are free.  One mask gives one
+    Graph object (kept for the last few masks), so that ``plan``'s check and its run, and every
+    batch on a map, share it and the solver made for it (kirchhoff.solver)."""
     free = np.asarray(free, bool)
-    h, w = free.shape
+    return _graph_of(free.shape, np.packbits(free).tobytes())
+
+
+@functools.lru_cache(maxsize=4)
+def _graph_of(shape, packed) -> Graph:
+    h, w = shape
+    free = np.unpackbits(np.frombuffer(packed, np.uint8), count=h * w).reshape(h, w).astype(bool)
     idx = np.full((h, w), -1, np.int64)
     ys, xs = np.nonzero(free)
     idx[ys, xs] = np.arange(len(ys))
