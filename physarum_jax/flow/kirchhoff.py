@@ -120,7 +120,7 @@ class HostLaplacian:
         its rows solved one at a time."""
         if len(sink) == 1:
             return self.solve(w[0], rhs[0], int(sink[0]))[None]
-        with ThreadPoolExecutor(min(len(sink), len(os.sched_getaffinity(0)))) as pool:
+        with ThreadPoolExecutor(min(len(sink), os.cpu_count() or 1)) as pool:
             return np.stack(list(pool.map(lambda k: self.solve(w[k], rhs[k], int(sink[k])), range(len(sink)))))
 
 
